@@ -1,0 +1,667 @@
+"""Pursuit graphs: who pursues whom in a constant-bearing collective.
+
+Conventions
+-----------
+- Agent *labels* are the user's and are kept exactly: non-negative ints (the paper's
+  agents are 1-based) or names matching ``[A-Za-z_][A-Za-z0-9_.-]*``. A string of digits
+  such as ``"4"`` always means the int label ``4`` (when parsing, looking up or adding an
+  agent), so a graph never holds both ``4`` and ``"4"``.
+- Agent *indices* ``0..n-1`` follow the order in which agents first appear as pursuers in
+  the input. Every state vector in cbopt uses this order.
+- Every agent pursues exactly one other agent, so each weakly connected component holds
+  exactly one directed cycle (length ``m >= 2``) plus branches leading into it.
+- ``tier[i]`` is the number of pursuit steps from agent ``i`` to its component's cycle
+  (0 on the cycle); ``attach[i]`` is the cycle agent reached.
+- A component's *reference agent* is its first-given cycle agent; its arc to its target is
+  the component's reference arc.
+
+All algorithms are iterative and O(n) or O(n log n), so graphs of 1e5 agents (long cycles,
+deep chains) build and decompose in a fraction of a second.
+"""
+
+from __future__ import annotations
+
+import operator
+import re
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from functools import cached_property
+from numbers import Integral
+
+import numpy as np
+
+from .errors import GraphError
+
+Label = int | str
+
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_.-]*")
+_DIGITS = re.compile(r"[0-9]+")
+_LABEL_RULE = "a non-negative integer or a name matching [A-Za-z_][A-Za-z0-9_.-]*"
+_EMPTY = "empty pursuit graph: give arcs like '1>2,2>1'"
+
+
+def _as_label(value: object) -> Label | None:
+    """Return the canonical label for `value`, or None if it is not a valid label."""
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, Integral):
+        return int(value) if value >= 0 else None
+    if isinstance(value, str):
+        if _DIGITS.fullmatch(value):
+            return int(value)
+        if _NAME.fullmatch(value):
+            return value
+    return None
+
+
+def _checked_label(value: object, where: str = "") -> Label:
+    """Return the canonical label for `value` or raise a GraphError."""
+    label = _as_label(value)
+    if label is None:
+        raise GraphError(f"bad agent {value!r}{where}: use {_LABEL_RULE}")
+    return label
+
+
+def _format_labels(labels: Sequence[Label], limit: int = 10) -> str:
+    """Comma-separated labels, shortened for long lists."""
+    text = ", ".join(str(label) for label in labels[:limit])
+    return text if len(labels) <= limit else f"{text}, ... ({len(labels)} agents)"
+
+
+def _count(value: object, name: str) -> int:
+    """Return `value` as an int count or raise a GraphError."""
+    try:
+        return operator.index(value)
+    except TypeError:
+        raise GraphError(f"{name} must be an integer, got {value!r}") from None
+
+
+def _parse_arc(token: str) -> tuple[Label, Label]:
+    """Parse one ``'pursuer>target'`` token."""
+    arc = token.strip()
+    parts = [part.strip() for part in arc.split(">")]
+    if len(parts) != 2 or not all(parts):
+        raise GraphError(f"bad arc {arc!r}: expected 'pursuer>target'")
+    where = f" in arc {arc!r}"
+    return _checked_label(parts[0], where), _checked_label(parts[1], where)
+
+
+def _edge_labels(edge: object) -> tuple[Label, Label]:
+    """Validate one ``(pursuer, target)`` pair."""
+    try:
+        if isinstance(edge, str):
+            raise TypeError
+        pursuer, target = edge  # type: ignore[misc]
+    except (TypeError, ValueError):
+        raise GraphError(f"bad edge {edge!r}: expected a (pursuer, target) pair") from None
+    where = f" in edge {edge!r}"
+    return _checked_label(pursuer, where), _checked_label(target, where)
+
+
+def _pursuer_lists(targets: Sequence[int]) -> tuple[tuple[int, ...], ...]:
+    """Per agent index, the indices of the agents that pursue it (ascending)."""
+    lists: list[list[int]] = [[] for _ in targets]
+    for i, t in enumerate(targets):
+        lists[t].append(i)
+    return tuple(tuple(chasers) for chasers in lists)
+
+
+@dataclass(frozen=True)
+class Component:
+    """One weakly connected component of a pursuit graph.
+
+    All entries are agent indices (see `PursuitGraph.labels` for the labels).
+
+    Attributes
+    ----------
+    agents : tuple of int
+        The component's agents in graph order (ascending index).
+    cycle : tuple of int
+        The directed cycle, starting at the reference agent, with
+        ``cycle[k + 1] == target(cycle[k])``.
+    reference : int
+        ``cycle[0]``, the first-given cycle agent; its arc is the reference arc.
+    branch_order : tuple of int
+        The non-cycle agents in tier order (tier 1 first), ties by index.
+    """
+
+    agents: tuple[int, ...]
+    cycle: tuple[int, ...]
+    reference: int
+    branch_order: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class _Decomposition:
+    """Per-agent tier, attach point and component, plus the components."""
+
+    tier: tuple[int, ...]
+    attach: tuple[int, ...]
+    component_of: tuple[int, ...]
+    components: tuple[Component, ...]
+
+
+def _find_cycles(targets: Sequence[int]) -> list[list[int]]:
+    """Every directed cycle of a functional graph, each in pursuit order."""
+    walk = [0] * len(targets)
+    cycles = []
+    for start in range(len(targets)):
+        v = start
+        while not walk[v]:
+            walk[v] = start + 1
+            v = targets[v]
+        if walk[v] == start + 1:  # this walk closed on itself: a new cycle through v
+            members = [v]
+            u = targets[v]
+            while u != v:
+                members.append(u)
+                u = targets[u]
+            cycles.append(members)
+    return cycles
+
+
+def _decompose(targets: Sequence[int], pursuers: Sequence[Sequence[int]]) -> _Decomposition:
+    """Split a functional graph into cycles and branch tiers (iterative, O(n log n))."""
+    n = len(targets)
+    cycles = _find_cycles(targets)
+    raw = [-1] * n
+    for k, members in enumerate(cycles):
+        for v in members:
+            raw[v] = k
+    on_cycle = [r >= 0 for r in raw]
+    tier = [0] * n
+    attach = list(range(n))
+    queue = [i for i in range(n) if on_cycle[i]]
+    head = 0
+    while head < len(queue):  # breadth first from the cycles, against the arcs
+        v = queue[head]
+        head += 1
+        for p in pursuers[v]:
+            if not on_cycle[p]:
+                tier[p], attach[p], raw[p] = tier[v] + 1, attach[v], raw[v]
+                queue.append(p)
+    rank: dict[int, int] = {}
+    for r in raw:  # components ordered by their smallest agent index
+        rank.setdefault(r, len(rank))
+    component_of = [rank[r] for r in raw]
+    agents: list[list[int]] = [[] for _ in cycles]
+    branches: list[list[int]] = [[] for _ in cycles]
+    for i in range(n):
+        agents[component_of[i]].append(i)
+    for i in sorted((i for i in range(n) if not on_cycle[i]), key=tier.__getitem__):
+        branches[component_of[i]].append(i)
+    components = []
+    for members in sorted(cycles, key=lambda c: rank[raw[c[0]]]):
+        k = members.index(min(members))
+        ordered = tuple(members[k:] + members[:k])
+        c = rank[raw[ordered[0]]]
+        components.append(Component(tuple(agents[c]), ordered, ordered[0], tuple(branches[c])))
+    return _Decomposition(tuple(tier), tuple(attach), tuple(component_of), tuple(components))
+
+
+@dataclass(frozen=True)
+class PursuitGraph:
+    """A pursuit graph: agent ``i`` pursues agent ``targets[i]``.
+
+    Prefer the constructors `from_string`, `from_edges`, `cycle`, `cycle_with_branches`,
+    `chain` and `random_graph`. Construction validates the graph and converts `labels`
+    and `targets` to tuples; the decomposition (`components`, `tier`, ...) is computed on
+    first use.
+
+    Parameters
+    ----------
+    labels : tuple of Label
+        The agents' labels in agent-index order (unique).
+    targets : tuple of int
+        ``targets[i]`` is the index of the agent that agent ``i`` pursues (``!= i``).
+
+    Raises
+    ------
+    GraphError
+        If the graph is empty, a label is invalid or repeated, or a target index is out of
+        range or points at the agent itself.
+
+    Examples
+    --------
+    >>> g = PursuitGraph((1, 2, 3), (1, 2, 0))
+    >>> str(g)
+    '1>2,2>3,3>1'
+    """
+
+    labels: tuple[Label, ...]
+    targets: tuple[int, ...]
+
+    def __post_init__(self) -> None:
+        labels = tuple(_checked_label(label) for label in self.labels)
+        targets = tuple(self.targets)
+        n = len(labels)
+        if n == 0:
+            raise GraphError(_EMPTY)
+        if len(targets) != n:
+            raise GraphError(f"{n} labels but {len(targets)} targets: give one target each")
+        seen: dict[Label, int] = {}
+        for i, label in enumerate(labels):
+            if label in seen:
+                raise GraphError(f"agent {label} appears twice (indices {seen[label]} and {i})")
+            seen[label] = i
+        checked = []
+        for i, t in enumerate(targets):
+            if isinstance(t, bool) or not isinstance(t, Integral) or not 0 <= t < n:
+                raise GraphError(
+                    f"agent {labels[i]} has target {t!r}: expected an index in 0..{n - 1}"
+                )
+            if t == i:
+                raise GraphError(f"agent {labels[i]} pursues itself")
+            checked.append(int(t))
+        object.__setattr__(self, "labels", labels)
+        object.__setattr__(self, "targets", tuple(checked))
+
+    @classmethod
+    def from_string(cls, spec: str) -> PursuitGraph:
+        """Parse a graph written as comma-separated ``pursuer>target`` arcs.
+
+        Digit tokens become int labels, other tokens must be names matching
+        ``[A-Za-z_][A-Za-z0-9_.-]*``. Whitespace around tokens is ignored. Agents are
+        indexed in the order they first appear as pursuers.
+
+        Parameters
+        ----------
+        spec : str
+            For example ``"1>2,2>3,3>1,4>1"``.
+
+        Returns
+        -------
+        PursuitGraph
+
+        Raises
+        ------
+        GraphError
+            On an empty spec, a malformed arc or label, self pursuit, an agent with two
+            targets, a repeated arc, or an agent that is pursued but has no target.
+
+        Examples
+        --------
+        >>> g = PursuitGraph.from_string("1>2, 2>3, 3>1, 4>1")
+        >>> g.labels, g.targets
+        ((1, 2, 3, 4), (1, 2, 0, 0))
+        """
+        if not isinstance(spec, str):
+            raise GraphError(f"a pursuit graph string is needed, got {type(spec).__name__}")
+        if not spec.strip():
+            raise GraphError(_EMPTY)
+        return cls._from_pairs([_parse_arc(token) for token in spec.split(",")])
+
+    @classmethod
+    def from_edges(cls, edges: Iterable[tuple[Label, Label]]) -> PursuitGraph:
+        """Build a graph from ``(pursuer, target)`` pairs.
+
+        Labels are kept as given (ints stay ints); validation is as in `from_string`.
+
+        Parameters
+        ----------
+        edges : iterable of (Label, Label)
+            One pair per agent, in the agent order to use.
+
+        Returns
+        -------
+        PursuitGraph
+
+        Examples
+        --------
+        >>> PursuitGraph.from_edges([("a", "b"), ("b", "a"), ("c", "a")]).labels
+        ('a', 'b', 'c')
+        """
+        if isinstance(edges, str):
+            raise GraphError(
+                "from_edges takes (pursuer, target) pairs; use PursuitGraph.from_string "
+                f"for {edges!r}"
+            )
+        return cls._from_pairs([_edge_labels(edge) for edge in edges])
+
+    @classmethod
+    def _from_pairs(cls, pairs: Sequence[tuple[Label, Label]]) -> PursuitGraph:
+        """Validate checked ``(pursuer, target)`` label pairs and build the graph."""
+        if not pairs:
+            raise GraphError(_EMPTY)
+        index: dict[Label, int] = {}
+        target_labels: list[Label] = []
+        for pursuer, target in pairs:
+            if pursuer == target:
+                raise GraphError(f"agent {pursuer} pursues itself")
+            if pursuer in index:
+                first = target_labels[index[pursuer]]
+                if first == target:
+                    raise GraphError(f"arc {pursuer}>{target} given twice")
+                raise GraphError(f"agent {pursuer} has two targets ({first} and {target})")
+            index[pursuer] = len(target_labels)
+            target_labels.append(target)
+        for missing in target_labels:
+            if missing not in index:
+                chasers = [p for p, t in zip(index, target_labels, strict=True) if t == missing]
+                raise GraphError(
+                    f"agent {missing} has no target (it is pursued by {_format_labels(chasers)})"
+                )
+        return cls(tuple(index), tuple(index[t] for t in target_labels))
+
+    @property
+    def n(self) -> int:
+        """Number of agents."""
+        return len(self.labels)
+
+    @cached_property
+    def _index(self) -> dict[Label, int]:
+        return {label: i for i, label in enumerate(self.labels)}
+
+    @cached_property
+    def _pursuers(self) -> tuple[tuple[int, ...], ...]:
+        return _pursuer_lists(self.targets)
+
+    @cached_property
+    def _decomposition(self) -> _Decomposition:
+        return _decompose(self.targets, self._pursuers)
+
+    def index(self, label: Label) -> int:
+        """Agent index of `label` (``"4"`` also finds the int label ``4``).
+
+        Examples
+        --------
+        >>> PursuitGraph.from_string("1>2,2>1,4>1").index("4")
+        2
+        """
+        key = _as_label(label.strip() if isinstance(label, str) else label)
+        i = None if key is None else self._index.get(key)
+        if i is None:
+            raise GraphError(f"unknown agent {label!r} (agents: {_format_labels(self.labels)})")
+        return i
+
+    def label(self, i: int) -> Label:
+        """Label of the agent with index `i`.
+
+        Examples
+        --------
+        >>> PursuitGraph.from_string("a>b,b>a").label(1)
+        'b'
+        """
+        i = _count(i, "agent index")
+        if not 0 <= i < self.n:
+            raise GraphError(f"agent index {i} out of range 0..{self.n - 1}")
+        return self.labels[i]
+
+    def target_of(self, label: Label) -> Label:
+        """Label of the agent that `label` pursues.
+
+        Examples
+        --------
+        >>> PursuitGraph.from_string("1>2,2>1,3>1").target_of(3)
+        1
+        """
+        return self.labels[self.targets[self.index(label)]]
+
+    def pursuers_of(self, label: Label) -> tuple[Label, ...]:
+        """Labels of the agents that pursue `label`, in agent order.
+
+        Examples
+        --------
+        >>> PursuitGraph.from_string("1>2,2>1,3>1").pursuers_of(1)
+        (2, 3)
+        """
+        return tuple(self.labels[p] for p in self._pursuers[self.index(label)])
+
+    @cached_property
+    def components(self) -> tuple[Component, ...]:
+        """Weakly connected components, ordered by their smallest agent index.
+
+        Examples
+        --------
+        >>> g = PursuitGraph.from_string("1>2,2>1,3>4,4>3,5>3")
+        >>> [c.reference for c in g.components]
+        [0, 2]
+        """
+        return self._decomposition.components
+
+    @property
+    def is_connected(self) -> bool:
+        """True if the graph has a single component.
+
+        Examples
+        --------
+        >>> PursuitGraph.from_string("1>2,2>1,3>4,4>3").is_connected
+        False
+        """
+        return len(self.components) == 1
+
+    @cached_property
+    def tier(self) -> tuple[int, ...]:
+        """Per agent index, the pursuit steps to the cycle (0 on the cycle).
+
+        Examples
+        --------
+        >>> PursuitGraph.from_string("1>2,2>3,3>1,4>1,5>4").tier
+        (0, 0, 0, 1, 2)
+        """
+        return self._decomposition.tier
+
+    @cached_property
+    def attach(self) -> tuple[int, ...]:
+        """Per agent index, the cycle agent its branch leads to (itself on the cycle).
+
+        Examples
+        --------
+        >>> PursuitGraph.from_string("1>2,2>3,3>1,4>2,5>4").attach
+        (0, 1, 2, 1, 1)
+        """
+        return self._decomposition.attach
+
+    @cached_property
+    def component_of(self) -> tuple[int, ...]:
+        """Per agent index, the index of its component in `components`.
+
+        Examples
+        --------
+        >>> PursuitGraph.from_string("1>2,3>4,2>1,4>3").component_of
+        (0, 1, 0, 1)
+        """
+        return self._decomposition.component_of
+
+    @cached_property
+    def depth_order(self) -> tuple[int, ...]:
+        """All agent indices: per component its cycle, then its branches by tier.
+
+        Every branch agent comes after its target.
+
+        Examples
+        --------
+        >>> PursuitGraph.from_string("5>1,1>2,2>1,4>5").depth_order
+        (1, 2, 0, 3)
+        """
+        return tuple(i for c in self.components for i in (*c.cycle, *c.branch_order))
+
+    def to_string(self) -> str:
+        """The graph as ``pursuer>target`` arcs in agent order (inverse of `from_string`).
+
+        Examples
+        --------
+        >>> PursuitGraph.from_edges([(2, 1), (1, 2)]).to_string()
+        '2>1,1>2'
+        """
+        return ",".join(f"{self.labels[i]}>{self.labels[t]}" for i, t in enumerate(self.targets))
+
+    def __str__(self) -> str:
+        return self.to_string()
+
+    def add_agent(self, label: Label, target: Label) -> PursuitGraph:
+        """A new graph with agent `label` pursuing `target`, appended last.
+
+        Examples
+        --------
+        >>> str(PursuitGraph.from_string("1>2,2>1").add_agent(3, "1"))
+        '1>2,2>1,3>1'
+        """
+        new = _checked_label(label)
+        if new in self._index:
+            raise GraphError(f"agent {new} already exists; choose a new label")
+        if _as_label(target) == new:
+            raise GraphError(f"agent {new} pursues itself")
+        return PursuitGraph((*self.labels, new), (*self.targets, self.index(target)))
+
+    def remove_agent(self, label: Label, retarget: str = "reject") -> PursuitGraph:
+        """A new graph without agent `label`.
+
+        Parameters
+        ----------
+        label : Label
+            The agent to remove.
+        retarget : {"reject", "target"}
+            What happens to agents pursuing the removed one: ``"reject"`` raises, and
+            ``"target"`` makes them pursue the removed agent's own target (a cycle through
+            the removed agent shortens by one).
+
+        Raises
+        ------
+        GraphError
+            If the agent is unknown, is pursued and ``retarget="reject"``, or retargeting
+            would make an agent pursue itself (the agent is on a 2-cycle).
+
+        Examples
+        --------
+        >>> g = PursuitGraph.from_string("1>2,2>3,3>1,4>1")
+        >>> str(g.remove_agent(4))
+        '1>2,2>3,3>1'
+        >>> str(g.remove_agent(1, retarget="target"))
+        '2>3,3>2,4>2'
+        """
+        if retarget not in ("reject", "target"):
+            raise GraphError(f"retarget must be 'reject' or 'target', got {retarget!r}")
+        r = self.index(label)
+        name, new_target = self.labels[r], self.targets[r]
+        chasers = self._pursuers[r]
+        if chasers and retarget == "reject":
+            names = _format_labels([self.labels[p] for p in chasers])
+            verb = "agent {} pursues" if len(chasers) == 1 else "agents {} pursue"
+            raise GraphError(
+                f"cannot remove agent {name}: {verb.format(names)} it; "
+                "remove them first or pass retarget='target'"
+            )
+        if new_target in chasers:
+            partner = self.labels[new_target]
+            raise GraphError(
+                f"cannot remove agent {name}: agent {partner} would pursue itself "
+                f"({name} and {partner} form a 2-cycle)"
+            )
+        targets = (new_target if t == r else t for j, t in enumerate(self.targets) if j != r)
+        return PursuitGraph(
+            self.labels[:r] + self.labels[r + 1 :], tuple(t - (t > r) for t in targets)
+        )
+
+    def subgraph(self, component: int) -> PursuitGraph:
+        """Component number `component` as its own graph (labels and order kept).
+
+        Examples
+        --------
+        >>> str(PursuitGraph.from_string("1>2,2>1,3>4,4>3,5>3").subgraph(1))
+        '3>4,4>3,5>3'
+        """
+        k = _count(component, "component")
+        if not 0 <= k < len(self.components):
+            raise GraphError(f"component {k} out of range 0..{len(self.components) - 1}")
+        agents = self.components[k].agents
+        local = {a: j for j, a in enumerate(agents)}
+        return PursuitGraph(
+            tuple(self.labels[a] for a in agents), tuple(local[self.targets[a]] for a in agents)
+        )
+
+
+def cycle(m: int, labels: Sequence[Label] | None = None) -> PursuitGraph:
+    """The cyclic pursuit graph ``1>2, 2>3, ..., m>1``.
+
+    Parameters
+    ----------
+    m : int
+        Number of agents, at least 2.
+    labels : sequence of Label, optional
+        The agents' labels in cycle order (default ``1..m``).
+
+    Examples
+    --------
+    >>> str(cycle(3))
+    '1>2,2>3,3>1'
+    >>> str(cycle(2, ["a", "b"]))
+    'a>b,b>a'
+    """
+    m = _count(m, "m")
+    if m < 2:
+        raise GraphError(f"a pursuit cycle needs m >= 2 agents, got m={m}")
+    names = tuple(range(1, m + 1)) if labels is None else tuple(labels)
+    if len(names) != m:
+        raise GraphError(f"cycle({m}) needs {m} labels, got {len(names)}")
+    return PursuitGraph(names, tuple((k + 1) % m for k in range(m)))
+
+
+def cycle_with_branches(m: int, branches: Sequence[Label]) -> PursuitGraph:
+    """A cycle ``1..m`` plus agents ``m+1, m+2, ...`` pursuing ``branches[0], ...``.
+
+    A branch may pursue an earlier branch agent, which makes chains.
+
+    Examples
+    --------
+    >>> str(cycle_with_branches(3, [1, 4]))
+    '1>2,2>3,3>1,4>1,5>4'
+    """
+    targets = list(cycle(m).targets)
+    for t in branches:
+        k = len(targets) + 1
+        head = _as_label(t)
+        if not isinstance(head, int) or not 1 <= head < k:
+            raise GraphError(f"branch agent {k} cannot pursue {t!r}: agents so far are 1..{k - 1}")
+        targets.append(head - 1)
+    return PursuitGraph(tuple(range(1, len(targets) + 1)), tuple(targets))
+
+
+def chain(m: int, length: int, attach: Label = 1) -> PursuitGraph:
+    """A cycle ``1..m`` plus a chain of `length` agents whose head pursues `attach`.
+
+    Examples
+    --------
+    >>> str(chain(3, 3))
+    '1>2,2>3,3>1,4>1,5>4,6>5'
+    """
+    m, length = _count(m, "m"), _count(length, "length")
+    if length < 0:
+        raise GraphError(f"chain length must be >= 0, got {length}")
+    head = _as_label(attach)
+    if not isinstance(head, int) or not 1 <= head <= m:
+        raise GraphError(f"chain attach point {attach!r} is not a cycle agent 1..{m}")
+    return cycle_with_branches(m, [head, *range(m + 1, m + length)] if length else [])
+
+
+def random_graph(
+    n: int, m: int, rng: np.random.Generator, max_tier: int | None = None
+) -> PursuitGraph:
+    """A random connected graph: cycle ``1..m`` plus branch agents ``m+1..n``.
+
+    Each branch agent pursues an earlier agent drawn uniformly among those whose tier is
+    below `max_tier` (all earlier agents if `max_tier` is None).
+
+    Examples
+    --------
+    >>> g = random_graph(8, 3, np.random.default_rng(0), max_tier=2)
+    >>> g.n, g.is_connected, max(g.tier) <= 2
+    (8, True, True)
+    """
+    n, m = _count(n, "n"), _count(m, "m")
+    if m < 2 or n < m:
+        raise GraphError(f"random_graph needs 2 <= m <= n, got n={n}, m={m}")
+    if max_tier is not None and _count(max_tier, "max_tier") < 1 and n > m:
+        raise GraphError(f"max_tier must be >= 1 when n > m, got {max_tier}")
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError("rng must be a numpy.random.Generator, e.g. np.random.default_rng(0)")
+    targets = [(k + 1) % m for k in range(m)]
+    tier = [0] * m
+    eligible = list(range(m))
+    for k in range(m, n):
+        t = eligible[int(rng.integers(len(eligible)))]
+        targets.append(t)
+        tier.append(tier[t] + 1)
+        if max_tier is None or tier[k] < max_tier:
+            eligible.append(k)
+    return PursuitGraph(tuple(range(1, n + 1)), tuple(targets))

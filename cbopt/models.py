@@ -1,0 +1,445 @@
+"""Symbolic CasADi models of CB pursuit on any pursuit graph.
+
+Every model is a `casadi.Function` with named inputs and outputs, built once per
+graph *structure* (alphas and gains are inputs, so one model serves every
+parameter value) and vectorised: each quantity is one MX array expression over
+all agents, never one symbolic expression per agent, so building and evaluating
+the models for 100,000 agents takes well under a second.
+
+Conventions (paper, with ERRATA.md)
+-----------------------------------
+- Agent ``i`` pursues ``j = target(i)``; every arc is named by its pursuer.
+- Full state ``x`` (length 3n): agent i's position ``(x[3i], x[3i+1])`` and
+  heading ``phi_i = x[3i+2]`` (radians, counter-clockwise from the world x axis).
+  Unit speed: ``r_i' = (cos phi_i, sin phi_i)``, ``phi_i' = u_i`` (paper eq. 1).
+- Parameters ``p = [alpha; mu]`` (length 2n).
+- Shape variables per arc i (paper eq. 3): ``kappa_i`` from agent i's heading to
+  the line of sight i->j, ``theta_i`` (the paper's theta_ji) from agent j's
+  heading to the line of sight j->i, both counter-clockwise, in (-pi, pi];
+  ``rho_i = |r_j - r_i|``.
+- CB law (paper eq. 6): ``u_i = mu_i sin(kappa_i - alpha_i) + (sin kappa_i +
+  sin theta_i)/rho_i``.
+- Each weakly connected component c has a reference agent ``ref_c`` (the first
+  given cycle agent) and reference arc ``ref_c -> target(ref_c)``;
+  ``rho_tilde_i = rho_i / rho_ref`` and the rescaled time ``d tau = dt / rho_ref``
+  are per component (paper eqs. 12-16).
+- Similarity coordinates ``w`` (closure by construction; ERRATA "numerical
+  pitfalls"): on the CB manifold the state is positions only, and
+  ``w_i = (z_i - z_ref) / (z_target(ref) - z_ref)`` in complex notation. ``w`` of
+  the reference agent (0) and its target (1) are fixed, so the state holds the
+  other ``n - 2C`` agents' ``w`` as a 2 x (n - 2C) array (column major).
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+
+from .graph import PursuitGraph
+
+_EXPAND_LIMIT = 2000  # expand MX models to SX (faster VM) up to this many agents
+
+
+@dataclass(frozen=True)
+class GraphStructure:
+    """The integer structure of a graph that the symbolic models depend on.
+
+    Attributes
+    ----------
+    targets : tuple of int
+        ``targets[i]`` is the index of agent i's target.
+    component : tuple of int
+        Component index of each agent.
+    references : tuple of int
+        Reference agent index of each component.
+    """
+
+    targets: tuple[int, ...]
+    component: tuple[int, ...]
+    references: tuple[int, ...]
+
+    @classmethod
+    def of(cls, graph: PursuitGraph) -> GraphStructure:
+        """Extract the structure of `graph`."""
+        return cls(
+            tuple(graph.targets),
+            tuple(graph.component_of),
+            tuple(c.reference for c in graph.components),
+        )
+
+    @property
+    def n(self) -> int:
+        """Number of agents."""
+        return len(self.targets)
+
+    @property
+    def n_components(self) -> int:
+        """Number of weakly connected components."""
+        return len(self.references)
+
+    @cached_property
+    def free(self) -> np.ndarray:
+        """Agents whose similarity coordinate ``w`` is a state (not ref or its target)."""
+        fixed = set(self.references) | {self.targets[r] for r in self.references}
+        return np.array([i for i in range(self.n) if i not in fixed], dtype=int)
+
+    @cached_property
+    def tree_parent(self) -> np.ndarray:
+        """Parent of each agent in the tree that cuts every reference arc.
+
+        Reference agents are their own parent; every other agent's parent is its
+        target, so following parents from any agent reaches its reference.
+        """
+        parent = np.asarray(self.targets, dtype=int).copy()
+        refs = np.asarray(self.references, dtype=int)
+        parent[refs] = refs
+        return parent
+
+
+def tree_prefix_sum(values: ca.MX | np.ndarray, parent: np.ndarray) -> ca.MX | np.ndarray:
+    """Sum `values` along each agent's path to its root, by pointer jumping.
+
+    ``out[i] = values[i] + values[parent[i]] + ...`` up to (excluding) the root,
+    whose own value must be zero. Works on numpy arrays and on MX column
+    vectors (or 2 x n MX rows summed column-wise) in ``ceil(log2(depth))``
+    vectorised rounds: no Python loop over agents.
+    """
+    anc = parent.copy()
+    out = values
+    while True:
+        if isinstance(out, np.ndarray):
+            out = out + out[..., anc]
+        elif out.size1() == 1 or out.size2() == 1:
+            out = out + out[anc.tolist()]
+        else:
+            out = out + out[:, anc.tolist()]
+        new = anc[anc]
+        if np.array_equal(new, anc):
+            return out
+        anc = new
+
+
+def _take(v: ca.MX, idx) -> ca.MX:
+    """``v[idx]`` of a column vector as a column (CasADi returns rows for 1x1 inputs)."""
+    idx = list(idx)
+    return ca.reshape(v[idx], len(idx), 1)
+
+
+def _rot_minus(alpha: ca.MX, ex: ca.MX, ey: ca.MX) -> tuple[ca.MX, ca.MX]:
+    """Rotate the vectors (ex, ey) by -alpha (elementwise)."""
+    c, s = ca.cos(alpha), ca.sin(alpha)
+    return c * ex + s * ey, -s * ex + c * ey
+
+
+def _maybe_expand(f: ca.Function, n: int) -> ca.Function:
+    return f.expand() if n <= _EXPAND_LIMIT else f
+
+
+@dataclass(frozen=True)
+class CBModel:
+    """All symbolic models of one graph structure (built lazily, then reused).
+
+    Obtain one with `model_for`; never build it inside a loop.
+    """
+
+    structure: GraphStructure
+
+    @property
+    def n(self) -> int:
+        """Number of agents."""
+        return self.structure.n
+
+    # ------------------------------------------------------------------ full model
+    def _full_expressions(self):
+        n, tgt = self.n, list(self.structure.targets)
+        x = ca.MX.sym("x", 3 * n)
+        p = ca.MX.sym("p", 2 * n)
+        xm = ca.reshape(x, 3, n)
+        px, py, phi = xm[0, :].T, xm[1, :].T, xm[2, :].T
+        alpha, mu = p[:n], p[n:]
+        dx, dy = _take(px, tgt) - px, _take(py, tgt) - py
+        rho = ca.sqrt(dx**2 + dy**2)
+        hx, hy = ca.cos(phi), ca.sin(phi)
+        hxt, hyt = _take(hx, tgt), _take(hy, tgt)
+        # sin/cos kappa: heading of i to line of sight; sin theta: heading of j to -d
+        sk = (hx * dy - hy * dx) / rho
+        ck = (hx * dx + hy * dy) / rho
+        st = (hyt * dx - hxt * dy) / rho
+        ct = -(hxt * dx + hyt * dy) / rho
+        u = mu * (sk * ca.cos(alpha) - ck * ca.sin(alpha)) + (sk + st) / rho
+        xdot = ca.reshape(ca.horzcat(hx, hy, u).T, 3 * n, 1)
+        return x, p, xdot, u, (sk, ck, st, ct, rho)
+
+    @cached_property
+    def dynamics(self) -> ca.Function:
+        """Full closed-loop model ``(x[3n], p[2n]) -> xdot[3n]`` (paper eqs. 1, 6)."""
+        x, p, xdot, _, _ = self._full_expressions()
+        f = ca.Function("cb_dynamics", [x, p], [xdot], ["x", "p"], ["xdot"])
+        return _maybe_expand(f, self.n)
+
+    @cached_property
+    def dynamics_jacobian(self) -> ca.Function:
+        """Exact (AD) Jacobian ``(x, p) -> d xdot / d x`` (sparse, 3n x 3n)."""
+        x, p, xdot, _, _ = self._full_expressions()
+        jac = ca.jacobian(xdot, x)
+        f = ca.Function("cb_dynamics_jac", [x, p], [jac], ["x", "p"], ["jac_xdot_x"])
+        return _maybe_expand(f, self.n)
+
+    @cached_property
+    def controls(self) -> ca.Function:
+        """CB steering ``(x, p) -> u[n]`` (paper eq. 6)."""
+        x, p, _, u, _ = self._full_expressions()
+        return _maybe_expand(ca.Function("cb_controls", [x, p], [u], ["x", "p"], ["u"]), self.n)
+
+    @cached_property
+    def shape(self) -> ca.Function:
+        """Shape variables ``x -> kappa[n], theta[n], rho[n]`` (paper eq. 3)."""
+        x, _, _, _, (sk, ck, st, ct, rho) = self._full_expressions()
+        kappa, theta = ca.atan2(sk, ck), ca.atan2(st, ct)
+        f = ca.Function("cb_shape", [x], [kappa, theta, rho], ["x"], ["kappa", "theta", "rho"])
+        return _maybe_expand(f, self.n)
+
+    # ------------------------------------------------------------- shape dynamics
+    @cached_property
+    def shape_dynamics(self) -> ca.Function:
+        """Closed-loop shape dynamics off the CB manifold (paper eqs. 2, 7).
+
+        ``(kappa, theta, rho, p) -> kappa_dot, theta_dot, rho_dot`` in real time.
+        """
+        n, tgt = self.n, list(self.structure.targets)
+        kappa, theta, rho = (ca.MX.sym(s, n) for s in ("kappa", "theta", "rho"))
+        p = ca.MX.sym("p", 2 * n)
+        alpha, mu = p[:n], p[n:]
+        w = (ca.sin(kappa) + ca.sin(theta)) / rho
+        u = mu * ca.sin(kappa - alpha) + w
+        f = ca.Function(
+            "cb_shape_dynamics",
+            [kappa, theta, rho, p],
+            [w - u, w - _take(u, tgt), -ca.cos(kappa) - ca.cos(theta)],
+            ["kappa", "theta", "rho", "p"],
+            ["kappa_dot", "theta_dot", "rho_dot"],
+        )
+        return _maybe_expand(f, n)
+
+    @cached_property
+    def manifold_dynamics(self) -> ca.Function:
+        """Shape dynamics on the CB manifold (paper eqs. 8 and 11), real time.
+
+        ``(theta, rho, alpha) -> theta_dot, rho_dot`` with
+        ``theta_i' = s_i - s_target(i)``, ``s_i = (sin alpha_i + sin theta_i)/rho_i``.
+        The cycle's closure constraints are not enforced (see ERRATA.md).
+        """
+        n, tgt = self.n, list(self.structure.targets)
+        theta, rho, alpha = (ca.MX.sym(s, n) for s in ("theta", "rho", "alpha"))
+        s = (ca.sin(alpha) + ca.sin(theta)) / rho
+        f = ca.Function(
+            "cb_manifold_dynamics",
+            [theta, rho, alpha],
+            [s - _take(s, tgt), -ca.cos(alpha) - ca.cos(theta)],
+            ["theta", "rho", "alpha"],
+            ["theta_dot", "rho_dot"],
+        )
+        return _maybe_expand(f, n)
+
+    def _pure_shape_expressions(self):
+        n, st = self.n, self.structure
+        tgt, comp, refs = list(st.targets), list(st.component), list(st.references)
+        theta, rt, alpha = (ca.MX.sym(s, n) for s in ("theta", "rho_tilde", "alpha"))
+        c = ca.cos(alpha) + ca.cos(theta)
+        s = (ca.sin(alpha) + ca.sin(theta)) / rt
+        big_l = _take(c, refs)  # cos alpha_ref + cos theta_ref, per component
+        lam_dot = -big_l
+        theta_dot = s - _take(s, tgt)
+        rt_dot = -c + rt * _take(big_l, comp)
+        return theta, rt, alpha, theta_dot, rt_dot, lam_dot
+
+    @cached_property
+    def pure_shape_dynamics(self) -> ca.Function:
+        """Pure-shape dynamics in rescaled time (paper eqs. 12-16, any graph).
+
+        ``(theta, rho_tilde, alpha) -> theta_dot, rho_tilde_dot, lambda_dot[C]``,
+        derivatives with respect to each component's tau. The reference arcs'
+        ``rho_tilde`` must be 1 (then their derivative is 0). The closure
+        constraints are not enforced: for cycles use `similarity_dynamics`.
+        """
+        theta, rt, alpha, th_dot, rt_dot, lam_dot = self._pure_shape_expressions()
+        f = ca.Function(
+            "cb_pure_shape",
+            [theta, rt, alpha],
+            [th_dot, rt_dot, lam_dot],
+            ["theta", "rho_tilde", "alpha"],
+            ["theta_dot", "rho_tilde_dot", "lambda_dot"],
+        )
+        return _maybe_expand(f, self.n)
+
+    # ------------------------------------------------------ similarity coordinates
+    def _w_full(self, w: ca.MX) -> ca.MX:
+        """Assemble the 2 x n array of all ``w`` from the free ones."""
+        st = self.structure
+        base = np.zeros((2, st.n))
+        base[0, [st.targets[r] for r in st.references]] = 1.0
+        full = ca.MX(ca.DM(base))
+        if st.free.size:
+            full[:, st.free.tolist()] = w
+        return full
+
+    def _similarity_expressions(self):
+        st = self.structure
+        n, nf = st.n, st.free.size
+        tgt, comp, refs = list(st.targets), list(st.component), list(st.references)
+        w = ca.MX.sym("w", 2, nf)
+        alpha = ca.MX.sym("alpha", n)
+        wf = self._w_full(w)
+        wx, wy = wf[0, :].T, wf[1, :].T
+        dx, dy = _take(wx, tgt) - wx, _take(wy, tgt) - wy
+        r = ca.sqrt(dx**2 + dy**2)
+        vx, vy = _rot_minus(alpha, dx / r, dy / r)
+        rt2 = [tgt[k] for k in refs]
+        delta_x = _take(vx, rt2) - _take(vx, refs)
+        delta_y = _take(vy, rt2) - _take(vy, refs)
+        ddx, ddy = _take(delta_x, comp), _take(delta_y, comp)
+        wdx = vx - _take(_take(vx, refs), comp) - (wx * ddx - wy * ddy)
+        wdy = vy - _take(_take(vy, refs), comp) - (wx * ddy + wy * ddx)
+        free = st.free.tolist()
+        wdot = ca.horzcat(_take(wdx, free), _take(wdy, free)).T if nf else ca.MX(2, 0)
+        st_ = (_take(vy, tgt) * dx - _take(vx, tgt) * dy) / r
+        ct_ = -(_take(vx, tgt) * dx + _take(vy, tgt) * dy) / r
+        theta = ca.atan2(st_, ct_)
+        return w, alpha, wdot, delta_x, delta_y, theta, r, vx, vy
+
+    @cached_property
+    def similarity_dynamics(self) -> ca.Function:
+        """Pure-shape dynamics in similarity coordinates, rescaled time.
+
+        ``(w[2 x nfree], alpha) -> w_dot, lambda_dot[C], omega[C]``: the CB-manifold
+        motion of positions modulo translation, rotation and scale, with
+        ``d/d tau = rho_ref d/dt``. ``lambda_dot`` is ``d ln rho_ref / d tau``
+        (equal to ``d rho_ref / dt``) and ``omega`` the turn rate of the reference
+        arc's direction in tau. Closure holds by construction.
+        """
+        w, alpha, wdot, lx, ly, _, _, _, _ = self._similarity_expressions()
+        f = ca.Function(
+            "cb_similarity",
+            [w, alpha],
+            [wdot, lx, ly],
+            ["w", "alpha"],
+            ["w_dot", "lambda_dot", "omega"],
+        )
+        return _maybe_expand(f, self.n)
+
+    @cached_property
+    def similarity_shape(self) -> ca.Function:
+        """Shape variables from similarity coordinates on the CB manifold.
+
+        ``(w, alpha) -> theta[n], rho_tilde[n], heading[2 x n]`` where heading is
+        each agent's unit velocity in the similarity frame (reference arc along +x).
+        """
+        w, alpha, _, _, _, theta, r, vx, vy = self._similarity_expressions()
+        f = ca.Function(
+            "cb_similarity_shape",
+            [w, alpha],
+            [theta, r, ca.horzcat(vx, vy).T],
+            ["w", "alpha"],
+            ["theta", "rho_tilde", "heading"],
+        )
+        return _maybe_expand(f, self.n)
+
+    @cached_property
+    def similarity_from_full(self) -> ca.Function:
+        """Similarity coordinates of a full state: ``x -> w[2 x nfree]``.
+
+        Headings are ignored (on the CB manifold they follow from positions).
+        """
+        st = self.structure
+        n = st.n
+        x = ca.MX.sym("x", 3 * n)
+        xm = ca.reshape(x, 3, n)
+        px, py = xm[0, :].T, xm[1, :].T
+        refs, comp = list(st.references), list(st.component)
+        rt2 = [st.targets[k] for k in refs]
+        ddx, ddy = (
+            _take((_take(px, rt2) - _take(px, refs)), comp),
+            _take((_take(py, rt2) - _take(py, refs)), comp),
+        )
+        zx, zy = px - _take(_take(px, refs), comp), py - _take(_take(py, refs), comp)
+        den = ddx**2 + ddy**2
+        wx, wy = (zx * ddx + zy * ddy) / den, (zy * ddx - zx * ddy) / den
+        free = st.free.tolist()
+        w = ca.horzcat(_take(wx, free), _take(wy, free)).T if free else ca.MX(2, 0)
+        return _maybe_expand(ca.Function("cb_w_from_x", [x], [w], ["x"], ["w"]), n)
+
+    # -------------------------------------------------------- state from shape
+    @cached_property
+    def full_from_shape(self) -> ca.Function:
+        """Full state from shape variables and one frame per component.
+
+        ``(kappa, theta, rho, frame[3 x C]) -> x[3n], closure[3 x C]``. ``frame``
+        holds each reference agent's position and heading. Every arc except the
+        reference arcs places the pursuer relative to its target (paper eq. 3);
+        ``closure`` is the reference arcs' mismatch (kappa, theta, rho) between the
+        given values and the reconstruction: zero iff the cycle closes.
+        """
+        st = self.structure
+        n = st.n
+        tgt, comp, refs = list(st.targets), list(st.component), list(st.references)
+        kappa, theta, rho = (ca.MX.sym(s, n) for s in ("kappa", "theta", "rho"))
+        frame = ca.MX.sym("frame", 3, st.n_components)
+        mask = np.ones(n)
+        mask[refs] = 0.0
+        mask_dm = ca.DM(mask)
+        parent = st.tree_parent
+        # phi_i = phi_j + theta_i + pi - kappa_i along the tree to the reference
+        inc = mask_dm * (theta + np.pi - kappa)
+        phi = _take(frame[2, :].T, comp) + tree_prefix_sum(inc, parent)
+        ang = _take(phi, tgt) + theta
+        steps = ca.horzcat(mask_dm * rho * ca.cos(ang), mask_dm * rho * ca.sin(ang)).T
+        pos = frame[:2, :][:, comp] + tree_prefix_sum(steps, parent)
+        x = ca.reshape(ca.vertcat(pos, phi.T), 3 * n, 1)
+        # closure: recompute the reference arcs from the reconstruction
+        rt2 = [tgt[k] for k in refs]
+        d = pos[:, rt2] - pos[:, refs]
+        rr = ca.sqrt(ca.sum1(d**2))
+        h1 = ca.vertcat(ca.cos(_take(phi, refs)).T, ca.sin(_take(phi, refs)).T)
+        h2 = ca.vertcat(ca.cos(_take(phi, rt2)).T, ca.sin(_take(phi, rt2)).T)
+        k_rec = ca.atan2(h1[0, :] * d[1, :] - h1[1, :] * d[0, :], ca.sum1(h1 * d))
+        t_rec = ca.atan2(h2[1, :] * d[0, :] - h2[0, :] * d[1, :], -ca.sum1(h2 * d))
+
+        def wrap(a):
+            return ca.atan2(ca.sin(a), ca.cos(a))
+
+        closure = ca.vertcat(
+            wrap(k_rec - _take(kappa, refs).T),
+            wrap(t_rec - _take(theta, refs).T),
+            rr - _take(rho, refs).T,
+        )
+        f = ca.Function(
+            "cb_full_from_shape",
+            [kappa, theta, rho, frame],
+            [x, closure],
+            ["kappa", "theta", "rho", "frame"],
+            ["x", "closure"],
+        )
+        return _maybe_expand(f, n)
+
+
+@functools.lru_cache(maxsize=64)
+def model_for_structure(structure: GraphStructure) -> CBModel:
+    """The cached `CBModel` of a `GraphStructure` (one per structure per process)."""
+    return CBModel(structure)
+
+
+def model_for(graph: PursuitGraph) -> CBModel:
+    """The (cached) `CBModel` of a graph's structure.
+
+    Examples
+    --------
+    >>> from cbopt.graph import PursuitGraph
+    >>> m = model_for(PursuitGraph.from_string("1>2,2>1,3>1"))
+    >>> m.dynamics.name_in()
+    ['x', 'p']
+    """
+    return model_for_structure(GraphStructure.of(graph))

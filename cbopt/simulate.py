@@ -1,0 +1,375 @@
+"""Simulation of the full CB pursuit model with CasADi integrators.
+
+The full state follows the layout of `cbopt.models` (agent i at ``x[3i:3i+3]``
+= position x, position y, heading; world frame). Time is real time ``t`` with
+unit speed, so lengths and times share one unit.
+
+Collisions
+----------
+An arc's length changes no faster than 2 (``|rho'| = |cos kappa + cos theta| <=
+2``). Between two output samples ``t_k, t_k+1`` an arc therefore stays above
+``(rho_k + rho_k+1)/2 - (t_k+1 - t_k)``; wherever that bound does not clear the
+collision distance, cbopt re-integrates the interval in safe sub-steps of
+length ``(min rho - d_c)/2``, which cannot overshoot. The run stops at the first
+time an arc's length reaches ``d_c`` (to 1e-9) and reports status ``collision``
+with the time and the two agents; no NaN is ever returned.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .errors import SimulationError
+from .graph import Label, PursuitGraph
+from .models import CBModel, GraphStructure, model_for, model_for_structure
+from .system import CBSystem
+
+METHODS = ("cvodes", "rk")
+
+
+@dataclass(frozen=True)
+class Collision:
+    """Where a run stopped: arc ``pursuer -> target`` reached the collision distance.
+
+    Attributes
+    ----------
+    time : float
+        Collision time (real time).
+    agents : tuple of Label
+        ``(pursuer, target)`` labels of the arc.
+    distance : float
+        The arc length at that time (the collision distance).
+    """
+
+    time: float
+    agents: tuple[Label, Label]
+    distance: float
+
+    def as_dict(self) -> dict:
+        """JSON-ready form ``{"time", "agents", "distance"}``."""
+        return {"time": self.time, "agents": list(self.agents), "distance": self.distance}
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A simulated run of one `CBSystem` (arrays are read-only).
+
+    Attributes
+    ----------
+    system : CBSystem
+        What was simulated.
+    time : ndarray, shape (K,)
+        Sample times (real time). Ends at the collision time if one occurred.
+    states : ndarray, shape (K, n, 3)
+        Position x, position y and heading phi (radians, unwrapped) per agent.
+    controls : ndarray, shape (K, n)
+        CB steering u (rad per unit time).
+    kappa, theta, rho : ndarray, shape (K, n)
+        Shape variables of every arc, named by the pursuer (angles in (-pi, pi]).
+    status : str
+        ``"success"``, ``"collision"`` or ``"failed"`` (integrator failure).
+    message : str
+        Human-readable summary of how the run ended.
+    collision : Collision or None
+        Set when status is ``"collision"``.
+    stats : dict
+        Integrator choice, tolerances, number of refinements.
+    """
+
+    system: CBSystem
+    time: np.ndarray
+    states: np.ndarray
+    controls: np.ndarray
+    kappa: np.ndarray
+    theta: np.ndarray
+    rho: np.ndarray
+    status: str
+    message: str
+    collision: Collision | None = None
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def graph(self) -> PursuitGraph:
+        """The pursuit graph."""
+        return self.system.graph
+
+    @property
+    def positions(self) -> np.ndarray:
+        """Positions, shape (K, n, 2)."""
+        return self.states[..., :2]
+
+    @property
+    def t_final(self) -> float:
+        """Last sample time."""
+        return float(self.time[-1])
+
+    @property
+    def final_state(self) -> np.ndarray:
+        """Flat full state (3n,) at the last sample."""
+        return self.states[-1].reshape(-1).copy()
+
+    def agent(self, label: Label) -> np.ndarray:
+        """Samples (K, 3) of one agent: x, y, phi."""
+        return self.states[:, self.graph.index(label), :]
+
+
+# ----------------------------------------------------------------- integrators
+@dataclass(frozen=True)
+class IntegratorMethod:
+    name: str
+    rtol: float
+    atol: float
+    max_num_steps: int
+    steps_per_interval: int
+
+    def options(self) -> dict:
+        if self.name == "cvodes":
+            return {
+                "reltol": self.rtol,
+                "abstol": self.atol,
+                "max_num_steps": self.max_num_steps,
+                "disable_internal_warnings": True,
+                "linear_multistep_method": "adams",
+                "nonlinear_solver_iteration": "functional",
+            }
+        return {"number_of_finite_elements": self.steps_per_interval}
+
+
+@functools.lru_cache(maxsize=128)
+def integrator_for(
+    structure: GraphStructure, kind: str, method: IntegratorMethod, grid: tuple[float, ...]
+) -> ca.Function:
+    """Cached integrator over normalised time s in [0, 1]: dx/ds = T f(x, p).
+
+    ``kind`` is ``"full"`` (state x[3n], p = [alpha; mu]) or ``"similarity"``
+    (state vec(w), column major, p = alpha; rescaled time tau). The last entry
+    of the integrator's ``p`` input is the duration T, so one object serves
+    every duration with the same normalised output `grid`.
+    """
+    model: CBModel = model_for_structure(structure)
+    n = structure.n
+    f = model.dynamics if kind == "full" else model.similarity_dynamics
+    sym = ca.SX if f.is_a("SXFunction") else ca.MX
+    if kind == "full":
+        x, p = sym.sym("x", 3 * n), sym.sym("p", 2 * n + 1)
+        rhs = f(x, p[: 2 * n])
+    else:
+        nf = structure.free.size
+        x, p = sym.sym("w", 2 * nf), sym.sym("p", n + 1)
+        rhs = ca.reshape(f(ca.reshape(x, 2, nf), p[:n])[0], 2 * nf, 1)
+    ode = p[p.numel() - 1] * rhs
+    return ca.integrator(
+        f"cb_{kind}",
+        method.name,
+        {"x": x, "p": p, "ode": ode},
+        0.0,
+        list(grid),
+        method.options(),
+    )
+
+
+def _arc_lengths(states: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """Arc lengths for states of shape (..., n, 3) -> (..., n)."""
+    pos = states[..., :2]
+    return np.linalg.norm(pos[..., targets, :] - pos, axis=-1)
+
+
+# ------------------------------------------------------------------ simulate
+def simulate(
+    system: CBSystem,
+    initial_state: Sequence[float] | np.ndarray,
+    timepts: Sequence[float] | np.ndarray,
+    *,
+    method: str = "cvodes",
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    collision_distance: float = 1e-3,
+    max_num_steps: int = 200_000,
+    steps_per_interval: int = 20,
+) -> Trajectory:
+    """Simulate the full CB pursuit model (paper eqs. 1, 6).
+
+    Parameters
+    ----------
+    system : CBSystem
+        Graph, bearing angles and gains.
+    initial_state : array_like, shape (3n,) or (n, 3)
+        Positions and headings at ``timepts[0]`` (see `cbopt.initial`).
+    timepts : array_like, shape (K,)
+        Increasing output times, real time.
+    method : {"cvodes", "rk"}
+        CVODES (adaptive Adams, default) or fixed-step RK4 with
+        `steps_per_interval` steps between output times.
+    rtol, atol : float
+        CVODES tolerances.
+    collision_distance : float
+        The run stops with status ``"collision"`` when any arc's length reaches
+        this (same unit as positions).
+    max_num_steps : int
+        CVODES step limit per output interval.
+    steps_per_interval : int
+        RK4 steps between consecutive output times.
+
+    Returns
+    -------
+    Trajectory
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from cbopt import cb_system, random_state
+    >>> s = cb_system("1>2,2>1", alpha=[1.0, 2.0])
+    >>> traj = simulate(s, random_state(s.graph, seed=0), np.linspace(0, 5, 11))
+    >>> traj.status
+    'success'
+    """
+    t, x0 = _check_inputs(system, initial_state, timepts, collision_distance)
+    if method not in METHODS:
+        raise SimulationError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    if not (rtol > 0 and atol > 0 and steps_per_interval >= 1 and max_num_steps >= 1):
+        raise SimulationError("rtol, atol, steps_per_interval and max_num_steps must be > 0")
+    how = IntegratorMethod(
+        method, float(rtol), float(atol), int(max_num_steps), int(steps_per_interval)
+    )
+    runner = _Runner(system, how, collision_distance)
+    xs, t_out, collided, failure = runner.run(x0, t)
+    return _make_trajectory(system, t_out, xs, collided, failure, runner, how)
+
+
+def _check_inputs(system, initial_state, timepts, collision_distance):
+    n = system.n
+    x0 = np.asarray(initial_state, dtype=float)
+    if x0.shape == (n, 3):
+        x0 = x0.reshape(-1)
+    if x0.shape != (3 * n,):
+        raise SimulationError(
+            f"initial_state must have shape ({3 * n},) or ({n}, 3), got {np.shape(initial_state)}"
+        )
+    if not np.all(np.isfinite(x0)):
+        raise SimulationError("initial_state contains non-finite values")
+    t = np.asarray(timepts, dtype=float).reshape(-1)
+    if t.size < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise SimulationError("timepts must be at least 2 finite, strictly increasing times")
+    if not (math.isfinite(collision_distance) and collision_distance > 0):
+        raise SimulationError("collision_distance must be finite and > 0")
+    rho = _arc_lengths(x0.reshape(n, 3), np.asarray(system.graph.targets))
+    i = int(np.argmin(rho))
+    if rho[i] <= collision_distance:
+        g = system.graph
+        raise SimulationError(
+            f"agents {g.label(i)} and {g.label(g.targets[i])} start {rho[i]:.3g} apart, "
+            f"within the collision distance {collision_distance:g}"
+        )
+    return t, x0
+
+
+class _Runner:
+    """Integration with collision refinement for one system and method."""
+
+    def __init__(self, system: CBSystem, how: IntegratorMethod, d_c: float) -> None:
+        self.system = system
+        self.structure = GraphStructure.of(system.graph)
+        self.how = how
+        self.d_c = d_c
+        self.targets = np.asarray(system.graph.targets)
+        self.p = system.p
+        self.refinements = 0
+
+    def _call(self, x: np.ndarray, duration: float, grid: tuple[float, ...]) -> np.ndarray:
+        f = integrator_for(self.structure, "full", self.how, grid)
+        out = f(x0=x, p=np.append(self.p, duration))["xf"]
+        return np.asarray(out).T  # (len(grid), 3n)
+
+    def _rho_min(self, x: np.ndarray) -> tuple[float, int]:
+        rho = _arc_lengths(x.reshape(-1, 3), self.targets)
+        i = int(np.argmin(rho))
+        return float(rho[i]), i
+
+    def run(self, x0: np.ndarray, t: np.ndarray):
+        grid = tuple(((t[1:] - t[0]) / (t[-1] - t[0])).tolist())
+        try:
+            xs = np.vstack([x0, self._call(x0, t[-1] - t[0], grid)])
+            if not np.all(np.isfinite(xs)):
+                raise RuntimeError("non-finite state")
+        except RuntimeError:
+            return self._careful(x0, t)
+        n = self.system.n
+        rho = _arc_lengths(xs.reshape(len(t), n, 3), self.targets)
+        bound = 0.5 * (rho[:-1] + rho[1:]) - np.diff(t)[:, None]
+        unsafe = np.nonzero(np.any(bound <= self.d_c, axis=1))[0]
+        for k in unsafe:
+            x_end, t_end, hit, failure = self._advance(xs[k], t[k], t[k + 1])
+            if hit is not None or failure:
+                return [*list(xs[: k + 1]), x_end], [*t[: k + 1].tolist(), t_end], hit, failure
+        return list(xs), t.tolist(), None, None
+
+    def _careful(self, x0: np.ndarray, t: np.ndarray):
+        xs, ts = [x0], [float(t[0])]
+        for k in range(len(t) - 1):
+            x_end, t_end, hit, failure = self._advance(xs[-1], t[k], t[k + 1])
+            xs.append(x_end)
+            ts.append(t_end)
+            if hit is not None or failure:
+                return xs, ts, hit, failure
+        return xs, ts, None, None
+
+    def _advance(self, x: np.ndarray, t0: float, t1: float):
+        """Integrate [t0, t1] in steps that cannot skip a collision."""
+        self.refinements += 1
+        t = t0
+        for _ in range(10_000):
+            r, arc = self._rho_min(x)
+            gap = r - self.d_c
+            if gap <= 1e-9 * max(1.0, self.d_c):
+                return x, t, arc, None
+            h = min(t1 - t, max(0.5 * gap, 1e-12))
+            try:
+                x_new = self._call(x, h, (1.0,))[0]
+            except RuntimeError as exc:
+                return x, t, None, f"integrator failed at t = {t:.6g}: {str(exc).splitlines()[0]}"
+            if not np.all(np.isfinite(x_new)):
+                return x, t, None, f"integrator produced non-finite values at t = {t:.6g}"
+            x, t = x_new, t + h
+            if t >= t1 - 1e-15 * max(1.0, abs(t1)):
+                return x, t1, None, None
+        return x, t, None, f"collision refinement did not converge by t = {t:.6g}"
+
+
+def _make_trajectory(system, t_out, xs, arc, failure, runner: _Runner, how: IntegratorMethod):
+    n = system.n
+    g = system.graph
+    time = np.asarray(t_out, dtype=float)
+    states = np.asarray(xs, dtype=float).reshape(len(time), n, 3)
+    model = model_for(g)
+    flat = states.reshape(len(time), 3 * n).T
+    kappa, theta, rho = (np.asarray(v).T for v in model.shape.map(len(time))(flat))
+    u = np.asarray(model.controls.map(len(time))(flat, np.tile(system.p[:, None], len(time)))).T
+    collision = None
+    if arc is not None:
+        status = "collision"
+        collision = Collision(
+            float(time[-1]), (g.label(arc), g.label(g.targets[arc])), float(rho[-1, arc])
+        )
+        message = (
+            f"collision at t = {time[-1]:.6g}: agent {collision.agents[0]} reached agent "
+            f"{collision.agents[1]} (distance {runner.d_c:g})"
+        )
+    elif failure:
+        status, message = "failed", failure
+    else:
+        status, message = "success", f"integrated to t = {time[-1]:.6g}"
+    for a in (time, states, u, kappa, theta, rho):
+        a.setflags(write=False)
+    stats = {
+        "method": how.name,
+        "rtol": how.rtol,
+        "atol": how.atol,
+        "refined_intervals": runner.refinements,
+    }
+    return Trajectory(system, time, states, u, kappa, theta, rho, status, message, collision, stats)
