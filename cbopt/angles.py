@@ -1,0 +1,637 @@
+"""Parse, wrap and format CB bearing angles and other scalar parameters.
+
+Conventions
+-----------
+Angles are in radians. :func:`wrap` maps them to the half-open interval
+``(-pi, pi]``; the parsers return the value as written, *not* wrapped, so the
+caller decides when wrapping is wanted.
+
+Expression grammar
+------------------
+User input such as a CLI ``--alpha`` value is read by a small recursive-descent
+parser; nothing is ever passed to ``eval``. The grammar is::
+
+    angle  := expr [unit]          unit := "deg" | "°" | "rad"
+    number := expr
+    expr   := term (("+" | "-") term)*
+    term   := factor (("*" | "/") factor)*
+    factor := ("+" | "-") factor | atom
+    atom   := NUMBER | "pi" | "π" | "(" expr ")"
+
+``NUMBER`` is a decimal literal with an optional exponent (``1``, ``0.5``,
+``.5``, ``1e-3``). A unit applies to the whole expression: ``"pi/6 deg"`` is
+``(pi/6) * pi/180``. Unary minus binds tighter than ``*`` and ``/`` (as in
+Python), and ``-`` and ``/`` associate to the left. Evaluation is ordinary IEEE
+double arithmetic in that order, so ``"0.1+0.2"`` equals ``0.1 + 0.2`` exactly.
+
+Agent labels are kept as the user gave them (the paper's agents are 1-based);
+:func:`parse_angle_list` maps text keys back to the graph's own label objects.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Callable, Sequence
+from typing import NamedTuple, TypeVar, overload
+
+import numpy as np
+
+from .errors import ParameterError
+
+__all__ = [
+    "format_angle",
+    "parse_angle",
+    "parse_angle_list",
+    "parse_assignments",
+    "parse_number",
+    "wrap",
+]
+
+TAU = 2.0 * math.pi
+MAX_NESTING = 100
+"""Deepest parenthesis nesting the parser accepts (guards the recursion)."""
+
+_PI_NAMES = frozenset({"pi", "π"})
+_UNITS = frozenset({"deg", "°", "rad"})
+_NUMBER_RE = re.compile(r"(?:[0-9]+\.[0-9]*|\.[0-9]+|[0-9]+)(?:[eE][+-]?[0-9]+)?")
+_NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+_OPERATORS = "+-*/()"
+
+L = TypeVar("L")
+
+
+# ---------------------------------------------------------------------------
+# Tokenizer
+# ---------------------------------------------------------------------------
+
+
+class _Token(NamedTuple):
+    """One lexical token: ``kind`` is num, name, unit, op or end."""
+
+    kind: str
+    text: str
+    pos: int
+    value: float = 0.0
+
+
+class _Context(NamedTuple):
+    """What is being parsed, for error messages."""
+
+    text: str
+    kind: str  # "angle" or "number"
+
+    def error(self, problem: str, hint: str = "") -> ParameterError:
+        """Build a one-line error naming the problem and quoting the input."""
+        message = f"{problem} in {self.kind} {self.text!r}"
+        return ParameterError(f"{message}{hint}")
+
+
+def _tokenize(ctx: _Context) -> list[_Token]:
+    """Split ``ctx.text`` into tokens, ending with an ``end`` token."""
+    text = ctx.text
+    tokens: list[_Token] = []
+    i = 0
+    while i < len(text):
+        ch = text[i]
+        if ch.isspace():
+            i += 1
+            continue
+        if match := _NUMBER_RE.match(text, i):
+            literal = match.group()
+            tokens.append(_Token("num", literal, i, float(literal)))
+            i = match.end()
+        elif match := _NAME_RE.match(text, i):
+            name = match.group()
+            if name not in _UNITS and name[:2] in _PI_NAMES and name[2:] in _UNITS:
+                tokens.append(_Token("name", name[:2], i))  # "pideg" is "pi deg"
+                tokens.append(_Token("unit", name[2:], i + 2))
+            else:
+                tokens.append(_Token("unit" if name in _UNITS else "name", name, i))
+            i = match.end()
+        elif ch in _PI_NAMES:
+            tokens.append(_Token("name", ch, i))
+            i += 1
+        elif ch in _UNITS:
+            tokens.append(_Token("unit", ch, i))
+            i += 1
+        elif ch in _OPERATORS:
+            if text.startswith("**", i):
+                raise ctx.error("'**' (power) is not supported", "; write the product out")
+            tokens.append(_Token("op", ch, i))
+            i += 1
+        else:
+            raise ctx.error(f"unexpected character {ch!r} at position {i + 1}")
+    tokens.append(_Token("end", "", len(text)))
+    return tokens
+
+
+def _check_parentheses(tokens: list[_Token], ctx: _Context) -> None:
+    """Raise if the parentheses in ``tokens`` do not balance."""
+    depth = 0
+    for token in tokens:
+        if token.text == "(" and token.kind == "op":
+            depth += 1
+            if depth > MAX_NESTING:
+                raise ctx.error(f"parentheses nested more than {MAX_NESTING} deep")
+        elif token.text == ")" and token.kind == "op":
+            depth -= 1
+            if depth < 0:
+                raise ctx.error(
+                    f"unbalanced parentheses (unmatched ')' at position {token.pos + 1})"
+                )
+    if depth > 0:
+        raise ctx.error(f"unbalanced parentheses ({depth} missing ')')")
+
+
+# ---------------------------------------------------------------------------
+# Recursive-descent parser (evaluates as it parses)
+# ---------------------------------------------------------------------------
+
+
+class _Parser:
+    """Evaluate a token list by recursive descent; one instance per call."""
+
+    def __init__(self, tokens: list[_Token], ctx: _Context) -> None:
+        self.tokens = tokens
+        self.ctx = ctx
+        self.i = 0
+
+    @property
+    def token(self) -> _Token:
+        return self.tokens[self.i]
+
+    def _take(self) -> _Token:
+        token = self.tokens[self.i]
+        self.i += 1
+        return token
+
+    def _at_op(self, ops: str) -> bool:
+        return self.token.kind == "op" and self.token.text in ops
+
+    def _checked(self, value: float) -> float:
+        if not math.isfinite(value):
+            raise self.ctx.error("result is not finite (overflow)")
+        return value
+
+    def _unexpected(self, expected: str) -> ParameterError:
+        token = self.token
+        if token.kind == "end":
+            where = "at the end"
+        else:
+            where = f"at {token.text!r} (position {token.pos + 1})"
+        return self.ctx.error("bad syntax", f": expected {expected} {where}")
+
+    def unknown_name(self, name: str) -> ParameterError:
+        if name.lower() in _PI_NAMES | _UNITS:
+            hint = f"; did you mean {name.lower()!r}?"
+        else:
+            hint = " (the only name allowed is 'pi')"
+        return self.ctx.error(f"unknown name {name!r}", hint)
+
+    def expr(self) -> float:
+        value = self.term()
+        while self._at_op("+-"):
+            op = self._take().text
+            rhs = self.term()
+            value = self._checked(value + rhs if op == "+" else value - rhs)
+        return value
+
+    def term(self) -> float:
+        value = self.factor()
+        while self._at_op("*/"):
+            op = self._take().text
+            rhs = self.factor()
+            if op == "*":
+                value = self._checked(value * rhs)
+            elif rhs == 0.0:
+                raise self.ctx.error("division by zero")
+            else:
+                value = self._checked(value / rhs)
+        return value
+
+    def factor(self) -> float:
+        negate = False
+        while self._at_op("+-"):
+            negate ^= self._take().text == "-"
+        value = self.atom()
+        return -value if negate else value
+
+    def atom(self) -> float:
+        token = self.token
+        if token.kind == "num":
+            self._take()
+            if not math.isfinite(token.value):
+                raise self.ctx.error(f"number {token.text!r} is too large (not finite)")
+            return token.value
+        if token.kind == "name":
+            if token.text not in _PI_NAMES:
+                raise self.unknown_name(token.text)
+            self._take()
+            return math.pi
+        if self._at_op("("):
+            self._take()
+            value = self.expr()
+            if not self._at_op(")"):
+                raise self._unexpected("an operator or ')'")
+            self._take()
+            return value
+        if token.kind == "unit":
+            raise self.ctx.error(f"unit {token.text!r} without a value before it")
+        raise self._unexpected("a number, 'pi' or '('")
+
+
+def _evaluate(text: str, kind: str, allow_unit: bool) -> float:
+    """Parse and evaluate ``text``; shared body of the public parsers."""
+    if not isinstance(text, str):
+        raise ParameterError(f"{kind} must be given as a string, got {type(text).__name__}")
+    ctx = _Context(text, kind)
+    if not text.strip():
+        raise ParameterError(f"{kind} {text!r} is empty")
+    tokens = _tokenize(ctx)
+    _check_parentheses(tokens, ctx)
+    parser = _Parser(tokens, ctx)
+    value = parser.expr()
+    token = parser.token
+    if token.kind == "unit":
+        if not allow_unit:
+            raise ctx.error(f"unit {token.text!r} not allowed", "; give a plain number")
+        parser._take()
+        if parser.token.kind == "unit":
+            raise ctx.error("more than one unit")
+        if parser.token.kind != "end":
+            raise ctx.error(f"unit {token.text!r} must come last, after the whole expression")
+        if token.text != "rad":
+            value = parser._checked(value * math.pi / 180.0)
+    elif token.kind == "name" and token.text not in _PI_NAMES:
+        raise parser.unknown_name(token.text)
+    elif token.kind != "end":
+        error = parser._unexpected("an operator")
+        if token.kind in ("num", "name") or token.text == "(":
+            hint = "; implicit multiplication is not supported, write e.g. '2*pi'"
+            error = ParameterError(f"{error}{hint}")
+        raise error
+    return float(value)
+
+
+def parse_angle(text: str) -> float:
+    """Parse an angle expression such as ``"4*pi/3"`` or ``"30 deg"``.
+
+    Parameters
+    ----------
+    text : str
+        An arithmetic expression of numbers and ``pi`` using ``+ - * /``,
+        unary signs and parentheses (see the module docstring), optionally
+        followed by a unit: ``deg`` or ``°`` for degrees, ``rad`` for
+        radians (the default). A unit applies to the whole expression.
+
+    Returns
+    -------
+    float
+        The angle in radians, not wrapped.
+
+    Raises
+    ------
+    ParameterError
+        If the text is empty, names anything but ``pi``, is not valid
+        syntax, has unbalanced parentheses, divides by zero or overflows.
+
+    Examples
+    --------
+    >>> parse_angle("pi/3") == math.pi / 3
+    True
+    >>> parse_angle("-45 deg") == -math.pi / 4
+    True
+    >>> parse_angle("2 * (pi - 1)/3")
+    1.4277284357265287
+    >>> parse_angle("x/2")
+    Traceback (most recent call last):
+    ...
+    cbopt.errors.ParameterError: unknown name 'x' in angle 'x/2' (the only name allowed is 'pi')
+    """
+    return _evaluate(text, "angle", allow_unit=True)
+
+
+def parse_number(text: str) -> float:
+    """Parse a unit-free number expression such as ``"2*pi"`` or ``"0.5"``.
+
+    Same grammar as :func:`parse_angle` without the unit suffix; meant for
+    gains ``mu``, times and other scalars.
+
+    Parameters
+    ----------
+    text : str
+        An arithmetic expression of numbers and ``pi``.
+
+    Returns
+    -------
+    float
+        The value of the expression.
+
+    Raises
+    ------
+    ParameterError
+        As for :func:`parse_angle`, and also if a unit is given.
+
+    Examples
+    --------
+    >>> parse_number("1")
+    1.0
+    >>> parse_number("2*pi") == 2 * math.pi
+    True
+    """
+    return _evaluate(text, "number", allow_unit=False)
+
+
+# ---------------------------------------------------------------------------
+# Wrapping and formatting
+# ---------------------------------------------------------------------------
+
+
+def _wrap_float(angle: float) -> float:
+    # fmod is exact, and the one correction is exact too (Sterbenz), so an
+    # angle already in (-pi, pi] comes back unchanged bit for bit.
+    if not math.isfinite(angle):
+        return math.nan
+    r = math.fmod(angle, TAU)
+    if r > math.pi:
+        r -= TAU
+    elif r <= -math.pi:
+        r += TAU
+    return r
+
+
+def _wrap_array(angle: np.ndarray) -> np.ndarray:
+    with np.errstate(invalid="ignore"):
+        r = np.fmod(angle, TAU)
+    r = np.where(r > np.pi, r - TAU, r)
+    return np.where(r <= -np.pi, r + TAU, r)
+
+
+@overload
+def wrap(angle: float) -> float: ...
+@overload
+def wrap(angle: np.ndarray) -> np.ndarray: ...
+def wrap(angle):
+    """Wrap angles to the interval ``(-pi, pi]``.
+
+    The result is exact: it differs from ``angle`` by an integer multiple of
+    the double ``2*pi``, and angles already inside ``(-pi, pi]`` are returned
+    unchanged (so ``wrap`` is idempotent). Non-finite input gives ``nan``.
+
+    Parameters
+    ----------
+    angle : float or array_like
+        Angle(s) in radians.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        A Python ``float`` for a Python number, a NumPy scalar for a NumPy
+        scalar, and a float64 array of the same shape for array input.
+
+    Examples
+    --------
+    >>> wrap(-math.pi) == math.pi
+    True
+    >>> wrap(3 * math.pi) == math.pi
+    True
+    >>> wrap(np.array([0.0, 2 * np.pi, -np.pi / 2]))
+    array([ 0.        ,  0.        , -1.57079633])
+    """
+    if isinstance(angle, bool | np.bool_):
+        raise ParameterError(f"cannot wrap a boolean ({angle!r}); give an angle in radians")
+    if isinstance(angle, int | float) and not isinstance(angle, np.generic):
+        return _wrap_float(float(angle))
+    array = np.asarray(angle)
+    if array.dtype.kind not in "iuf":
+        raise ParameterError(f"cannot wrap {type(angle).__name__} of dtype {array.dtype}")
+    result = _wrap_array(array.astype(np.float64))
+    if isinstance(angle, np.generic):
+        return result[()]
+    return result
+
+
+def _trimmed(value: float, decimals: int) -> str:
+    """Fixed-point text with trailing zeros (and a bare '-0') removed."""
+    text = f"{value:.{decimals}f}"
+    if "." in text:
+        text = text.rstrip("0").rstrip(".")
+    return "0" if text == "-0" else text
+
+
+def format_angle(rad: float, unit: str = "deg") -> str:
+    """Format an angle in radians for a human-readable message.
+
+    Degrees are shown with up to 3 decimals, radians with up to 4, trailing
+    zeros trimmed. The angle is not wrapped. The output parses back with
+    :func:`parse_angle` (to the shown precision).
+
+    Parameters
+    ----------
+    rad : float
+        Angle in radians.
+    unit : {"deg", "rad"}
+        Unit to display.
+
+    Returns
+    -------
+    str
+        For example ``"60 deg"`` or ``"1.0472 rad"``.
+
+    Examples
+    --------
+    >>> format_angle(math.pi / 3)
+    '60 deg'
+    >>> format_angle(math.radians(12.5))
+    '12.5 deg'
+    >>> format_angle(math.pi / 3, "rad")
+    '1.0472 rad'
+    """
+    if unit == "deg":
+        return f"{_trimmed(float(rad) * 180.0 / math.pi, 3)} deg"
+    if unit == "rad":
+        return f"{_trimmed(float(rad), 4)} rad"
+    raise ParameterError(f"unit must be 'deg' or 'rad', got {unit!r}")
+
+
+# ---------------------------------------------------------------------------
+# Lists of per-agent values
+# ---------------------------------------------------------------------------
+
+
+def _split_top_level(text: str) -> list[str]:
+    """Split on commas outside parentheses; raise on unbalanced parentheses."""
+    parts: list[str] = []
+    depth = 0
+    start = 0
+    for i, ch in enumerate(text):
+        if ch == "(":
+            depth += 1
+        elif ch == ")":
+            depth -= 1
+            if depth < 0:
+                raise ParameterError(
+                    f"unbalanced parentheses (unmatched ')' at position {i + 1}) in {text!r}"
+                )
+        elif ch == "," and depth == 0:
+            parts.append(text[start:i])
+            start = i + 1
+    if depth > 0:
+        raise ParameterError(f"unbalanced parentheses ({depth} missing ')') in {text!r}")
+    parts.append(text[start:])
+    return parts
+
+
+def _value_word(parse: Callable[[str], float]) -> str:
+    """Noun for what ``parse`` reads, used in error messages."""
+    if parse is parse_angle:
+        return "angle"
+    if parse is parse_number:
+        return "number"
+    return "value"
+
+
+def _items(text: str, what: str) -> list[str]:
+    """Top-level comma-separated items of a non-empty list."""
+    if not isinstance(text, str):
+        raise ParameterError(f"{what} must be given as a string, got {type(text).__name__}")
+    if not text.strip():
+        raise ParameterError(f"{what} {text!r} is empty")
+    items = _split_top_level(text)
+    for number, item in enumerate(items, start=1):
+        if not item.strip():
+            raise ParameterError(f"entry {number} of {text!r} is empty (stray comma?)")
+    return items
+
+
+def _parse_value(item: str, agent: object, parse: Callable[[str], float]) -> float:
+    try:
+        return parse(item)
+    except ValueError as exc:
+        raise ParameterError(f"bad {_value_word(parse)} for agent {agent}: {exc}") from exc
+
+
+def parse_assignments(text: str, parse: Callable[[str], float] = parse_angle) -> dict[str, float]:
+    """Parse ``"label=value,label=value,..."`` into a dictionary.
+
+    Parameters
+    ----------
+    text : str
+        Comma-separated ``key=expression`` entries. Commas inside
+        parentheses do not split, so ``"1=(pi/3),2=pi"`` has two entries.
+    parse : callable, optional
+        Parser for each value; :func:`parse_angle` (default) or
+        :func:`parse_number`.
+
+    Returns
+    -------
+    dict of str to float
+        Stripped key text to parsed value, in input order. Keys are not
+        matched to graph labels here (see :func:`parse_angle_list`).
+
+    Raises
+    ------
+    ParameterError
+        On an empty list or entry, an entry without ``=``, an empty or
+        repeated key, or a value ``parse`` rejects (the message names the key).
+
+    Examples
+    --------
+    >>> d = parse_assignments("1=pi/3, 2=4*pi/3, 3=90deg")
+    >>> list(d), d["3"] == math.pi / 2
+    (['1', '2', '3'], True)
+    """
+    result: dict[str, float] = {}
+    for item in _items(text, "assignment list"):
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep:
+            raise ParameterError(
+                f"missing '=' in entry {item.strip()!r} of {text!r}; write agent=value"
+            )
+        if not key:
+            raise ParameterError(f"empty agent label in entry {item.strip()!r} of {text!r}")
+        if key in result:
+            raise ParameterError(f"agent {key} given twice in {text!r}")
+        result[key] = _parse_value(value, key, parse)
+    return result
+
+
+def _label_index(labels: Sequence[L]) -> dict[str, L]:
+    """Map ``str(label)`` to label, refusing labels that print alike."""
+    index: dict[str, L] = {}
+    for label in labels:
+        key = str(label)
+        if key in index:
+            raise ParameterError(f"agent labels {index[key]!r} and {label!r} both read as {key!r}")
+        index[key] = label
+    return index
+
+
+def parse_angle_list(
+    text: str,
+    labels: Sequence[L],
+    parse: Callable[[str], float] = parse_angle,
+    *,
+    name: str = "alpha",
+) -> dict[L, float]:
+    """Parse a per-agent CLI value such as ``--alpha`` for the given agents.
+
+    Two forms are accepted: assignments ``"1=pi/3,2=4*pi/3"`` (any order,
+    every agent exactly once) or a plain list ``"pi/3,4*pi/3"`` giving one
+    value per agent in the order of ``labels``.
+
+    Parameters
+    ----------
+    text : str
+        The option value.
+    labels : sequence
+        The graph's agent labels (ints or strings). A key matches a label
+        when ``str(label) == key``.
+    parse : callable, optional
+        Parser for each value; :func:`parse_angle` (default) or
+        :func:`parse_number` (e.g. for gains ``mu``).
+    name : str, optional
+        Option name used in error messages (``"alpha"`` -> ``--alpha``).
+
+    Returns
+    -------
+    dict
+        The graph's own label objects to values, in the order of ``labels``.
+
+    Raises
+    ------
+    ParameterError
+        On an unknown or missing agent, a wrong count in a plain list, or
+        any error of :func:`parse_assignments` or ``parse``.
+
+    Examples
+    --------
+    >>> parse_angle_list("pi/2,pi", [1, 2]) == {1: math.pi / 2, 2: math.pi}
+    True
+    >>> parse_angle_list("b=0, a=90deg", ["a", "b"]) == {"a": math.pi / 2, "b": 0.0}
+    True
+    """
+    index = _label_index(labels)
+    agents = ", ".join(index)
+    items = _items(text, f"--{name}")
+    if any("=" in item for item in items):
+        given = parse_assignments(text, parse)
+        unknown = [key for key in given if key not in index]
+        if unknown:
+            raise ParameterError(f"unknown agent {unknown[0]!r} in --{name}; agents are {agents}")
+        missing = [key for key in index if key not in given]
+        if missing:
+            plural = "s" if len(missing) > 1 else ""
+            raise ParameterError(f"no {name} for agent{plural} {', '.join(missing)}")
+        return {label: given[key] for key, label in index.items()}
+    if len(items) != len(index):
+        raise ParameterError(
+            f"{len(index)} {_value_word(parse)}s needed (agents {agents}), got {len(items)}"
+            f" in --{name} {text!r}"
+        )
+    return {
+        label: _parse_value(item, label, parse)
+        for label, item in zip(index.values(), items, strict=True)
+    }

@@ -1,0 +1,89 @@
+"""The paper's Fig 2 scenarios: the demo that `cbopt demo` runs.
+
+Four agents, agents 1-3 in cyclic pursuit and agent 4 pursuing agent 1
+(graph ``1>2,2>3,3>1,4>1``), with the bearing angles of the paper's Fig 2 and
+the outcomes that ERRATA.md verifies.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .classify import Outcome, classify
+from .initial import random_state
+from .simulate import Trajectory, simulate
+from .system import CBSystem, cb_system
+
+PI = math.pi
+FIG2_GRAPH = "1>2,2>3,3>1,4>1"
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One panel of the paper's Fig 2.
+
+    Attributes
+    ----------
+    key : str
+        Panel letter.
+    title : str
+        The paper's caption.
+    alpha : tuple of float
+        Bearing angles of agents 1-4 (radians).
+    expected : str
+        Outcome kind per ERRATA.md ("Simulation facts (Fig 2)").
+    """
+
+    key: str
+    title: str
+    alpha: tuple[float, float, float, float]
+    expected: str
+
+    @property
+    def system(self) -> CBSystem:
+        """The 4-agent system (mu = 1)."""
+        return cb_system(FIG2_GRAPH, self.alpha)
+
+
+FIG2 = (
+    Scenario("a", "rectilinear equilibrium", (PI / 3, 4 * PI / 3, PI / 3, PI / 6), "rectilinear"),
+    Scenario("b", "circling equilibrium", (PI / 3, PI / 4, 5 * PI / 12, PI / 6), "circling"),
+    Scenario("c", "shape-preserving spiral", (2 * PI / 3,) * 3 + (2 * PI / 5,), "pure_shape"),
+    Scenario("d", "periodic orbit", (PI / 3, 7 * PI / 12, PI / 12, PI / 2), "periodic"),
+)
+
+
+@dataclass(frozen=True)
+class DemoResult:
+    """A simulated and classified scenario."""
+
+    scenario: Scenario
+    seed: int
+    trajectory: Trajectory
+    outcome: Outcome
+
+    def as_dict(self) -> dict:
+        """JSON-ready summary."""
+        return {
+            "scenario": self.scenario.key,
+            "title": self.scenario.title,
+            "alpha": dict(zip(self.trajectory.graph.labels, self.scenario.alpha, strict=True)),
+            "seed": self.seed,
+            "expected": self.scenario.expected,
+            "outcome": self.outcome.kind,
+            "message": self.outcome.message,
+            "numbers": self.outcome.numbers,
+            "status": self.trajectory.status,
+            "t_final": self.trajectory.t_final,
+        }
+
+
+def run_scenario(scenario: Scenario, seed: int = 0, t_final: float = 200.0) -> DemoResult:
+    """Simulate one scenario from a seeded generic random start and classify it."""
+    system = scenario.system
+    timepts = np.linspace(0.0, t_final, round(10 * t_final) + 1)
+    traj = simulate(system, random_state(system.graph, seed=seed), timepts)
+    return DemoResult(scenario, seed, traj, classify(traj))
