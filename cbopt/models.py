@@ -332,6 +332,42 @@ class CBModel:
         return _maybe_expand(f, self.n)
 
     @cached_property
+    def similarity_jacobian(self) -> ca.Function:
+        """Exact Jacobian of `similarity_dynamics`: ``(w, alpha) -> d vec(w_dot)/d vec(w)``.
+
+        Also returns ``d vec(w_dot) / d alpha`` (the input matrix for alpha
+        perturbations). ``vec`` is column major: agent k's (x, y) are entries 2k, 2k+1.
+        """
+        w, alpha, wdot, _, _, _, _, _, _ = self._similarity_expressions()
+        f = ca.Function(
+            "cb_similarity_jac",
+            [w, alpha],
+            [ca.jacobian(ca.vec(wdot), ca.vec(w)), ca.jacobian(ca.vec(wdot), alpha)],
+            ["w", "alpha"],
+            ["jac_w", "jac_alpha"],
+        )
+        return _maybe_expand(f, self.n)
+
+    @cached_property
+    def pure_shape_jacobian(self) -> ca.Function:
+        """Exact Jacobian of `pure_shape_dynamics` in (theta, rho_tilde).
+
+        ``(theta, rho_tilde, alpha) -> jac_state [2n x 2n], jac_alpha [2n x n]`` with
+        the state ordered ``[theta; rho_tilde]``.
+        """
+        theta, rt, alpha, th_dot, rt_dot, _ = self._pure_shape_expressions()
+        xdot = ca.vertcat(th_dot, rt_dot)
+        state = ca.vertcat(theta, rt)
+        f = ca.Function(
+            "cb_pure_shape_jac",
+            [theta, rt, alpha],
+            [ca.jacobian(xdot, state), ca.jacobian(xdot, alpha)],
+            ["theta", "rho_tilde", "alpha"],
+            ["jac_state", "jac_alpha"],
+        )
+        return _maybe_expand(f, self.n)
+
+    @cached_property
     def similarity_shape(self) -> ca.Function:
         """Shape variables from similarity coordinates on the CB manifold.
 

@@ -1,0 +1,404 @@
+"""Special solutions of CB pursuit on any graph: existence, values, stations.
+
+For each weakly connected component (cycle of m >= 2 agents plus branches and
+chains of any depth) this module gives, with ERRATA.md's corrected conditions:
+
+- the **rectilinear** relative equilibrium (Prop 3.1(1), corrected): all headings
+  equal; exists iff some side lengths ``rho_i > 0`` close the cycle,
+  ``sum_i rho_i exp(j alpha_i) = 0``. Then ``theta_i = pi + alpha_i`` for every arc,
+  and the side lengths form a cone (the continuum), of which one representative
+  is reported together with the continuum's dimension;
+- the **circling** relative equilibrium (Prop 3.1(2), corrected): every
+  ``sin(alpha_i)`` (cycle and branches) of one sign and the cycle's alphas summing
+  to ``k pi``. ``theta_i = pi - alpha_i``, ``rho_tilde_i = sin(alpha_i)/sin(alpha_ref)``,
+  all agents on one circle of radius ``rho_ref / (2 |sin alpha_ref|)``, each trailing
+  its target by the central angle ``2 |alpha_i|``;
+- the **pure-shape** equilibria (Prop 3.2, extended to every branch and chain):
+  ``tau_k = (sum_cycle alpha_i - k pi)/m`` for ``k = 0..m-1``; exists iff every
+  ``sin(alpha_i - tau_k)`` has one sign; ``theta_i = pi - alpha_i + 2 tau_k``,
+  ``rho_tilde_i = sin(alpha_i - tau_k)/sin(alpha_ref - tau_k)`` and
+  ``lambda' = 2 sin(tau_k) sin(alpha_ref - tau_k)`` (= d rho_ref/dt).
+
+Alphas are wrapped to (-pi, pi] before ``k`` is counted (``k`` depends on the
+representation; equilibria are identified by ``tau mod pi``). Lags and phases are
+in [0, 2 pi), measured along the direction of motion.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .angles import format_angle, wrap
+from .graph import Label, PursuitGraph
+from .initial import state_from_shape
+from .system import CBSystem
+
+KINDS = ("rectilinear", "circling", "pure_shape")
+TOL = 1e-9  # existence tolerance on angle sums and signs (radians)
+
+
+@dataclass(frozen=True)
+class Station:
+    """Where one agent sits at an equilibrium (its arc's shape values).
+
+    Attributes
+    ----------
+    label, pursues : Label
+        The agent and its target.
+    theta : float
+        The paper's theta_ji of the arc ``label -> pursues`` (radians, (-pi, pi]).
+    rho_tilde : float
+        Arc length over the reference arc's (scale-free).
+    lag : float or None
+        Circling only: central angle the agent travels, in the direction of
+        motion, to reach its target's position, [0, 2 pi).
+    lag_ref : float or None
+        Circling only: the same behind the component's reference agent.
+    tier : int
+        0 on the cycle, 1 for agents pursuing the cycle, ...
+    """
+
+    label: Label
+    pursues: Label
+    theta: float
+    rho_tilde: float
+    lag: float | None
+    lag_ref: float | None
+    tier: int
+
+    def as_dict(self) -> dict:
+        """JSON form ``{"pursues", "theta", "rho_tilde", "lag", ...}``."""
+        out = {
+            "pursues": self.pursues,
+            "theta": self.theta,
+            "rho_tilde": self.rho_tilde,
+            "tier": self.tier,
+        }
+        if self.lag is not None:
+            out["lag"] = self.lag
+            out["lag_ref"] = self.lag_ref
+        return out
+
+
+@dataclass(frozen=True)
+class Equilibrium:
+    """One special solution of one component, or why it does not exist.
+
+    Attributes
+    ----------
+    kind : str
+        ``"rectilinear"``, ``"circling"`` or ``"pure_shape"``.
+    k : int or None
+        Winding number (circling) or the index of tau_k (pure shape).
+    exists : bool
+    reason : str
+        Empty when it exists; otherwise the failed condition, naming the agent.
+    system : CBSystem
+        The component's own system (its agents, labels and alphas).
+    component : int
+        Index of the component in the full graph.
+    tau : float or None
+        tau_k (pure shape; 0 for circling), radians.
+    lambda_dot : float
+        Growth rate d ln rho_ref / d tau = d rho_ref / dt (0 for relative equilibria).
+    theta, rho_tilde : ndarray, shape (n_c,)
+        Per arc of the component (its own agent order); rectilinear ``rho_tilde``
+        is one representative of the continuum.
+    stations : dict
+        Label -> `Station`.
+    details : dict
+        Kind-specific numbers: circling ``radius_tilde`` (R / rho_ref),
+        ``turn_rate_tau`` (d phi / d tau), ``sense`` ("ccw" or "cw"); rectilinear
+        ``continuum_dim`` (free side-length directions besides the scale) and
+        ``collinear``; pure shape ``same_as_circling``.
+    """
+
+    kind: str
+    k: int | None
+    exists: bool
+    reason: str
+    system: CBSystem
+    component: int = 0
+    tau: float | None = None
+    lambda_dot: float = 0.0
+    theta: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    rho_tilde: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    stations: dict = field(default_factory=dict)
+    details: dict = field(default_factory=dict)
+
+    def full_state(
+        self, scale: float = 1.0, frame: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    ) -> np.ndarray:
+        """A full state (3 n_c,) on this equilibrium, reference arc of length `scale`."""
+        if not self.exists:
+            raise ValueError(f"the {self.kind} equilibrium does not exist: {self.reason}")
+        return state_from_shape(self.system, self.theta, scale * self.rho_tilde, frame=frame)
+
+    def as_dict(self) -> dict:
+        """JSON form with at least kind, k, exists, reason, agents."""
+        out = {
+            "kind": self.kind,
+            "k": self.k,
+            "exists": self.exists,
+            "reason": self.reason,
+            "component": self.component,
+        }
+        if self.exists:
+            out["tau"] = self.tau
+            out["lambda_dot"] = self.lambda_dot
+            out["agents"] = {lab: st.as_dict() for lab, st in self.stations.items()}
+        else:
+            out["agents"] = {}
+        out.update(self.details)
+        return out
+
+
+def equilibria(system: CBSystem) -> tuple[Equilibrium, ...]:
+    """Every special solution of every component of `system`.
+
+    For each component, in order: the rectilinear equilibrium, the circling
+    equilibrium, then the pure-shape equilibria for ``k = 0..m-1`` (each with
+    ``exists`` and, if not, ``reason``).
+
+    Examples
+    --------
+    >>> import math
+    >>> from cbopt import cb_system
+    >>> s = cb_system("1>2,2>3,3>1,4>1", [math.pi/3, math.pi/4, 5*math.pi/12, math.pi/6])
+    >>> [(e.kind, e.k, e.exists) for e in equilibria(s)][:2]
+    [('rectilinear', None, False), ('circling', 1, True)]
+    >>> round(math.degrees(equilibria(s)[1].stations[4].lag))
+    60
+    """
+    out: list[Equilibrium] = []
+    for c in range(len(system.graph.components)):
+        sub = component_system(system, c)
+        out.append(rectilinear(sub, c))
+        out.append(circling(sub, c))
+        m = len(sub.graph.components[0].cycle)
+        out.extend(pure_shape(sub, kk, c) for kk in range(m))
+    return tuple(out)
+
+
+def component_system(system: CBSystem, component: int) -> CBSystem:
+    """The sub-system of one weakly connected component (labels kept)."""
+    graph = system.graph
+    if graph.is_connected:
+        return system
+    agents = graph.components[component].agents
+    return CBSystem(
+        graph.subgraph(component),
+        tuple(system.alpha[i] for i in agents),
+        tuple(system.mu[i] for i in agents),
+    )
+
+
+# --------------------------------------------------------------- helpers
+def _cycle(system: CBSystem) -> tuple[np.ndarray, np.ndarray]:
+    comp = system.graph.components[0]
+    alpha = wrap(np.asarray(system.alpha, dtype=float))
+    return np.asarray(comp.cycle), alpha
+
+
+def _stations(system: CBSystem, theta: np.ndarray, rt: np.ndarray, lags=None) -> dict:
+    g = system.graph
+    out = {}
+    for i, lab in enumerate(g.labels):
+        lag = lag_ref = None
+        if lags is not None:
+            lag, lag_ref = float(lags[0][i]), float(lags[1][i])
+        out[lab] = Station(
+            lab, g.label(g.targets[i]), float(wrap(theta[i])), float(rt[i]), lag, lag_ref, g.tier[i]
+        )
+    return out
+
+
+def _sign_failure(system: CBSystem, s: np.ndarray, what: str) -> str:
+    """Name the first agent whose value in `s` lacks the reference's sign, or ''."""
+    g = system.graph
+    ref = g.components[0].reference
+    if abs(s[ref]) <= TOL:
+        return f"{what} of the reference agent {g.label(ref)} is zero"
+    for i in g.depth_order:
+        if abs(s[i]) <= TOL:
+            return f"{what} of agent {g.label(i)} is zero (degenerate station)"
+        if np.sign(s[i]) != np.sign(s[ref]):
+            return (
+                f"{what} of agent {g.label(i)} ({s[i]:+.4g}) has the opposite sign to the "
+                f"reference agent {g.label(ref)}'s ({s[ref]:+.4g})"
+            )
+    return ""
+
+
+# ----------------------------------------------------------- rectilinear
+def rectilinear(system: CBSystem, component: int = 0) -> Equilibrium:
+    """The rectilinear relative equilibrium of a connected system (ERRATA 3.1(1)).
+
+    Exists iff the unit vectors ``exp(j alpha_i)`` of the cycle do not lie in a
+    closed half-plane, or are collinear with both directions present.
+    """
+    cyc, alpha = _cycle(system)
+    g = system.graph
+    ang = np.sort(np.mod(alpha[cyc], 2 * np.pi))
+    gaps = np.diff(np.concatenate([ang, [ang[0] + 2 * np.pi]]))
+    largest = float(gaps.max())
+    vec = np.vstack([np.cos(alpha[cyc]), np.sin(alpha[cyc])])
+    collinear = bool(np.linalg.matrix_rank(vec, tol=1e-9) <= 1)
+    ok = largest < np.pi - TOL or (collinear and abs(largest - np.pi) <= 1e-9)
+    if not ok:
+        j = int(np.argmax(gaps))
+        return Equilibrium(
+            "rectilinear",
+            None,
+            False,
+            f"the cycle's bearing directions exp(j alpha) lie in a closed half-plane "
+            f"(largest gap {format_angle(largest)} >= 180 deg after "
+            f"{format_angle(float(ang[j]))}): no side lengths close the cycle with all "
+            "headings equal",
+            system,
+            component,
+        )
+    rho_cycle = _closure_lengths(vec)
+    n = g.n
+    rt = np.ones(n)
+    rt[cyc] = rho_cycle / rho_cycle[0]
+    theta = wrap(np.pi + alpha)
+    rank = 1 if collinear else 2
+    details = {
+        "continuum_dim": len(cyc) - rank - 1 + (n - len(cyc)),
+        "collinear": collinear,
+        "cycle_continuum_dim": len(cyc) - rank - 1,
+    }
+    return Equilibrium(
+        "rectilinear",
+        None,
+        True,
+        "",
+        system,
+        component,
+        None,
+        0.0,
+        theta,
+        rt,
+        _stations(system, theta, rt),
+        details,
+    )
+
+
+def _closure_lengths(vec: np.ndarray) -> np.ndarray:
+    """Strictly positive rho with ``vec @ rho = 0``: the cone point nearest to all-ones.
+
+    The least-squares projection of ``1`` onto the null space is used when it is
+    positive; otherwise the cone's interior is reached by a max-min iteration.
+    """
+    m = vec.shape[1]
+    ones = np.ones(m)
+    rho = ones - np.linalg.pinv(vec) @ (vec @ ones)
+    if rho.min() > 1e-6 * rho.max():
+        return rho
+    # average of projected positive points: push each coordinate up, project back
+    for _ in range(10_000):
+        rho = np.maximum(rho, 0.1 * rho.max() / m)
+        rho = rho - np.linalg.pinv(vec) @ (vec @ rho)
+        if rho.min() > 1e-6 * rho.max():
+            return rho
+    raise RuntimeError("no positive closure lengths found")  # unreachable if the rule holds
+
+
+# -------------------------------------------------------------- circling
+def circling(system: CBSystem, component: int = 0) -> Equilibrium:
+    """The circling relative equilibrium of a connected system (ERRATA 3.1(2), 3.3)."""
+    cyc, alpha = _cycle(system)
+    g = system.graph
+    m = len(cyc)
+    total = float(np.sum(alpha[cyc]))
+    k = round(total / np.pi)
+    off = total - k * np.pi
+    failure = _sign_failure(system, np.sin(alpha), "sin(alpha)")
+    if failure:
+        return Equilibrium("circling", None, False, failure, system, component)
+    if abs(off) > 1e-9 or not 1 <= abs(k) <= m - 1:
+        return Equilibrium(
+            "circling",
+            None,
+            False,
+            f"the cycle's alphas sum to {total:.6g} rad, not a multiple k*pi "
+            f"(off by {off:+.3g} rad)",
+            system,
+            component,
+        )
+    ref = g.components[0].reference
+    s_ref = math.sin(alpha[ref])
+    theta = wrap(np.pi - alpha)
+    rt = np.sin(alpha) / s_ref
+    sense = 1.0 if s_ref > 0 else -1.0
+    lag = np.mod(sense * 2.0 * alpha, 2 * np.pi)
+    lag_ref = _lags_behind_reference(g, lag)
+    details = {
+        "radius_tilde": 1.0 / (2.0 * abs(s_ref)),
+        "turn_rate_tau": 2.0 * s_ref,
+        "sense": "ccw" if sense > 0 else "cw",
+        "winding": abs(k),
+    }
+    return Equilibrium(
+        "circling",
+        abs(k),
+        True,
+        "",
+        system,
+        component,
+        0.0,
+        0.0,
+        theta,
+        rt,
+        _stations(system, theta, rt, (lag, lag_ref)),
+        details,
+    )
+
+
+def _lags_behind_reference(graph: PursuitGraph, lag: np.ndarray) -> np.ndarray:
+    """Lag of each agent behind the reference agent: lags add along the chain.
+
+    Visits the cycle backwards from the reference, then the branches in tier
+    order, so every agent's target is settled before the agent.
+    """
+    comp = graph.components[0]
+    out = np.zeros(graph.n)
+    for i in (*comp.cycle[:0:-1], *comp.branch_order):
+        out[i] = np.mod(out[graph.targets[i]] + lag[i], 2 * np.pi)
+    return out
+
+
+# ------------------------------------------------------------ pure shape
+def pure_shape(system: CBSystem, k: int, component: int = 0) -> Equilibrium:
+    """The pure-shape equilibrium with ``tau_k`` (ERRATA Prop 3.2)."""
+    cyc, alpha = _cycle(system)
+    g = system.graph
+    m = len(cyc)
+    tau = float((np.sum(alpha[cyc]) - k * np.pi) / m)
+    s = np.sin(alpha - tau)
+    failure = _sign_failure(system, s, f"sin(alpha - tau_{k})")
+    if failure:
+        return Equilibrium("pure_shape", k, False, failure, system, component, tau)
+    ref = g.components[0].reference
+    theta = wrap(np.pi - alpha + 2.0 * tau)
+    rt = s / s[ref]
+    lam = 2.0 * math.sin(tau) * math.sin(alpha[ref] - tau)
+    same = abs(math.sin(tau)) <= TOL
+    return Equilibrium(
+        "pure_shape",
+        k,
+        True,
+        "",
+        system,
+        component,
+        tau,
+        lam,
+        theta,
+        rt,
+        _stations(system, theta, rt),
+        {"same_as_circling": same},
+    )
