@@ -19,7 +19,7 @@ import numpy as np
 
 from .angles import wrap
 from .models import GraphStructure, model_for
-from .simulate import IntegratorMethod, Trajectory, integrator_for
+from .simulate import IntegratorMethod, Trajectory, call_integrator, integrator_for
 
 KINDS = ("rectilinear", "circling", "pure_shape", "periodic", "collision", "undetermined")
 
@@ -165,7 +165,7 @@ class _Continuation:
     def _integrate(self, w0: np.ndarray, horizon: float, k: int) -> np.ndarray:
         grid = tuple(np.linspace(0.0, 1.0, k + 1)[1:].tolist())
         f = integrator_for(self.structure, "similarity", self.method, grid)
-        out = np.asarray(f(x0=w0, p=np.append(self.alpha, horizon))["xf"]).T
+        out = call_integrator(f, w0, np.append(self.alpha, horizon), k)
         return np.vstack([w0, out])
 
     def run(self, w0: np.ndarray, horizon: float) -> _Run:

@@ -41,7 +41,7 @@ import numpy as np
 
 from .graph import PursuitGraph
 
-_EXPAND_LIMIT = 2000  # expand MX models to SX (faster VM) up to this many agents
+_EXPAND_LIMIT = 64  # expand MX to SX below this size (SX VM wins only for small n)
 
 
 @dataclass(frozen=True)
@@ -460,6 +460,30 @@ class CBModel:
             ["x", "closure"],
         )
         return _maybe_expand(f, n)
+
+
+def shape_numeric(states: np.ndarray, targets: np.ndarray):
+    """Numeric twin of `CBModel.shape` for many samples at once (numpy).
+
+    ``states`` has shape (..., n, 3); returns kappa, theta, rho of shape (..., n).
+    Used to post-process trajectories, where evaluating the CasADi Function
+    sample by sample would dominate the run time. Tests hold the two equal.
+    """
+    pos, phi = states[..., :2], states[..., 2]
+    d = pos[..., targets, :] - pos
+    los = np.arctan2(d[..., 1], d[..., 0])
+    kappa = _wrap_np(los - phi)
+    theta = _wrap_np(los + np.pi - phi[..., targets])
+    return kappa, theta, np.hypot(d[..., 0], d[..., 1])
+
+
+def controls_numeric(kappa, theta, rho, alpha, mu) -> np.ndarray:
+    """Numeric twin of `CBModel.controls` from shape variables (paper eq. 6)."""
+    return mu * np.sin(kappa - alpha) + (np.sin(kappa) + np.sin(theta)) / rho
+
+
+def _wrap_np(a: np.ndarray) -> np.ndarray:
+    return np.arctan2(np.sin(a), np.cos(a))
 
 
 @functools.lru_cache(maxsize=64)

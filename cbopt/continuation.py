@@ -1,0 +1,220 @@
+"""Continuation in one bearing angle: equilibria and eigenvalues as alpha sweeps.
+
+The corrector at every step is the analytic equilibrium of `cbopt.equilibria`
+(exact, so no drift along the branch); the branch is followed by its kind and
+``k`` (for a cycle agent's alpha, ``tau_k`` moves continuously with the sum of
+the cycle's alphas). Along the sweep cbopt records the spectrum from exact
+Jacobians (`cbopt.stability`) and locates, by bisection on the analytic
+solution, every alpha where
+
+- the largest non-neutral real part crosses zero (e.g. ``cos(alpha_b) = 0`` for
+  a branch on a circling cycle: the birth of the periodic orbits), and
+- the equilibrium ceases to exist (a ``sin(alpha_i - tau)`` changes sign).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .equilibria import Equilibrium, circling, pure_shape, rectilinear
+from .graph import Label
+from .stability import stability
+from .system import CBSystem
+
+
+@dataclass(frozen=True)
+class Event:
+    """A point of interest on a sweep.
+
+    Attributes
+    ----------
+    alpha : float
+        Where it happens (radians), to the bisection tolerance.
+    kind : str
+        ``"stability_change"`` or ``"existence_boundary"``.
+    description : str
+    """
+
+    alpha: float
+    kind: str
+    description: str
+
+
+@dataclass(frozen=True)
+class AlphaLocus:
+    """Equilibria and eigenvalues along a sweep of one agent's alpha.
+
+    Attributes
+    ----------
+    label : Label
+        The agent whose alpha is swept.
+    kind : str
+        Equilibrium kind followed; `k` its index (None for rectilinear).
+    alphas : ndarray, shape (N,)
+    exists : ndarray of bool, shape (N,)
+    max_real : ndarray, shape (N,)
+        Largest non-neutral real part in tau (NaN where the equilibrium is absent).
+    eigenvalues : ndarray of complex, shape (N, d)
+        Full spectrum in tau (NaN rows where absent).
+    agent_eigenvalues : ndarray of complex, shape (N, 2) or (N, 0)
+        The swept agent's own block (branch agents only).
+    events : tuple of Event
+    """
+
+    label: Label
+    kind: str
+    k: int | None
+    alphas: np.ndarray
+    exists: np.ndarray
+    max_real: np.ndarray
+    eigenvalues: np.ndarray
+    agent_eigenvalues: np.ndarray
+    events: tuple[Event, ...]
+
+    def as_dict(self) -> dict:
+        """JSON form (eigenvalues as [re, im] pairs, null where absent)."""
+
+        def pairs(row):
+            return [None if not np.isfinite(v) else [v.real, v.imag] for v in row]
+
+        return {
+            "label": self.label,
+            "kind": self.kind,
+            "k": self.k,
+            "alphas": self.alphas.tolist(),
+            "exists": self.exists.tolist(),
+            "max_real": [None if not np.isfinite(v) else float(v) for v in self.max_real],
+            "agent_eigenvalues": [pairs(r) for r in self.agent_eigenvalues],
+            "events": [e.__dict__ for e in self.events],
+        }
+
+
+def _equilibrium(system: CBSystem, kind: str, k: int | None) -> Equilibrium:
+    if kind == "rectilinear":
+        return rectilinear(system)
+    if kind == "circling":
+        return circling(system)
+    return pure_shape(system, int(k))
+
+
+def _evaluate(system: CBSystem, label: Label, value: float, kind: str, k: int | None):
+    s = system.with_alpha({label: value})
+    eq = _equilibrium(s, kind, k)
+    if not eq.exists:
+        return eq, None
+    return eq, stability(eq)
+
+
+def sweep_alpha(
+    system: CBSystem,
+    label: Label,
+    alphas: np.ndarray | list[float],
+    kind: str = "circling",
+    k: int | None = None,
+    xtol: float = 1e-10,
+) -> AlphaLocus:
+    """Follow one equilibrium while agent `label`'s alpha runs over `alphas`.
+
+    Parameters
+    ----------
+    system : CBSystem
+        A connected system; the other alphas stay fixed.
+    label : Label
+        Agent whose alpha is swept.
+    alphas : array_like
+        Increasing values (radians).
+    kind : {"circling", "pure_shape", "rectilinear"}
+    k : int, optional
+        Pure-shape index (required for ``kind="pure_shape"``).
+    xtol : float
+        Bisection tolerance on alpha for the events.
+
+    Examples
+    --------
+    >>> import math
+    >>> from cbopt import cb_system
+    >>> s = cb_system("1>2,2>3,3>1,4>1", [math.pi/3, math.pi/4, 5*math.pi/12, math.pi/6])
+    >>> locus = sweep_alpha(s, 4, [0.2, 1.0, 2.0, 3.0])
+    >>> [round(e.alpha, 6) for e in locus.events if e.kind == "stability_change"]
+    [1.570796]
+    """
+    if kind not in ("circling", "pure_shape", "rectilinear"):
+        raise ValueError(f"unknown equilibrium kind {kind!r}")
+    if kind == "pure_shape" and k is None:
+        raise ValueError("kind='pure_shape' needs k")
+    alphas = np.asarray(alphas, dtype=float)
+    system.graph.index(label)
+    results = [_evaluate(system, label, a, kind, k) for a in alphas]
+    dim = max((len(r.eigenvalues_tau) for _, r in results if r is not None), default=0)
+    is_branch = system.graph.tier[system.graph.index(label)] > 0
+    exists = np.array([r is not None for _, r in results])
+    max_real = np.full(len(alphas), np.nan)
+    eig = np.full((len(alphas), dim), np.nan, dtype=complex)
+    own = np.full((len(alphas), 2 if is_branch else 0), np.nan, dtype=complex)
+    for i, (_, r) in enumerate(results):
+        if r is None:
+            continue
+        max_real[i] = r.max_real
+        eig[i, : len(r.eigenvalues_tau)] = r.eigenvalues_tau
+        if is_branch:
+            own[i] = _agent_block(r, label)
+    events = _events(system, label, alphas, exists, max_real, kind, k, xtol)
+    return AlphaLocus(label, kind, k, alphas, exists, max_real, eig, own, tuple(events))
+
+
+def _agent_block(report, label) -> np.ndarray:
+    for lab, modes in report.agents.items():
+        if str(lab) == str(label):
+            return np.sort_complex(modes.eigenvalues_tau)
+    raise KeyError(label)
+
+
+def _events(system, label, alphas, exists, max_real, kind, k, xtol) -> list[Event]:
+    out: list[Event] = []
+
+    def exists_at(a):
+        return _evaluate(system, label, a, kind, k)[1] is not None
+
+    def real_at(a):
+        r = _evaluate(system, label, a, kind, k)[1]
+        return np.nan if r is None else r.max_real
+
+    for i in range(len(alphas) - 1):
+        a0, a1 = alphas[i], alphas[i + 1]
+        if exists[i] != exists[i + 1]:
+            left = bool(exists[i])
+            edge = _bisect(lambda a, left=left: exists_at(a) == left, a0, a1, xtol)
+            what = "ceases to exist" if exists[i] else "comes into existence"
+            out.append(
+                Event(
+                    edge,
+                    "existence_boundary",
+                    f"the {kind} equilibrium {what} at alpha_{label} = {edge:.10g}",
+                )
+            )
+        elif exists[i] and np.sign(max_real[i]) != np.sign(max_real[i + 1]):
+            s0 = np.sign(max_real[i])
+            edge = _bisect(lambda a, s0=s0: np.sign(real_at(a)) == s0, a0, a1, xtol)
+            after = "unstable" if s0 < 0 else "stable"
+            out.append(
+                Event(
+                    edge,
+                    "stability_change",
+                    f"largest real part crosses zero at alpha_{label} = {edge:.10g}: "
+                    f"{after} beyond",
+                )
+            )
+    return out
+
+
+def _bisect(same_as_left, lo: float, hi: float, xtol: float) -> float:
+    """Boundary between lo (predicate true) and hi (false), to xtol."""
+    while hi - lo > xtol:
+        mid = 0.5 * (lo + hi)
+        if same_as_left(mid):
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
