@@ -18,8 +18,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .angles import wrap
-from .models import GraphStructure, model_for
-from .simulate import IntegratorMethod, Trajectory, call_integrator, integrator_for
+from .initial import state_from_similarity
+from .models import GraphStructure, model_for, similarity_shape_numeric
+from .simulate import IntegratorMethod, Trajectory, call_integrator, integrator_for, simulate
 
 KINDS = ("rectilinear", "circling", "pure_shape", "periodic", "collision", "undetermined")
 
@@ -116,8 +117,30 @@ def classify(
     for extension in range(max_extensions + 1):
         run = continuation.run(w, tau_horizon)
         numbers["tau_horizon"] = tau_horizon * (extension + 1)
+        if run.collided and not run.real_collision:
+            ahead = continuation.real_time_check(run)
+            if ahead is not None:
+                numbers.update(ahead.numbers)
+                return ahead
+            rt, log_rho = continuation._lengths(run.w[-1:])
+            numbers.update(
+                {
+                    "tau": run.tau_collision,
+                    "agents": list(run.agents),
+                    "rho_tilde": float(rt.min()),
+                    "distance": float(np.exp(log_rho.min())),
+                }
+            )
+            return Outcome(
+                "undetermined",
+                f"agent {run.agents[0]} closes on agent {run.agents[1]} relative to the "
+                f"reference arc (rho_tilde {rt.min():.2g} at tau + {run.tau_collision:.3g}) "
+                f"without reaching it in real time (distance {np.exp(log_rho.min()):.3g}): "
+                "no pure-shape equilibrium for this arc",
+                numbers,
+            )
         if run.collided:
-            numbers.update({"tau": run.tau_collision, "agents": run.agents})
+            numbers.update({"tau": run.tau_collision, "agents": list(run.agents)})
             return Outcome(
                 "collision",
                 f"collision ahead: agent {run.agents[0]} reaches agent {run.agents[1]} "
@@ -146,6 +169,7 @@ class _Run:
     collided: bool = False
     tau_collision: float = 0.0
     agents: tuple = ()
+    real_collision: bool = True
 
 
 class _Continuation:
@@ -157,72 +181,129 @@ class _Continuation:
         self.model = model_for(traj.graph)
         n = self.system.n
         self.samples = int(min(20_000, max(2_000, 2e6 / n)))
-        self.method = IntegratorMethod("cvodes", 1e-10, 1e-12, 200_000, 1)
+        self.method = IntegratorMethod("cvodes", 1e-10, 1e-12, 5_000, 1)
+        self.nf = self.structure.free.size
         w0 = np.asarray(self.model.similarity_from_full(traj.final_state))
-        self.start = w0.reshape(-1, order="F")
+        refs = list(self.structure.references)
+        lam0 = np.log(traj.rho[-1, refs])
+        self.start = np.concatenate([w0.reshape(-1, order="F"), lam0])
         self.alpha = np.asarray(self.system.alpha)
+        self.log_dc = float(np.log(traj.stats.get("collision_distance", 1e-3)))
 
-    def _integrate(self, w0: np.ndarray, horizon: float, k: int) -> np.ndarray:
+    def _integrate(self, y0: np.ndarray, horizon: float, k: int) -> np.ndarray:
         grid = tuple(np.linspace(0.0, 1.0, k + 1)[1:].tolist())
         f = integrator_for(self.structure, "similarity", self.method, grid)
-        out = call_integrator(f, w0, np.append(self.alpha, horizon), k)
-        return np.vstack([w0, out])
+        out = call_integrator(f, y0, np.append(self.alpha, horizon), k)
+        return np.vstack([y0, out])
 
-    def run(self, w0: np.ndarray, horizon: float) -> _Run:
-        k = self.samples
-        try:
-            w = self._integrate(w0, horizon, k)
-            if not np.all(np.isfinite(w)):
-                raise RuntimeError("non-finite")
-        except RuntimeError:
-            return self._collision(w0, horizon)
-        tau = np.linspace(0.0, horizon, k + 1)
-        return self._summarise(tau, w)
+    def run(self, y0: np.ndarray, horizon: float, chunks: int = 40) -> _Run:
+        """Integrate `horizon` of tau in chunks, watching for collisions ahead.
+
+        The state carries ``lambda = ln rho_ref``, so real arc lengths
+        ``rho_tilde * rho_ref`` are known: an arc reaching the run's collision
+        distance is a collision ahead. An arc that only shrinks relative to a
+        growing reference (rho_tilde -> 0 at a safe real distance) stops the
+        continuation as undetermined.
+        """
+        k = max(1, self.samples // chunks)
+        parts, y = [y0[None, :]], y0
+        for c in range(chunks):
+            try:
+                seg = self._integrate(y, horizon / chunks, k)
+                failed = not np.all(np.isfinite(seg))
+            except RuntimeError:
+                failed = True
+            if failed:  # the 1/rho_tilde singularity: judge by the last good state
+                rt, log_rho = self._lengths(y[None, :])
+                real = bool(log_rho.min() <= self.log_dc + np.log(100.0))
+                return self._collision(
+                    np.vstack(parts), horizon / chunks * c, horizon / chunks, real
+                )
+            rt, log_rho = self._lengths(seg)
+            if log_rho.min() <= self.log_dc or rt.min() < 1e-5:
+                return self._collision(
+                    seg, horizon / chunks * c, horizon / chunks, bool(log_rho.min() <= self.log_dc)
+                )
+            parts.append(seg[1:])
+            y = seg[-1]
+        tau = np.linspace(0.0, horizon, k * chunks + 1)
+        return self._summarise(tau, np.vstack(parts))
+
+    def real_time_check(self, run: _Run) -> Outcome | None:
+        """Hand a shape-space near-singularity back to real time.
+
+        When an arc vanishes relative to the reference (rho_tilde < 1e-5) the
+        rescaled-time flow turns stiff; in real time it is not, unless the arc
+        really closes. Simulate from the last state for 20 times the shortest
+        real arc length and report a collision if one happens.
+        """
+        y = run.w[-1]
+        _, log_rho = self._lengths(y[None, :])
+        closest = float(np.exp(log_rho.min()))
+        if closest > 1e3 * np.exp(self.log_dc):
+            return None
+        state = state_from_similarity(self.system, y[: 2 * self.nf], y[2 * self.nf :])
+        horizon = min(20.0 * closest, 2000.0)
+        traj = simulate(
+            self.system,
+            state,
+            np.linspace(0.0, horizon, 401),
+            collision_distance=float(np.exp(self.log_dc)),
+        )
+        if traj.status != "collision":
+            return None
+        c = traj.collision
+        return Outcome(
+            "collision",
+            f"collision ahead: agent {c.agents[0]} reaches agent {c.agents[1]} after the "
+            f"simulated run (rescaled time tau + {run.tau_collision:.3g}, then "
+            f"{c.time:.4g} more time units)",
+            {"tau": run.tau_collision, "agents": list(c.agents), "extra_time": c.time},
+        )
+
+    def _lengths(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """rho_tilde and ln(real arc length) of states ``y = [vec(w); lambda]``."""
+        _, rt, _ = self._shape(y[:, : 2 * self.nf])
+        comp = np.asarray(self.structure.component)
+        return rt, np.log(np.maximum(rt, 1e-300)) + y[:, 2 * self.nf :][:, comp]
 
     def _shape(self, w: np.ndarray):
-        nf = self.structure.free.size
-        f = self.model.similarity_shape.map(w.shape[0])
-        wm = w.reshape(w.shape[0], nf, 2).transpose(2, 1, 0).reshape(2, -1, order="F")
-        theta, rt, heading = f(wm, np.tile(self.alpha[:, None], w.shape[0]))
-        return np.asarray(theta).T, np.asarray(rt).T, np.asarray(heading)
+        return similarity_shape_numeric(w, self.structure, self.alpha)
 
-    def _summarise(self, tau: np.ndarray, w: np.ndarray) -> _Run:
-        theta, rt, _ = self._shape(w)
+    def _summarise(self, tau: np.ndarray, y: np.ndarray) -> _Run:
+        w = y[:, : 2 * self.nf]
+        theta, rt, heading = self._shape(w)
         features = np.hstack([np.cos(theta), np.sin(theta), rt])
         nf = self.structure.free.size
         _, lam, om = self.model.similarity_dynamics(w[-1].reshape(2, nf, order="F"), self.alpha)
-        _, _, heading = self.model.similarity_shape(w[-1].reshape(2, nf, order="F"), self.alpha)
-        heading = np.asarray(heading)
         refs = list(self.structure.references)
         comp = np.asarray(self.structure.component)
-        spread = float(np.max(np.linalg.norm(heading - heading[:, refs][:, comp], axis=0)))
+        v = heading[-1]
+        spread = float(np.max(np.abs(v - v[refs][comp])))
         lam_arr, om_arr = np.asarray(lam).ravel(), np.asarray(om).ravel()
         return _Run(
             tau,
-            w,
+            y,
             features,
             float(np.max(np.abs(lam_arr)) * np.sign(lam_arr[0])),
             float(om_arr[0]),
             spread,
         )
 
-    def _collision(self, w0: np.ndarray, horizon: float) -> _Run:
-        """Locate the first failing chunk: a collision in shape space (or a failure)."""
-        chunks, w, tau0 = 50, w0, 0.0
-        for _ in range(chunks):
-            try:
-                seg = self._integrate(w, horizon / chunks, 200)
-                if not np.all(np.isfinite(seg)):
-                    raise RuntimeError("non-finite")
-            except RuntimeError:
-                break
-            w, tau0 = seg[-1], tau0 + horizon / chunks
-        _, rt, _ = self._shape(w[None, :])
-        arc = int(np.argmin(rt[0]))
+    def _collision(self, y: np.ndarray, tau0: float, chunk: float, real: bool) -> _Run:
+        """Something ends the continuation within (tau0, tau0 + chunk]: name the arc.
+
+        A real collision if the arc's real length reaches the collision distance
+        (or the integrator fails on the singularity); otherwise the arc only
+        vanishes relative to the reference (``real = False``).
+        """
+        rt, _ = self._lengths(y)
+        arc = int(np.unravel_index(np.argmin(rt), rt.shape)[1])
         g = self.system.graph
         agents = (g.label(arc), g.label(g.targets[arc]))
+        tau = tau0 + 0.5 * chunk
         return _Run(
-            np.array([tau0]), w[None, :], np.zeros((1, 1)), 0.0, 0.0, 0.0, True, tau0, agents
+            np.array([tau]), y[-1:], np.zeros((1, 1)), 0.0, 0.0, 0.0, True, tau, agents, real
         )
 
 

@@ -289,23 +289,32 @@ def rectilinear(system: CBSystem, component: int = 0) -> Equilibrium:
 
 
 def _closure_lengths(vec: np.ndarray) -> np.ndarray:
-    """Strictly positive rho with ``vec @ rho = 0``: the cone point nearest to all-ones.
+    """Strictly positive rho with ``vec @ rho = 0`` (a point inside the closure cone).
 
-    The least-squares projection of ``1`` onto the null space is used when it is
-    positive; otherwise the cone's interior is reached by a max-min iteration.
+    The least-squares projection of all-ones onto the null space is used when it
+    is positive (the common case, e.g. 1:2:1 for Fig 2a); otherwise the max-min
+    linear program ``max t s.t. vec @ rho = 0, rho >= t, sum(rho) = m`` is solved
+    with IPOPT.
     """
     m = vec.shape[1]
     ones = np.ones(m)
     rho = ones - np.linalg.pinv(vec) @ (vec @ ones)
     if rho.min() > 1e-6 * rho.max():
         return rho
-    # average of projected positive points: push each coordinate up, project back
-    for _ in range(10_000):
-        rho = np.maximum(rho, 0.1 * rho.max() / m)
-        rho = rho - np.linalg.pinv(vec) @ (vec @ rho)
-        if rho.min() > 1e-6 * rho.max():
-            return rho
-    raise RuntimeError("no positive closure lengths found")  # unreachable if the rule holds
+    import casadi as ca
+
+    opti = ca.Opti()
+    r = opti.variable(m)
+    t = opti.variable()
+    opti.minimize(-t)
+    opti.subject_to(ca.mtimes(ca.DM(vec), r) == 0)
+    opti.subject_to(r >= t)
+    opti.subject_to(ca.sum1(r) == m)
+    opti.subject_to(t <= 1)
+    opti.set_initial(r, np.maximum(rho, 0.0))
+    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "tol": 1e-12})
+    sol = opti.solve_limited()
+    return np.asarray(sol.value(r), dtype=float).ravel()
 
 
 # -------------------------------------------------------------- circling

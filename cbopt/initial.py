@@ -147,3 +147,36 @@ def state_from_shape(
             f"shape variables do not close the cycle (residual {residual:.3g} > {closure_tol:g})"
         )
     return np.asarray(x).reshape(-1)
+
+
+def state_from_similarity(
+    system: CBSystem, w: np.ndarray, log_scale: np.ndarray | float = 0.0
+) -> np.ndarray:
+    """Full state on the CB manifold from similarity coordinates.
+
+    Parameters
+    ----------
+    system : CBSystem
+    w : ndarray, shape (2 nfree,)
+        Column-major vec of the free agents' similarity coordinates
+        (`cbopt.models`, ``w_i = (z_i - z_ref)/(z_target(ref) - z_ref)``).
+    log_scale : float or ndarray (C,)
+        ``ln rho_ref`` of each component. Each component's reference arc is laid
+        along +x; component c is shifted by ``4 c`` times the largest scale so the
+        components stay apart.
+
+    Returns
+    -------
+    ndarray, shape (3n,)
+    """
+    from .models import GraphStructure
+
+    st = GraphStructure.of(system.graph)
+    z = np.zeros(st.n, dtype=complex)
+    z[[st.targets[r] for r in st.references]] = 1.0
+    z[st.free] = w[0::2] + 1j * w[1::2]
+    scale = np.exp(np.broadcast_to(np.asarray(log_scale, dtype=float), (st.n_components,)))
+    comp = np.asarray(st.component)
+    z = z * scale[comp] + 4.0 * scale.max() * comp
+    x = np.column_stack([z.real, z.imag, np.zeros(st.n)]).reshape(-1)
+    return on_manifold(system, x)

@@ -482,6 +482,24 @@ def controls_numeric(kappa, theta, rho, alpha, mu) -> np.ndarray:
     return mu * np.sin(kappa - alpha) + (np.sin(kappa) + np.sin(theta)) / rho
 
 
+def similarity_shape_numeric(w: np.ndarray, structure: GraphStructure, alpha: np.ndarray):
+    """Numeric twin of `CBModel.similarity_shape` for many samples (numpy).
+
+    ``w`` has shape (K, 2 nfree) (each row a column-major vec of the 2 x nfree
+    array). Returns theta (K, n), rho_tilde (K, n) and the unit velocities as
+    complex numbers (K, n), all in the similarity frame.
+    """
+    st = structure
+    big = np.zeros((w.shape[0], st.n), dtype=complex)
+    big[:, [st.targets[r] for r in st.references]] = 1.0
+    big[:, st.free] = w[:, 0::2] + 1j * w[:, 1::2]
+    d = big[:, list(st.targets)] - big
+    r = np.abs(d)
+    v = np.exp(-1j * np.asarray(alpha)) * d / r
+    theta = np.angle(-d / v[:, list(st.targets)])
+    return theta, r, v
+
+
 def _wrap_np(a: np.ndarray) -> np.ndarray:
     return np.arctan2(np.sin(a), np.cos(a))
 

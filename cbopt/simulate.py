@@ -8,11 +8,16 @@ Collisions
 ----------
 An arc's length changes no faster than 2 (``|rho'| = |cos kappa + cos theta| <=
 2``). Between two output samples ``t_k, t_k+1`` an arc therefore stays above
-``(rho_k + rho_k+1)/2 - (t_k+1 - t_k)``; wherever that bound does not clear the
-collision distance, cbopt re-integrates the interval in safe sub-steps of
-length ``(min rho - d_c)/2``, which cannot overshoot. The run stops at the first
-time an arc's length reaches ``d_c`` (to 1e-9) and reports status ``collision``
-with the time and the two agents; no NaN is ever returned.
+``rho_k - 2 (t_k+1 - t_k)`` (only the interval's start is trusted: a state
+computed past an undetected collision is no solution); wherever that bound does
+not clear the collision distance, cbopt re-integrates the interval in steps that are the
+longer of the safe step ``(min rho - d_c)/2`` (cannot overshoot) and half an
+approaching arc's linear time to reach ``d_c``; a step that ends below ``d_c``
+brackets the crossing, which is bisected. The run stops at the
+first time an arc's length reaches ``d_c`` (to 1e-9, or 1e-12 in time) and
+reports status ``collision`` with the time and the two agents; no NaN is ever
+returned. (A predicted step assumes the closing speed does not double within it; the
+safe steps cannot miss anything.)
 """
 
 from __future__ import annotations
@@ -134,17 +139,23 @@ class IntegratorMethod:
     max_num_steps: int
     steps_per_interval: int
 
-    def options(self) -> dict:
+    def options(self, intervals: int = 1) -> dict:
+        """CasADi integrator options for an output grid of `intervals` intervals."""
         if self.name == "cvodes":
             return {
                 "reltol": self.rtol,
                 "abstol": self.atol,
                 "max_num_steps": self.max_num_steps,
                 "disable_internal_warnings": True,
+                "show_eval_warnings": False,
                 "linear_multistep_method": "adams",
                 "nonlinear_solver_iteration": "functional",
             }
-        return {"number_of_finite_elements": self.steps_per_interval}
+        # CasADi counts RK steps over the whole horizon, not per output interval
+        return {
+            "number_of_finite_elements": self.steps_per_interval * intervals,
+            "show_eval_warnings": False,
+        }
 
 
 @functools.lru_cache(maxsize=128)
@@ -154,9 +165,10 @@ def integrator_for(
     """Cached integrator over normalised time s in [0, 1]: dx/ds = T f(x, p).
 
     ``kind`` is ``"full"`` (state x[3n], p = [alpha; mu]) or ``"similarity"``
-    (state vec(w), column major, p = alpha; rescaled time tau). The last entry
-    of the integrator's ``p`` input is the duration T, so one object serves
-    every duration with the same normalised output `grid`.
+    (state ``[vec(w); lambda]`` with w column major and ``lambda = ln rho_ref``
+    per component, p = alpha; rescaled time tau). The last entry of the
+    integrator's ``p`` input is the duration T, so one object serves every
+    duration with the same normalised output `grid`.
     """
     model: CBModel = model_for_structure(structure)
     n = structure.n
@@ -166,9 +178,10 @@ def integrator_for(
         x, p = sym.sym("x", 3 * n), sym.sym("p", 2 * n + 1)
         rhs = f(x, p[: 2 * n])
     else:
-        nf = structure.free.size
-        x, p = sym.sym("w", 2 * nf), sym.sym("p", n + 1)
-        rhs = ca.reshape(f(ca.reshape(x, 2, nf), p[:n])[0], 2 * nf, 1)
+        nf, nc = structure.free.size, structure.n_components
+        x, p = sym.sym("w", 2 * nf + nc), sym.sym("p", n + 1)
+        w_dot, lam_dot, _ = f(ca.reshape(x[: 2 * nf], 2, nf), p[:n])
+        rhs = ca.vertcat(ca.reshape(w_dot, 2 * nf, 1), lam_dot)
     ode = p[p.numel() - 1] * rhs
     return ca.integrator(
         f"cb_{kind}",
@@ -176,7 +189,7 @@ def integrator_for(
         {"x": x, "p": p, "ode": ode},
         0.0,
         list(grid),
-        method.options(),
+        method.options(len(grid)),
     )
 
 
@@ -338,10 +351,13 @@ class _Runner:
         """Integrate on an oversampled grid, check it, refine unsafe intervals.
 
         Extra output points cost CVODES almost nothing (dense output), so each
-        user interval is split into ``2^j`` so that the safety bound usually
-        holds on the first pass; only intervals where it fails are re-integrated.
+        user interval is split into ``2^j`` pieces of at most ``rho_min / 4`` so
+        that the safety bound usually holds on the first pass; only intervals
+        where it fails are re-integrated.
         Returns the states at the user's times (cut at a collision).
         """
+        if self.how.name == "rk":
+            return self._fixed_steps(x0, t)
         sub = _subdivision(t, self._rho_min(x0)[0], self.system.n)
         fine = _refine_grid(t, sub)
         grid = tuple(((fine[1:] - fine[0]) / (fine[-1] - fine[0])).tolist())
@@ -353,7 +369,9 @@ class _Runner:
             return self._careful(x0, t)
         n = self.system.n
         rho = _arc_lengths(xs.reshape(len(fine), n, 3), self.targets)
-        bound = 0.5 * (rho[:-1] + rho[1:]) - np.diff(fine)[:, None]
+        # one-sided: a state after an undetected collision is not a solution, so
+        # only interval starts (valid by induction) may vouch for an interval
+        bound = rho[:-1] - 2.0 * np.diff(fine)[:, None]
         unsafe = np.nonzero(np.any(bound <= self.d_c, axis=1))[0]
         for k in unsafe:
             x_end, t_end, hit, failure = self._advance(xs[k], fine[k], fine[k + 1])
@@ -361,6 +379,30 @@ class _Runner:
                 keep = slice(0, k + 1, sub)
                 return [*list(xs[keep]), x_end], [*fine[keep].tolist(), t_end], hit, failure
         return list(xs[::sub]), t.tolist(), None, None
+
+    def _fixed_steps(self, x0: np.ndarray, t: np.ndarray):
+        """RK4: one call per output interval, so each gets exactly its steps.
+
+        (CasADi spreads ``number_of_finite_elements`` over the whole horizon, not
+        aligned with the output grid.) Unsafe intervals are re-checked by
+        `_advance`, but the fixed-step result is kept when no collision is found.
+        """
+        xs, ts = [x0], [float(t[0])]
+        rho_a = self._rho_min(x0)[0]
+        for k in range(len(t) - 1):
+            dt = float(t[k + 1] - t[k])
+            x_next = self._try(xs[-1], dt)
+            rho_b = self._rho_min(x_next)[0] if x_next is not None else 0.0
+            if x_next is None or rho_a - 2.0 * dt <= self.d_c:
+                x_end, t_end, hit, failure = self._advance(xs[-1], t[k], t[k + 1])
+                if hit is not None or failure:
+                    return [*xs, x_end], [*ts, t_end], hit, failure
+                if x_next is None:
+                    x_next, rho_b = x_end, self._rho_min(x_end)[0]
+            xs.append(x_next)
+            ts.append(float(t[k + 1]))
+            rho_a = rho_b
+        return xs, ts, None, None
 
     def _careful(self, x0: np.ndarray, t: np.ndarray):
         xs, ts = [x0], [float(t[0])]
@@ -372,26 +414,75 @@ class _Runner:
                 return xs, ts, hit, failure
         return xs, ts, None, None
 
+    def _rates(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Arc lengths and their rates ``rho' = -cos kappa - cos theta`` (paper eq. 2)."""
+        kappa, theta, rho = shape_numeric(x.reshape(-1, 3), self.targets)
+        return rho, -np.cos(kappa) - np.cos(theta)
+
     def _advance(self, x: np.ndarray, t0: float, t1: float):
-        """Integrate [t0, t1] in steps that cannot skip a collision."""
+        """Integrate [t0, t1] without skipping a collision.
+
+        Each step is the largest that provably keeps every arc above the
+        collision distance: the first-order step ``gap/2`` (``|rho'| <= 2``) or the
+        second-order one from ``rho'' <= M`` (see `_allowed_step`), whichever is
+        longer. Near the threshold the second-order step lands almost on it, so
+        convergence is fast even for slow approaches. A step that nevertheless
+        ends below the threshold (or fails) brackets the crossing, which is then
+        bisected to ``1e-12`` in time.
+        """
         self.refinements += 1
         t = t0
         for _ in range(10_000):
-            r, arc = self._rho_min(x)
-            gap = r - self.d_c
-            if gap <= 1e-9 * max(1.0, self.d_c):
+            rho, rate = self._rates(x)
+            arc = int(np.argmin(rho))
+            if rho[arc] - self.d_c <= 1e-9 * max(1.0, self.d_c):
                 return x, t, arc, None
-            h = min(t1 - t, max(0.5 * gap, 1e-12))
-            try:
-                x_new = self._call(x, h, (1.0,))[0]
-            except RuntimeError as exc:
-                return x, t, None, f"integrator failed at t = {t:.6g}: {str(exc).splitlines()[0]}"
-            if not np.all(np.isfinite(x_new)):
-                return x, t, None, f"integrator produced non-finite values at t = {t:.6g}"
+            h = min(t1 - t, float(self._allowed_step(rho - self.d_c, rate).min()))
+            x_new = self._try(x, h)
+            if x_new is None or self._rho_min(x_new)[0] <= self.d_c:
+                return self._bisect(x, t, h)
             x, t = x_new, t + h
             if t >= t1 - 1e-15 * max(1.0, abs(t1)):
                 return x, t1, None, None
         return x, t, None, f"collision refinement did not converge by t = {t:.6g}"
+
+    def _allowed_step(self, gap: np.ndarray, rate: np.ndarray) -> np.ndarray:
+        """Per arc, the longest step that cannot bring it to the collision distance.
+
+        With ``rho' = -cos kappa - cos theta``, ``rho'' = sin(kappa) kappa' +
+        sin(theta) theta'`` where ``|kappa'| <= mu_i`` and ``|theta'| <= |w_i| +
+        |u_j| <= 2/rho_i + mu_j + 2/rho_j`` (paper eqs. 2, 6); while no arc is
+        below ``d_c``, ``|rho''| <= M = mu_i + mu_j + 4/d_c``, so ``rho(t + h) >=
+        rho + rho' h - M h^2 / 2``. The allowance is the larger of that root and
+        ``gap/2``.
+        """
+        mu = np.asarray(self.system.mu)
+        big_m = mu + mu[self.targets] + 4.0 / self.d_c
+        second = (rate + np.sqrt(rate**2 + 2.0 * big_m * gap)) / big_m
+        return np.maximum(0.5 * gap, second)
+
+    def _try(self, x: np.ndarray, h: float) -> np.ndarray | None:
+        try:
+            x_new = self._call(x, h, (1.0,))[0]
+        except RuntimeError:
+            return None
+        return x_new if np.all(np.isfinite(x_new)) else None
+
+    def _bisect(self, x: np.ndarray, t: float, h: float):
+        """The crossing lies in (t, t + h]: bisect on the step length from x."""
+        lo, hi, x_lo = 0.0, h, x
+        while hi - lo > 1e-12 * max(1.0, abs(t)):
+            mid = 0.5 * (lo + hi)
+            x_mid = self._try(x, mid)
+            if x_mid is None or self._rho_min(x_mid)[0] <= self.d_c:
+                hi = mid
+            else:
+                lo, x_lo = mid, x_mid
+            if self._rho_min(x_lo)[0] - self.d_c <= 1e-9 * max(1.0, self.d_c):
+                break
+        if self._rho_min(x_lo)[0] - self.d_c > 1e-6 * max(1.0, self.d_c):
+            return x_lo, t + lo, None, f"integrator failed near t = {t + lo:.6g} before a collision"
+        return x_lo, t + lo, self._rho_min(x_lo)[1], None
 
 
 def _make_trajectory(system, t_out, xs, arc, failure, runner: _Runner, how: IntegratorMethod):
@@ -418,6 +509,7 @@ def _make_trajectory(system, t_out, xs, arc, failure, runner: _Runner, how: Inte
     for a in (time, states, u, kappa, theta, rho):
         a.setflags(write=False)
     stats = {
+        "collision_distance": runner.d_c,
         "method": how.name,
         "rtol": how.rtol,
         "atol": how.atol,

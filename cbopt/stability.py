@@ -270,3 +270,37 @@ def stability_all(system: CBSystem, tol: float = 1e-8, rho_ref: float = 1.0):
         (e, stability(e, tol=tol, rho_ref=rho_ref) if e.exists else None)
         for e in equilibria(system)
     )
+
+
+def closed_form_branch_eigenvalues(equilibrium: Equilibrium, label: Label) -> np.ndarray:
+    """A branch agent's own eigenvalues from the closed forms (ERRATA), rescaled time.
+
+    Pure shape (circling: tau = 0), from the general branch block:
+    ``det = 2 sin^2(alpha_ref - tau)`` and
+    ``trace = -(sin(alpha_ref - tau)/sin(alpha_b - tau)) (2 cos(alpha_b - 2 tau) - cos alpha_b)``.
+    Rectilinear (paper's Remark after Prop 4.1): ``-cos(alpha_b)/rho_tilde_b`` and 0.
+
+    Examples
+    --------
+    >>> import math
+    >>> from cbopt import cb_system
+    >>> from cbopt.equilibria import circling
+    >>> s = cb_system("1>2,2>1,3>1", [math.pi / 3, 2 * math.pi / 3, 0.4])
+    >>> ev = closed_form_branch_eigenvalues(circling(s), 3)
+    >>> bool(ev.real.max() < 0)  # stable iff cos(alpha_3) > 0
+    True
+    """
+    graph = equilibrium.system.graph
+    b = graph.index(label)
+    if graph.tier[b] == 0:
+        raise ValueError(f"agent {label} is on the cycle: no own 2x2 block")
+    alpha = np.asarray(equilibrium.system.alpha, dtype=float)
+    a_b = alpha[b]
+    if equilibrium.kind == "rectilinear":
+        return np.array([-np.cos(a_b) / equilibrium.rho_tilde[b], 0.0], dtype=complex)
+    a_1 = alpha[graph.components[0].reference]
+    tau = float(equilibrium.tau or 0.0)
+    det = 2.0 * np.sin(a_1 - tau) ** 2
+    trace = -(np.sin(a_1 - tau) / np.sin(a_b - tau)) * (2 * np.cos(a_b - 2 * tau) - np.cos(a_b))
+    disc = np.sqrt(complex(trace**2 / 4.0 - det))
+    return np.array([trace / 2.0 + disc, trace / 2.0 - disc])

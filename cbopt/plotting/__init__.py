@@ -1,0 +1,19 @@
+"""Figures: the only part of cbopt that imports matplotlib (Agg, no screen needed).
+
+`cbopt.plotting.trajectories` draws runs (paper Fig 2 style) and GIF animations;
+`cbopt.plotting.analysis` draws eigenvalue planes, alpha-loci and phase portraits
+(paper Figs 3 and 4).
+"""
+
+from .analysis import plot_alpha_locus as plot_alpha_locus
+from .analysis import plot_eigenvalue_plane as plot_eigenvalue_plane
+from .analysis import plot_phase_portrait as plot_phase_portrait
+from .analysis import save_alpha_locus as save_alpha_locus
+from .analysis import save_eigenvalue_plane as save_eigenvalue_plane
+from .analysis import save_phase_portrait as save_phase_portrait
+from .trajectories import MANY_AGENTS as MANY_AGENTS
+from .trajectories import animate_trajectory as animate_trajectory
+from .trajectories import fig2_panel as fig2_panel
+from .trajectories import plot_shape as plot_shape
+from .trajectories import plot_trajectory as plot_trajectory
+from .trajectories import save_trajectory_figure as save_trajectory_figure

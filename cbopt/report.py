@@ -1,0 +1,199 @@
+"""Markdown stability reports with figures (`cbopt stability --report`).
+
+A report states, for every equilibrium of every component: whether it exists
+(and if not, which condition fails for which agent), its values and stations,
+the eigenvalues in rescaled time tau and in real time t (at a stated reference
+length), the neutral modes and why, a damping table, the verdict, and beside the
+numeric eigenvalues of each branch agent the closed-form prediction (ERRATA,
+general branch block). Figures (PNG) are written beside the Markdown file: the
+eigenvalue plane of each existing equilibrium and the alpha-locus of each
+branch agent.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .continuation import sweep_alpha
+from .equilibria import Equilibrium
+from .stability import StabilityReport, closed_form_branch_eigenvalues
+from .system import CBSystem
+
+
+def _c(v: complex) -> str:
+    return f"{v.real:+.6f} {'+' if v.imag >= 0 else '-'} {abs(v.imag):.6f}j"
+
+
+def _deg(rad: float | None) -> str:
+    return "" if rad is None else f"{math.degrees(rad):.3f}"
+
+
+def _name(e: Equilibrium) -> str:
+    comp = f", component {e.component}" if e.component else ""
+    return e.kind + ("" if e.k is None else f" (k = {e.k}{comp})")
+
+
+def _slug(e: Equilibrium) -> str:
+    return f"c{e.component}_{e.kind}" + ("" if e.k is None else f"_k{e.k}")
+
+
+def write_stability_report(
+    system: CBSystem,
+    pairs: Sequence[tuple[Equilibrium, StabilityReport | None]],
+    path: Path | str,
+    locus_points: int = 181,
+) -> Path:
+    """Write the Markdown report and its figures; returns the report's path.
+
+    Parameters
+    ----------
+    system : CBSystem
+        The analysed system.
+    pairs : sequence of (Equilibrium, StabilityReport or None)
+        From `cbopt.stability.stability_all`.
+    path : path-like
+        The Markdown file; figures go beside it as ``<stem>_*.png``.
+    locus_points : int
+        Alpha values per branch-agent locus sweep.
+    """
+    from .linear import damping_table, linearize
+    from .plotting import save_alpha_locus, save_eigenvalue_plane
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    g = system.graph
+    lines = [f"# Stability report: `{g.to_string()}`", ""]
+    lines += [
+        "Eigenvalues come from exact CasADi Jacobians of the pure-shape dynamics in rescaled "
+        "time tau (d tau = dt / rho_ref), the cycle in similarity coordinates (closure by "
+        "construction) and each branch agent in its own (theta, rho_tilde) block. Real-time "
+        f"eigenvalues assume rho_ref = {pairs[0][1].rho_ref if pairs and pairs[0][1] else 1.0:g}."
+        " Verdicts use the non-neutral spectrum.",
+        "",
+        "| agent | pursues | tier | alpha (rad) | alpha (deg) | mu |",
+        "|---|---|---|---|---|---|",
+    ]
+    for i, lab in enumerate(g.labels):
+        a = system.alpha[i]
+        lines.append(
+            f"| {lab} | {g.label(g.targets[i])} | {g.tier[i]} | {a:.6f} | "
+            f"{math.degrees(a):.3f} | {system.mu[i]:g} |"
+        )
+    lines.append("")
+    summary = [
+        "| equilibrium | exists | verdict | max Re (tau) | neutral |",
+        "|---|---|---|---|---|",
+    ]
+    body: list[str] = []
+    for e, r in pairs:
+        verdict = r.verdict if r else "-"
+        max_re = f"{r.max_real:+.6g}" if r else "-"
+        neutral = str(r.neutral_modes) if r else "-"
+        summary.append(
+            f"| {_name(e)} | {'yes' if e.exists else 'no'} | {verdict} | {max_re} | {neutral} |"
+        )
+        body += _section(e, r, path, save_eigenvalue_plane, damping_table, linearize)
+    lines += ["## Summary", "", *summary, "", *body]
+    lines += _loci(pairs, path, save_alpha_locus, locus_points)
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _section(e, r, path, save_plane, damping_table, linearize) -> list[str]:
+    out = [f"## {_name(e)}", ""]
+    if not e.exists:
+        return [*out, f"Does not exist: {e.reason}.", ""]
+    if e.kind == "pure_shape":
+        out.append(
+            f"tau = {e.tau:+.6f} rad; growth rate d rho_ref/dt = {e.lambda_dot:+.6f}"
+            + (" (this is the circling equilibrium)" if e.details.get("same_as_circling") else "")
+            + "."
+        )
+    elif e.kind == "circling":
+        d = e.details
+        out.append(
+            f"All agents on one circle of radius {d['radius_tilde']:.6f} rho_ref, "
+            f"turning {d['sense']} at {d['turn_rate_tau']:+.6f} rad per unit tau "
+            f"(winding number {d['winding']})."
+        )
+    else:
+        d = e.details
+        shape = "collinear" if d["collinear"] else "non-collinear"
+        out.append(
+            f"All headings aligned; side lengths form a continuum of dimension "
+            f"{d['continuum_dim']} besides the scale ({shape} bearings); one "
+            "representative is shown."
+        )
+    out += [
+        "",
+        "| agent | pursues | theta | rho_tilde | lag (deg) | lag behind ref (deg) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for st in e.stations.values():
+        out.append(
+            f"| {st.label} | {st.pursues} | {st.theta:+.6f} | {st.rho_tilde:.6f} | "
+            f"{_deg(st.lag)} | {_deg(st.lag_ref)} |"
+        )
+    out += [
+        "",
+        f"**Verdict: {r.verdict}** (largest non-neutral real part {r.max_real:+.6g} "
+        f"in tau, tolerance {r.tol:g}).",
+        "",
+        f"Neutral modes: {r.neutral_modes}; {r.neutral_reason}.",
+        "",
+    ]
+    out += [
+        "| block | eigenvalue (tau) | eigenvalue (t) | closed form (tau) |",
+        "|---|---|---|---|",
+    ]
+    for v in r.cycle_eigenvalues_tau:
+        out.append(f"| cycle | {_c(v)} | {_c(v / r.rho_ref)} | |")
+    for lab, modes in r.agents.items():
+        closed = np.sort_complex(closed_form_branch_eigenvalues(e, lab))
+        for v, cf in zip(np.sort_complex(modes.eigenvalues_tau), closed, strict=True):
+            out.append(f"| agent {lab} | {_c(v)} | {_c(v / r.rho_ref)} | {_c(cf)} |")
+    lin = linearize(e)
+    rows = damping_table(lin, time="tau")
+    if rows:
+        out += [
+            "",
+            "| pole (tau) | natural frequency | damping ratio | time constant |",
+            "|---|---|---|---|",
+        ]
+        for row in rows:
+            out.append(
+                f"| {_c(row['pole'])} | {row['wn']:.6f} | {row['zeta']:+.6f} | "
+                f"{row['time_constant']:.6g} |"
+            )
+    fig = save_plane(r, path.parent / f"{path.stem}_{_slug(e)}_eigenvalues.png")
+    out += ["", f"![eigenvalues]({fig.name})", ""]
+    return out
+
+
+def _loci(pairs, path, save_locus, points) -> list[str]:
+    out = []
+    for e, r in pairs:
+        if (
+            r is None
+            or e.kind == "rectilinear"
+            or (e.kind == "pure_shape" and e.details.get("same_as_circling"))
+        ):
+            continue
+        for lab in r.agents:
+            kind, k = ("circling", None) if e.kind == "circling" else ("pure_shape", e.k)
+            sub = e.system
+            alphas = np.linspace(-math.pi + 1e-3, math.pi - 1e-3, points)
+            locus = sweep_alpha(sub, lab, alphas, kind=kind, k=k)
+            fig = save_locus(
+                locus,
+                path.parent / f"{path.stem}_{_slug(e)}_locus_{lab}.png",
+                current=sub.alpha[sub.graph.index(lab)],
+            )
+            out += [f"## Alpha-locus of agent {lab} on the {_name(e)} equilibrium", ""]
+            out += [f"- {ev.description}" for ev in locus.events] or ["- no events"]
+            out += ["", f"![locus]({fig.name})", ""]
+    return out
