@@ -218,6 +218,12 @@ def _demo_parser(sub) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the random starts (default 0)")
     p.add_argument("--t-final", type=float, default=200.0, help="simulated time (default 200)")
+    p.add_argument(
+        "--plot-time",
+        type=float,
+        default=60.0,
+        help="time span drawn in the figures (default 60; the outcome uses --t-final)",
+    )
     p.add_argument("--no-animation", action="store_true", help="skip the GIF")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(run=_run_demo)
@@ -234,20 +240,15 @@ def _run_demo(args: argparse.Namespace) -> int:
     for sc in tqdm(FIG2, desc="Fig 2 scenarios", disable=args.json, leave=False):
         results.append(run_scenario(sc, seed=args.seed, t_final=args.t_final))
     files = []
-    for r in results:
+    shown = [r.trajectory.window(0.0, min(args.plot_time, r.trajectory.t_final)) for r in results]
+    for r, traj in zip(results, shown, strict=True):
         path = args.out / f"fig2{r.scenario.key}.png"
-        save_trajectory_figure(
-            r.trajectory, path, outcome=r.outcome, title=f"({r.scenario.key}) {r.scenario.title}"
-        )
-        files.append(path)
-    panel = fig2_panel(
-        [r.trajectory for r in results],
-        [f"({r.scenario.key}) {r.outcome.kind}" for r in results],
-        args.out / "fig2.png",
-    )
-    files.append(panel)
+        title = f"Fig 2{r.scenario.key}: {r.scenario.title}"
+        files.append(save_trajectory_figure(traj, path, outcome=r.outcome, title=title))
+    titles = [f"{r.scenario.title}: {r.outcome.kind}" for r in results]
+    files.append(fig2_panel(shown, titles, args.out / "fig2.png"))
     if not args.no_animation:
-        files.append(animate_trajectory(results[-1].trajectory, args.out / "fig2d.gif", tail=40.0))
+        files.append(animate_trajectory(shown[-1], args.out / "fig2d.gif", tail=30.0))
     elapsed = time.perf_counter() - start
     if args.json:
         _print_json(

@@ -125,6 +125,26 @@ class Trajectory:
         """Flat full state (3n,) at the last sample."""
         return self.states[-1].reshape(-1).copy()
 
+    def window(self, t0: float, t1: float) -> Trajectory:
+        """The samples with ``t0 <= time <= t1`` as a new Trajectory (same run)."""
+        keep = (self.time >= t0) & (self.time <= t1)
+        if keep.sum() < 2:
+            raise SimulationError(f"fewer than 2 samples in [{t0:g}, {t1:g}]")
+        arrays = {
+            k: getattr(self, k)[keep]
+            for k in ("time", "states", "controls", "kappa", "theta", "rho")
+        }
+        cut = self.collision if self.collision and self.collision.time <= t1 else None
+        status = self.status if cut or self.status != "collision" else "success"
+        return Trajectory(
+            self.system,
+            status=status,
+            message=self.message,
+            collision=cut,
+            stats=self.stats,
+            **arrays,
+        )
+
     def agent(self, label: Label) -> np.ndarray:
         """Samples (K, 3) of one agent: x, y, phi."""
         return self.states[:, self.graph.index(label), :]
