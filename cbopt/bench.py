@@ -33,7 +33,6 @@ CVODES (serial N_Vector) use one core. Run ``python -m cbopt.bench [--quick]``.
 
 from __future__ import annotations
 
-import argparse
 import gc
 import os
 import platform
@@ -558,6 +557,10 @@ def environment() -> dict:
     }
 
 
+TARGETS = {"simulate_1000": 5.0, "simulate_fig2b": 10.0}
+"""Minimum ratios (baseline / cbopt) from the performance issue; others are reported only."""
+
+
 def run_benchmarks(
     quick: bool = False,
     progress: bool = True,
@@ -635,16 +638,3 @@ def format_table(results: Sequence[BenchResult]) -> str:
             f"({r.baseline}) | {r.ratio:.3g} | {target} | {met} |"
         )
     return "\n".join(rows)
-
-
-def _main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="fewer repeats, smaller sizes")
-    args = parser.parse_args()
-    results = run_benchmarks(quick=args.quick)
-    print()
-    print(format_table(results))
-
-
-if __name__ == "__main__":
-    _main()
