@@ -8,6 +8,7 @@ stderr (no traceback).
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import math
 import sys
@@ -444,10 +445,8 @@ def _bench_parser(sub) -> None:
 
 
 def _run_bench(args: argparse.Namespace) -> int:
-    try:
-        import scipy  # noqa: F401
-    except ImportError as exc:
-        raise CBoptError("cbopt bench needs scipy for its baselines: pip install scipy") from exc
+    if importlib.util.find_spec("scipy") is None:
+        raise CBoptError("cbopt bench needs scipy for its baselines: pip install scipy")
     from .bench import TARGETS, environment, format_table, run_benchmarks
 
     results = run_benchmarks(quick=args.quick, targets=TARGETS)

@@ -230,14 +230,14 @@ def call_integrator(f: ca.Function, x0: np.ndarray, p: np.ndarray, k: int) -> np
     return out
 
 
-def _subdivision(t: np.ndarray, rho_min: float, n: int, budget: float = 1e7) -> int:
+def _subdivision(t: np.ndarray, rho_min: float, n: int, budget: float = 4e6) -> int:
     """Power-of-two split of each output interval: sub-steps <= rho_min / 4.
 
     Capped so the oversampled output (samples x 3n values) stays within `budget`.
     """
     dt = float(np.max(np.diff(t)))
     sub = 1
-    while dt / sub > 0.25 * rho_min and sub < 64 and (2 * sub * len(t)) * 3 * n <= budget:
+    while dt / sub > 0.25 * rho_min and (2 * sub * len(t)) * 3 * n <= budget:
         sub *= 2
     return sub
 
@@ -367,17 +367,33 @@ class _Runner:
         i = int(np.argmin(rho))
         return float(rho[i]), i
 
-    def run(self, x0: np.ndarray, t: np.ndarray):
+    def run(self, x0: np.ndarray, t: np.ndarray, chunk: int = 32):
+        """Integrate chunk by chunk (``chunk`` output intervals each).
+
+        Each chunk is oversampled for the arcs' current lengths (see `_chunk`), so
+        a formation that tightens later in the run is checked at its own scale.
+        Returns the states at the user's times (cut at a collision).
+        """
+        if self.how.name == "rk":
+            return self._fixed_steps(x0, t)
+        xs, ts = [x0], [float(t[0])]
+        for k in range(0, len(t) - 1, chunk):
+            part = t[k : min(k + chunk, len(t) - 1) + 1]
+            out, times, hit, failure = self._chunk(xs[-1], part)
+            xs.extend(out)
+            ts.extend(times)
+            if hit is not None or failure:
+                return xs, ts, hit, failure
+        return xs, ts, None, None
+
+    def _chunk(self, x0: np.ndarray, t: np.ndarray):
         """Integrate on an oversampled grid, check it, refine unsafe intervals.
 
         Extra output points cost CVODES almost nothing (dense output), so each
         user interval is split into ``2^j`` pieces of at most ``rho_min / 4`` so
         that the safety bound usually holds on the first pass; only intervals
-        where it fails are re-integrated.
-        Returns the states at the user's times (cut at a collision).
+        where it fails are re-integrated. Returns the states at ``t[1:]``.
         """
-        if self.how.name == "rk":
-            return self._fixed_steps(x0, t)
         sub = _subdivision(t, self._rho_min(x0)[0], self.system.n)
         fine = _refine_grid(t, sub)
         grid = tuple(((fine[1:] - fine[0]) / (fine[-1] - fine[0])).tolist())
@@ -386,7 +402,8 @@ class _Runner:
             if not np.all(np.isfinite(xs)):
                 raise RuntimeError("non-finite state")
         except RuntimeError:
-            return self._careful(x0, t)
+            xs_c, ts_c, hit, failure = self._careful(x0, t)
+            return xs_c[1:], ts_c[1:], hit, failure
         n = self.system.n
         rho = _arc_lengths(xs.reshape(len(fine), n, 3), self.targets)
         # one-sided: a state after an undetected collision is not a solution, so
@@ -396,9 +413,9 @@ class _Runner:
         for k in unsafe:
             x_end, t_end, hit, failure = self._advance(xs[k], fine[k], fine[k + 1])
             if hit is not None or failure:
-                keep = slice(0, k + 1, sub)
+                keep = slice(sub, k + 1, sub)
                 return [*list(xs[keep]), x_end], [*fine[keep].tolist(), t_end], hit, failure
-        return list(xs[::sub]), t.tolist(), None, None
+        return list(xs[sub::sub]), t[1:].tolist(), None, None
 
     def _fixed_steps(self, x0: np.ndarray, t: np.ndarray):
         """RK4: one call per output interval, so each gets exactly its steps.

@@ -7,10 +7,8 @@ similarity shape map, scipy's expm and solve_ivp, -C A^-1 B), then agreement wit
 `cbopt.stability`.
 """
 
-import ast
 import dataclasses
 import math
-from pathlib import Path
 
 import control as ct
 import numpy as np
@@ -21,7 +19,6 @@ from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 from scipy.optimize import linear_sum_assignment
 
-import cbopt
 from cbopt import cb_system, model_for
 from cbopt.equilibria import circling, equilibria, pure_shape, rectilinear
 from cbopt.graph import PursuitGraph
