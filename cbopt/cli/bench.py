@@ -1,0 +1,54 @@
+"""``cbopt bench``."""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+from pathlib import Path
+
+from ..errors import CBoptError
+from .common import jsonable
+
+
+# -------------------------------------------------------------------- bench
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "bench",
+        help="benchmarks side by side against plain numpy/scipy baselines",
+        description="Run cbopt and the baseline a user would write (numpy RHS, "
+        "scipy solve_ivp) in the same process, alternating, several repeats; check they "
+        "agree, report medians, spread and ratio = baseline time / cbopt time. Results go "
+        "to results/bench/.",
+    )
+    p.add_argument("--quick", action="store_true", help="fewer repeats, smaller sizes")
+    p.add_argument(
+        "--json", type=Path, metavar="FILE", help="also write the results as a JSON list to FILE"
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results/bench"),
+        help="folder for bench.json and bench.md (default results/bench)",
+    )
+    p.set_defaults(run=_run_bench)
+
+
+def _run_bench(args: argparse.Namespace) -> int:
+    if importlib.util.find_spec("scipy") is None:
+        raise CBoptError("cbopt bench needs scipy for its baselines: pip install scipy")
+    from ..bench import TARGETS, environment, format_table, run_benchmarks
+
+    results = run_benchmarks(quick=args.quick, targets=TARGETS)
+    rows = [r.as_dict() for r in results]
+    table = format_table(results)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "bench.json").write_text(json.dumps(jsonable(rows), indent=2))
+    env = ", ".join(f"{k} {v}" for k, v in environment().items())
+    (args.out / "bench.md").write_text(f"# cbopt bench\n\n{env}\n\n{table}\n")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(jsonable(rows), indent=2))
+    print()
+    print(table)
+    return 0

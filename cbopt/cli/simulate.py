@@ -1,0 +1,208 @@
+"""``cbopt simulate`` and ``cbopt demo``."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import CBoptError
+from .common import add_system_args, print_json, system_from_args
+
+
+# ----------------------------------------------------------------- simulate
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="simulate a collective and say what it does",
+        description="Simulate the full CB pursuit model from a seeded start, classify the "
+        "outcome (rectilinear, circling, pure_shape, periodic, collision, undetermined) and "
+        "optionally plot or animate it.",
+    )
+    add_system_args(p)
+    p.add_argument("--t-final", type=float, default=200.0, help="simulated time (default 200)")
+    p.add_argument(
+        "--samples",
+        type=int,
+        default=None,
+        help="output samples (default 10 per unit time, at least 200)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the random start (default 0)")
+    p.add_argument(
+        "--start",
+        choices=("random", "manifold"),
+        default="random",
+        help="generic random start, or random positions on the CB manifold",
+    )
+    p.add_argument("--method", choices=("cvodes", "rk"), default="cvodes")
+    p.add_argument("--rtol", type=float, default=1e-8)
+    p.add_argument("--atol", type=float, default=1e-10)
+    p.add_argument(
+        "--collision-distance",
+        type=float,
+        default=1e-3,
+        help="an arc this short is a collision (default 1e-3)",
+    )
+    p.add_argument(
+        "--event",
+        action="append",
+        default=[],
+        metavar="EVENT",
+        help='schedule event, repeatable: "40:join 5>4 alpha=pi/6", "60:lose 2", '
+        '"60:leave 2 retarget=target"',
+    )
+    p.add_argument("--plot", type=Path, help="write a trajectory figure (PNG)")
+    p.add_argument("--animate", type=Path, help="write an animation (GIF)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(run=_run_simulate)
+
+
+def _run_simulate(args: argparse.Namespace) -> int:
+    from ..classify import classify
+    from ..initial import manifold_state, random_state
+    from ..schedule import parse_event, simulate_schedule
+
+    system = system_from_args(args)
+    if not (math.isfinite(args.t_final) and args.t_final > 0):
+        raise CBoptError("--t-final must be a positive number")
+    samples = args.samples or max(200, round(10 * args.t_final) + 1)
+    if samples < 2:
+        raise CBoptError("--samples must be at least 2")
+    timepts = np.linspace(0.0, args.t_final, samples)
+    if args.start == "random":
+        x0 = random_state(system.graph, seed=args.seed)
+    else:
+        x0 = manifold_state(system, seed=args.seed)
+    events = [parse_event(e) for e in args.event]
+    options = {
+        "method": args.method,
+        "rtol": args.rtol,
+        "atol": args.atol,
+        "collision_distance": args.collision_distance,
+    }
+    start = time.perf_counter()
+    run = simulate_schedule(system, x0, timepts, events, **options)
+    traj = run.final
+    outcome = classify(traj)
+    elapsed = time.perf_counter() - start
+    if args.plot:
+        from ..plotting import save_trajectory_figure
+
+        save_trajectory_figure(traj, args.plot, outcome=outcome)
+    if args.animate:
+        from ..plotting import animate_trajectory
+
+        animate_trajectory(traj, args.animate)
+    g = traj.graph
+    summary = {
+        "graph": g.to_string(),
+        "alpha": dict(zip(g.labels, traj.system.alpha, strict=True)),
+        "mu": dict(zip(g.labels, traj.system.mu, strict=True)),
+        "seed": args.seed,
+        "outcome": outcome.kind,
+        "outcome_message": outcome.message,
+        "outcome_numbers": outcome.numbers,
+        "status": run.status,
+        "message": run.message,
+        "t_final": traj.t_final,
+        "collision": None if run.collision is None else run.collision.as_dict(),
+        "events": [repr(e) for e in run.events],
+        "final_state": {lab: traj.states[-1, i].tolist() for i, lab in enumerate(g.labels)},
+        "shape": {
+            lab: {
+                "pursues": g.label(g.targets[i]),
+                "kappa": float(traj.kappa[-1, i]),
+                "theta": float(traj.theta[-1, i]),
+                "rho": float(traj.rho[-1, i]),
+            }
+            for i, lab in enumerate(g.labels)
+        },
+        "elapsed_s": elapsed,
+    }
+    if args.json:
+        print_json(summary)
+        return 0
+    print(
+        f"graph {summary['graph']}, {g.n} agents, simulated to t = {traj.t_final:g} "
+        f"({elapsed:.2f} s)"
+    )
+    print(f"status: {run.status}: {run.message}")
+    print(f"outcome: {outcome.kind}: {outcome.message}")
+    if args.plot:
+        print(f"figure: {args.plot}")
+    if args.animate:
+        print(f"animation: {args.animate}")
+    return 0
+
+
+# --------------------------------------------------------------------- demo
+def add_demo_parser(sub) -> None:
+    p = sub.add_parser(
+        "demo",
+        help="simulate the paper's four Fig 2 scenarios and write figures",
+        description="Simulate the four scenarios of the paper's Fig 2 (rectilinear, circling, "
+        "spiral, periodic) from seeded random starts, print what each does, and write "
+        "figures under results/demo/.",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results/demo"),
+        help="output folder (default results/demo)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the random starts (default 0)")
+    p.add_argument("--t-final", type=float, default=200.0, help="simulated time (default 200)")
+    p.add_argument(
+        "--plot-time",
+        type=float,
+        default=60.0,
+        help="time span drawn in the figures (default 60; the outcome uses --t-final)",
+    )
+    p.add_argument("--no-animation", action="store_true", help="skip the GIF")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(run=_run_demo)
+
+
+def _run_demo(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from ..demo import FIG2, run_scenario
+    from ..plotting import animate_trajectory, fig2_panel, save_trajectory_figure
+
+    start = time.perf_counter()
+    results = []
+    for sc in tqdm(FIG2, desc="Fig 2 scenarios", disable=args.json, leave=False):
+        results.append(run_scenario(sc, seed=args.seed, t_final=args.t_final))
+    files = []
+    shown = [r.trajectory.window(0.0, min(args.plot_time, r.trajectory.t_final)) for r in results]
+    for r, traj in zip(results, shown, strict=True):
+        path = args.out / f"fig2{r.scenario.key}.png"
+        title = f"Fig 2{r.scenario.key}: {r.scenario.title}"
+        files.append(save_trajectory_figure(traj, path, outcome=r.outcome, title=title))
+    titles = [f"{r.scenario.title}: {r.outcome.kind}" for r in results]
+    files.append(fig2_panel(shown, titles, args.out / "fig2.png"))
+    if not args.no_animation:
+        files.append(animate_trajectory(shown[-1], args.out / "fig2d.gif", tail=30.0))
+    elapsed = time.perf_counter() - start
+    if args.json:
+        print_json(
+            {
+                "scenarios": [r.as_dict() for r in results],
+                "files": [str(f) for f in files],
+                "elapsed_s": elapsed,
+            }
+        )
+        return 0
+    for r in results:
+        mark = (
+            "as the paper says"
+            if r.outcome.kind == r.scenario.expected
+            else (f"expected {r.scenario.expected}")
+        )
+        print(f"Fig 2{r.scenario.key} ({r.scenario.title}): {r.outcome.kind} ({mark})")
+        print(f"    {r.outcome.message}")
+    print(f"figures in {args.out}/: {', '.join(f.name for f in files)} ({elapsed:.1f} s)")
+    return 0
