@@ -27,6 +27,8 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_demo_parser(sub)
     analysis.add_equilibria_parser(sub)
     analysis.add_stability_parser(sub)
+    analysis.add_periodic_parser(sub)
+    analysis.add_locus_parser(sub)
     bench.add_parser(sub)
     return parser
 

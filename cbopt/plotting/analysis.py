@@ -192,7 +192,7 @@ def plot_phase_portrait(portrait: dict, ax: Axes, title: str | None = None) -> A
     ax.set_ylim(rh.min(), rh.max())
     ax.set_xlabel(r"$\theta_{1n}$ (rad)")
     ax.set_ylabel(r"$\tilde\rho_{n1}$")
-    ax.legend(fontsize=7, loc="upper right", framealpha=0.9)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     if title:
         ax.set_title(title)
     return ax
@@ -200,7 +200,7 @@ def plot_phase_portrait(portrait: dict, ax: Axes, title: str | None = None) -> A
 
 def save_phase_portrait(portrait: dict, path, title: str | None = None) -> pathlib.Path:
     """Write `plot_phase_portrait` to a PNG file."""
-    fig, ax = _figure((5.5, 4.5))
+    fig, ax = _figure((7.2, 4.5))
     plot_phase_portrait(portrait, ax, title)
     return _save(fig, path)
 
