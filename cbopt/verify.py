@@ -109,13 +109,18 @@ def _simulated_drift(eq: Equilibrium, horizon: float) -> float:
     return float(max(d_theta.max(), d_rho.max()))
 
 
-@functools.lru_cache(maxsize=32)
-def _newton(structure: GraphStructure) -> ca.Function:
+def _residual(structure: GraphStructure):
+    """Symbols ``w`` (vec), ``alpha`` and the residual ``vec(w_dot)``."""
     model = model_for_structure(structure)
     nf = structure.free.size
     w = ca.MX.sym("w", 2 * nf)
     alpha = ca.MX.sym("alpha", structure.n)
-    res = ca.vec(model.similarity_dynamics(ca.reshape(w, 2, nf), alpha)[0])
+    return w, alpha, ca.vec(model.similarity_dynamics(ca.reshape(w, 2, nf), alpha)[0])
+
+
+@functools.lru_cache(maxsize=32)
+def _newton(structure: GraphStructure) -> ca.Function:
+    w, alpha, res = _residual(structure)
     g = ca.Function("cb_equilibrium_residual", [w, alpha], [res], ["w", "alpha"], ["res"])
     return ca.rootfinder(
         "cb_equilibrium", "newton", g, {"abstol": 1e-13, "max_iter": 100, "error_on_fail": False}
@@ -124,11 +129,7 @@ def _newton(structure: GraphStructure) -> ca.Function:
 
 @functools.lru_cache(maxsize=32)
 def _least_squares(structure: GraphStructure) -> ca.Function:
-    model = model_for_structure(structure)
-    nf = structure.free.size
-    w = ca.MX.sym("w", 2 * nf)
-    alpha = ca.MX.sym("alpha", structure.n)
-    res = ca.vec(model.similarity_dynamics(ca.reshape(w, 2, nf), alpha)[0])
+    w, alpha, res = _residual(structure)
     nlp = {"x": w, "p": alpha, "f": ca.sumsqr(res)}
     opts = {
         "ipopt.print_level": 0,
