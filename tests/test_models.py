@@ -42,7 +42,7 @@ FIXED_GRAPHS = [
     "1>2,2>1,3>4,4>5,5>3,6>3,7>6",
 ]
 SIM_TOL = 1e-12  # CVODES rtol = atol for the finite-difference acceptance test
-FD_STEP = 1e-4  # central differences: truncation ~ h^2, solver noise ~ SIM_TOL / h
+FD_STEP = 1e-3  # 4th-order central differences: truncation ~ h^4, noise ~ SIM_TOL / h
 FD_REL = 1e-6
 
 MIN_RHO = 0.1  # FD truncation grows like h^2 / rho^3: skip runs with a near collision
@@ -183,15 +183,20 @@ def fd_run(system, x0, centres=(0.4, 0.9)):
     """Simulate with tight tolerances at t-h, t, t+h; return the trajectory and indices."""
     times = [0.0]
     for c in centres:
-        times += [c - FD_STEP, c, c + FD_STEP]
+        times += [c + j * FD_STEP for j in (-2, -1, 0, 1, 2)]
     traj = simulate(system, x0, times, rtol=SIM_TOL, atol=SIM_TOL)
-    return traj, [(1 + 3 * k, 2 + 3 * k, 3 + 3 * k) for k in range(len(centres))]
+    return traj, [tuple(1 + 5 * k + j for j in range(5)) for k in range(len(centres))]
 
 
 def central(values, idx, angle=False):
-    lo, _, hi = idx
-    d = values[hi] - values[lo]
-    return (wrap(d) if angle else d) / (2 * FD_STEP)
+    """Fourth-order central difference (Richardson: truncation ~ h^4) at idx[2]."""
+    a, b, _, d, e = idx
+
+    def diff(i, j):
+        v = values[j] - values[i]
+        return wrap(v) if angle else v
+
+    return (8 * diff(b, d) - diff(a, e)) / (12 * FD_STEP)
 
 
 def rel_err(fd, model):
@@ -206,7 +211,7 @@ def check_off_manifold(graph, seed):
     if traj.status != "success" or traj.rho.min() < MIN_RHO:
         return False
     for idx in samples:
-        k = idx[1]
+        k = idx[2]
         kd, td, rd = (
             as_np(v)
             for v in model.shape_dynamics(traj.kappa[k], traj.theta[k], traj.rho[k], system.p)
@@ -227,7 +232,7 @@ def check_on_manifold(graph, seed):
     ref = refs_per_agent(graph)
     refs = [c.reference for c in graph.components]
     for idx in samples:
-        k = idx[1]
+        k = idx[2]
         theta, rho = traj.theta[k], traj.rho[k]
         assert np.max(np.abs(wrap(traj.kappa[k] - alpha))) < 1e-9
         # real-time manifold dynamics (paper eqs. 8, 11)
@@ -247,11 +252,11 @@ def check_on_manifold(graph, seed):
         if model.structure.free.size == 0:
             continue
         ws = [as_np(model.similarity_from_full(traj.states[j].reshape(-1))) for j in idx]
-        w = ws[1]
+        w = ws[2]
         wd, lam_s, omega = (as_np(v) for v in model.similarity_dynamics(w, alpha))
         free = model.structure.free
         rho_ref_free = rho_ref[free]
-        fd_w = rho_ref_free[None, :] * (ws[2] - ws[0]).reshape(wd.shape) / (2 * FD_STEP)
+        fd_w = rho_ref_free[None, :] * central(ws, (0, 1, 2, 3, 4)).reshape(wd.shape)
         assert rel_err(fd_w, wd) < FD_REL
         assert rel_err(central(traj.rho[:, refs], idx), np.atleast_1d(lam_s)) < FD_REL
         z = traj.positions[..., 0] + 1j * traj.positions[..., 1]
