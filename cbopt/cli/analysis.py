@@ -151,10 +151,6 @@ def _run_stability(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------ periodic
-FIG3 = (("fig3a", -math.pi / 3), ("fig3b", math.pi / 3))
-"""The paper's Fig 3 panels: alpha_1 of a circling 1<->2 pair, branch 3 at pi/2."""
-
-
 def add_periodic_parser(sub) -> None:
     p = sub.add_parser(
         "periodic",
@@ -234,7 +230,9 @@ def _run_periodic(args: argparse.Namespace) -> int:
             )
         )
     if args.figures:
-        files.extend(_paper_figures(args.figures))
+        from ..paper import periodic_figures
+
+        files.extend(periodic_figures(args.figures))
     out["files"] = [str(f) for f in files]
     if args.json:
         print_json(out)
@@ -254,30 +252,6 @@ def _run_periodic(args: argparse.Namespace) -> int:
     for f in files:
         print(f"figure: {f}")
     return 0
-
-
-def _paper_figures(folder: Path) -> list[Path]:
-    """Figs 3a, 3b (phase portraits) and 4 (nullclines) of the paper."""
-    from ..periodic import phase_portrait
-    from ..plotting import save_phase_portrait
-    from ..system import cb_system
-
-    files = []
-    for name, a1 in FIG3:
-        s = cb_system("1>2,2>1,3>1", [a1, math.copysign(math.pi, a1) - a1, math.pi / 2])
-        pp = phase_portrait(
-            s, 3, theta_range=(-math.pi, math.pi), rho_range=(0.02, 3.0), n=23, orbits=7
-        )
-        title = f"Fig 3{name[-1]}: alpha_1 = {'-' if a1 < 0 else ''}pi/3"
-        files.append(save_phase_portrait(pp, folder / f"{name}.png", title=title))
-    s = cb_system("1>2,2>1,3>1", [math.pi / 3, 2 * math.pi / 3, math.pi / 2])
-    pp = phase_portrait(
-        s, 3, theta_range=(-math.pi, math.pi), rho_range=(0.02, 2.5), n=23, orbits=0
-    )
-    files.append(
-        save_phase_portrait(pp, folder / "fig4.png", title="Fig 4: nullclines, alpha_1 = pi/3")
-    )
-    return files
 
 
 # --------------------------------------------------------------------- locus

@@ -1,0 +1,385 @@
+"""The paper, claim by claim: what it says, what the errata say, what cbopt computes.
+
+Each `Claim` is computed afresh (equilibria, stability, simulation, periodic
+orbits); `write_paper_report` writes them with the paper's figures to
+``results/paper/`` (used by ``studies/paper.toml`` and its post-processing).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .classify import classify
+from .demo import FIG2, run_scenario
+from .equilibria import circling, equilibria, pure_shape, rectilinear
+from .initial import manifold_state, state_from_shape
+from .periodic import centre, conserved_quantity
+from .simulate import simulate
+from .stability import stability
+from .system import cb_system
+
+PI = math.pi
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One statement of the paper checked by cbopt.
+
+    Attributes
+    ----------
+    key : str
+        Short identifier (``"prop3.1-rectilinear"``).
+    paper : str
+        What the paper says (printed).
+    errata : str
+        What ERRATA.md says (the corrected statement), or "" if it agrees.
+    computed : str
+        What cbopt computed, with the numbers.
+    holds : bool
+        Whether the corrected statement holds in cbopt's computation.
+    numbers : dict
+        The values behind `computed`.
+    figures : tuple of str
+        File names (beside the report) that illustrate the claim.
+    """
+
+    key: str
+    paper: str
+    errata: str
+    computed: str
+    holds: bool
+    numbers: dict = field(default_factory=dict)
+    figures: tuple[str, ...] = ()
+
+
+def claim_fig2() -> list[Claim]:
+    """Fig 2 a-d: outcomes from seeded generic starts (errata: simulation facts)."""
+    out = []
+    for sc in FIG2:
+        kinds = [run_scenario(sc, seed=s).outcome.kind for s in range(10)]
+        hits = sum(k == sc.expected for k in kinds)
+        collisions = sum(k == "collision" for k in kinds)
+        out.append(
+            Claim(
+                f"fig2{sc.key}",
+                f"Fig 2{sc.key}: {sc.title}",
+                "" if sc.key != "a" else "the printed condition is wrong, the outcome holds",
+                f"{hits}/10 seeded generic starts end {sc.expected}; {collisions} collide; "
+                f"others: {sorted(set(kinds) - {sc.expected, 'collision'}) or 'none'}",
+                hits + collisions == 10 and hits >= 7,
+                {"outcomes": kinds},
+                (f"fig2{sc.key}.png",),
+            )
+        )
+    return out
+
+
+def claim_rectilinear() -> Claim:
+    """Prop 3.1(1): the printed condition alpha_i = pi + alpha_{i-1} vs closure."""
+    s = cb_system("1>2,2>3,3>1,4>1", FIG2[0].alpha)
+    e = rectilinear(s)
+    printed = all(
+        abs(math.remainder(s.alpha[i] - s.alpha[i - 1] - PI, 2 * PI)) < 1e-12 for i in range(3)
+    )
+    rt = e.rho_tilde[:3]
+    return Claim(
+        "prop3.1-rectilinear",
+        "a rectilinear equilibrium exists iff alpha_i = pi + alpha_{i-1} on the cycle, "
+        "with arbitrary side lengths",
+        "exists iff some rho_i > 0 close the cycle, sum rho_i exp(j alpha_i) = 0 (gap "
+        "rule); the side lengths form a cone, not arbitrary values",
+        f"Fig 2a's cycle (pi/3, 4pi/3, pi/3) violates the printed condition "
+        f"({'holds' if printed else 'fails'}) yet cbopt finds the equilibrium "
+        f"(exists = {e.exists}) with rho ratios {rt[0]:.3f} : {rt[1]:.3f} : {rt[2]:.3f} and a "
+        f"continuum of dimension {e.details.get('continuum_dim')}",
+        e.exists and not printed and np.allclose(rt, [1, 2, 1]),
+        {"rho_tilde": rt.tolist()},
+        ("fig2a.png",),
+    )
+
+
+def claim_circling() -> list[Claim]:
+    """Prop 3.1(2): sum alpha = 0 vs k pi; stations (lags)."""
+    s = cb_system("1>2,2>3,3>1,4>1", FIG2[1].alpha)
+    e = circling(s)
+    total = sum(s.alpha[:3])
+    lag = e.stations[4].lag
+    traj = simulate(s, manifold_state(s, seed=2), np.linspace(0, 300, 3001))
+    measured = _measured_lag(traj, 3, 0)
+    d = FIG2[3].alpha
+    lag_d = circling(cb_system("1>2,2>3,3>1,4>1", d)).stations[4].lag
+    return [
+        Claim(
+            "prop3.1-circling",
+            "a circling equilibrium exists iff all sin(alpha_i) share a sign and sum alpha_i = 0",
+            "sum over the cycle of alpha_i = k pi (k = winding number)",
+            f"Fig 2b's cycle sums to {total / PI:.6f} pi; cbopt: circling exists with k = "
+            f"{e.k}; simulation ends {classify(traj).kind}",
+            e.exists and e.k == 1,
+            {"sum_over_pi": total / PI},
+            ("fig2b.png",),
+        ),
+        Claim(
+            "station",
+            "alpha_n sets the branch agent's position on the circle",
+            "it trails its target by 2|alpha_n| along the motion; lags add along chains",
+            f"Fig 2b agent 4: lag {math.degrees(lag):.6f} deg predicted, "
+            f"{math.degrees(measured):.6f} deg measured after t = 300; Fig 2d: "
+            f"{math.degrees(lag_d):.3f} deg",
+            abs(lag - PI / 3) < 1e-12 and abs(measured - lag) < 1e-6 and abs(lag_d - PI) < 1e-12,
+            {"lag_deg": math.degrees(lag), "measured_deg": math.degrees(measured)},
+        ),
+    ]
+
+
+def _measured_lag(traj, b: int, ref: int) -> float:
+    """Lag of agent b behind agent ref about the circle centre, from positions."""
+    x = traj.states[-1]
+    u = traj.controls[-1, ref]
+    c = x[ref, :2] + np.array([-math.sin(x[ref, 2]), math.cos(x[ref, 2])]) / u
+    ang = [math.atan2(x[i, 1] - c[1], x[i, 0] - c[0]) for i in (b, ref)]
+    return (math.copysign(1.0, u) * (ang[1] - ang[0])) % (2 * PI)
+
+
+def claim_pure_shape() -> Claim:
+    """Prop 3.2: Fig 2c's expanding spiral, tau_1 = pi/3, d rho_12/dt = 1.5."""
+    s = cb_system("1>2,2>3,3>1,4>1", FIG2[2].alpha)
+    e = pure_shape(s, 1)
+    x0 = e.full_state(scale=1.0)
+    traj = simulate(s, x0, np.linspace(0, 20, 201), rtol=1e-12, atol=1e-12)
+    rate = float(np.polyfit(traj.time, traj.rho[:, 0], 1)[0])
+    return Claim(
+        "prop3.2",
+        "pure-shape equilibria with tau_k = (sum alpha - k pi)/m and branch values "
+        "theta = pi - alpha_n + 2 tau_k, rho_tilde = sin(alpha_n - tau_k)/sin(alpha_1 - tau_k)",
+        "holds, for every branch and chain agent; lambda' = 2 sin(tau) sin(alpha_1 - tau) = "
+        "d rho_12/dt",
+        f"Fig 2c: tau_1 = {e.tau / PI:.6f} pi, lambda' = {e.lambda_dot:.12f}; simulated "
+        f"d rho_12/dt = {rate:.12f}",
+        abs(e.tau - PI / 3) < 1e-12 and abs(rate - 1.5) < 1e-8,
+        {"tau": e.tau, "lambda_dot": e.lambda_dot, "measured_rate": rate},
+        ("fig2c.png",),
+    )
+
+
+def claim_periodic() -> list[Claim]:
+    """Periodic orbits with alpha_n = pi/2: centre, eigenvalues, E along the full model."""
+    out = []
+    for a1 in (PI / 3, -PI / 3):
+        s = cb_system("1>2,2>1,3>1", [a1, math.copysign(PI, a1) - a1, PI / 2])
+        c = centre(a1)
+        th0, r0 = 0.4, 1.3
+        alpha = np.asarray(s.alpha)
+        theta = np.pi - alpha
+        rho = np.sin(alpha) / math.sin(a1)
+        theta[2], rho[2] = th0, r0
+        traj = simulate(
+            s, state_from_shape(s, theta, rho), np.linspace(0, 60, 601), rtol=1e-12, atol=1e-12
+        )
+        rt = traj.rho[:, 2] / traj.rho[:, 0]
+        energy = conserved_quantity(traj.theta[:, 2], rt, a1)
+        drift = float(np.max(np.abs(energy - energy[0])))
+        if c is None:
+            eig = "no centre (every orbit is a rotation)"
+            ok = drift < 1e-8
+        else:
+            w = abs(c.eigenvalues[0].imag)
+            eig = f"centre at (pi/2, {c.rho_tilde:.6f}) with eigenvalues +-{w:.6f}j"
+            ok = drift < 1e-8 and abs(w - math.sqrt(2) * abs(math.sin(a1))) < 1e-12
+        out.append(
+            Claim(
+                f"periodic-alpha1={'+' if a1 > 0 else '-'}pi/3",
+                "E = rho(1 + sin theta) - rho^2 sin alpha_1 is conserved; centre eigenvalues "
+                "+-j sqrt(2) sin(alpha_1); every solution periodic",
+                "eigenvalues +-j sqrt(2) |sin alpha_1|; the E = 0 separatrix ends in collision; "
+                "for sin alpha_1 < 0 every orbit is a rotation",
+                f"alpha_1 = {a1 / PI:+.3f} pi: {eig}; E drift along a full-model run (t = 60) "
+                f"{drift:.2e}",
+                ok,
+                {"energy_drift": drift},
+                ("fig3a.png" if a1 < 0 else "fig3b.png", "fig4.png"),
+            )
+        )
+    return out
+
+
+def claim_prop41(points: int = 41) -> Claim:
+    """Prop 4.1: determinant, sign rule and circling criterion on a grid."""
+    agree = total = 0
+    det_err = 0.0
+    for s12 in np.linspace(0.1, 2 * PI - 0.1, points):
+        for a3 in np.linspace(-PI + 0.05, PI - 0.05, points):
+            a1, a2 = s12 / 2 + 0.3, s12 / 2 - 0.3
+            s = cb_system("1>2,2>1,3>1", [a1, a2, a3])
+            e = pure_shape(s, 1)
+            if not e.exists:
+                continue
+            r = stability(e)
+            beta = (a1 + a2) / 2
+            det = float(np.linalg.det(r.agents[3].block))
+            det_err = max(det_err, abs(det - 2 * math.cos(a1 - beta) ** 2))
+            rule = 2 * math.cos(a1 + a2 - a3) + math.cos(a3)
+            if abs(rule) < 1e-6:
+                continue
+            total += 1
+            agree += (r.agents[3].margin > 0) == (rule < 0)
+    return Claim(
+        "prop4.1",
+        "3 agents (1<->2, 3 pursues 1): det = 2 cos^2(alpha_1 - beta); pure shape stable "
+        "iff 2 cos(alpha_1 + alpha_2 - alpha_3) + cos(alpha_3) < 0; circling iff cos alpha_3 > 0",
+        "holds as printed",
+        f"over {total} grid points (alpha_1 - alpha_2 = 0.6): the exact-Jacobian verdict "
+        f"agrees with the sign rule at {agree}; max |det - 2cos^2(alpha_1 - beta)| = "
+        f"{det_err:.1e}",
+        agree == total and det_err < 1e-9,
+        {"agree": agree, "total": total, "det_error": det_err},
+        ("prop41_map.png",),
+    )
+
+
+def claim_rectilinear_remark() -> Claim:
+    """Remark after Prop 4.1: eigenvalues -cos(alpha_3)/rho_tilde and 0."""
+    s = cb_system("1>2,2>1,3>1", [0.4, 0.4 + PI, 0.7])
+    e = rectilinear(s)
+    ev = np.sort_complex(stability(e).agents[3].eigenvalues_tau)
+    want = np.sort_complex(np.array([-math.cos(0.7) / e.rho_tilde[2], 0.0]))
+    return Claim(
+        "remark4.1",
+        "at the rectilinear equilibrium the branch eigenvalues are -cos(alpha_3)/rho_tilde "
+        "and 0 (a continuum of equilibria)",
+        "holds; the 0 is the free branch distance (a neutral mode)",
+        f"alpha = (0.4, 0.4 + pi, 0.7): eigenvalues {ev[0].real:+.12f}, {ev[1].real:+.1e}",
+        bool(np.allclose(ev, want, atol=1e-12)),
+    )
+
+
+def claim_fig2c_bad_branch() -> Claim:
+    """New finding: Fig 2c's cycle with alpha_4 = -pi/5 (ERRATA says finite-tau collision)."""
+    s = cb_system("1>2,2>3,3>1,4>1", (2 * PI / 3,) * 3 + (-PI / 5,))
+    exists = any(
+        e.exists and e.kind == "pure_shape" and abs(e.lambda_dot) > 0 for e in equilibria(s)
+    )
+    t = np.concatenate([[0.0], np.geomspace(1.0, 2000.0, 300)])
+    traj = simulate(s, manifold_state(s, seed=0), t)
+    late = traj.time > 200
+    slope = float(np.polyfit(np.log(traj.time[late]), np.log(traj.rho[late, 3]), 1)[0])
+    p = math.tan(PI / 5) * 2 * math.sin(PI / 3) * math.cos(PI / 3) / 1.5
+    return Claim(
+        "fig2c-bad-branch",
+        "(not in the paper)",
+        "Fig 2c's cycle with alpha_4 = -pi/5 has no branch equilibrium: agent 4 collides "
+        "with agent 1 in finite rescaled time",
+        f"no equilibrium for agent 4 (confirmed: {not exists}), but no finite-time "
+        f"collision either: agent 4 closes in algebraically, rho_41 ~ "
+        f"t^{slope:.4f} (predicted -tan(pi/5) omega / lambda' = {-p:.4f}), so rho_tilde "
+        "decays only exponentially in tau; the collision distance is reached only "
+        "eventually and depends on the start",
+        not exists and abs(slope + p) < 5e-3,
+        {"slope": slope, "predicted": -p},
+    )
+
+
+def all_claims(quick: bool = False) -> list[Claim]:
+    """Every claim, in the order of the paper."""
+    claims = [
+        claim_rectilinear(),
+        *claim_circling(),
+        claim_pure_shape(),
+        *claim_periodic(),
+        claim_prop41(15 if quick else 41),
+        claim_rectilinear_remark(),
+        claim_fig2c_bad_branch(),
+    ]
+    return [*claim_fig2(), *claims] if not quick else claims
+
+
+def paper_figures(folder: Path | str, seed: int = 0) -> list[Path]:
+    """The paper's Figs 2 a-d (simulations), 3 a-b (phase portraits) and 4 (nullclines)."""
+    from .plotting import fig2_panel, save_trajectory_figure
+
+    folder = Path(folder)
+    files = []
+    shown = []
+    for sc in FIG2:
+        r = run_scenario(sc, seed=seed)
+        traj = r.trajectory.window(0.0, 60.0)
+        shown.append(traj)
+        files.append(
+            save_trajectory_figure(
+                traj,
+                folder / f"fig2{sc.key}.png",
+                outcome=r.outcome,
+                title=f"Fig 2{sc.key}: {sc.title}",
+            )
+        )
+    files.append(fig2_panel(shown, [sc.title for sc in FIG2], folder / "fig2.png"))
+    files.extend(periodic_figures(folder))
+    return files
+
+
+def periodic_figures(folder: Path | str) -> list[Path]:
+    """The paper's Figs 3a, 3b (phase portraits, alpha_1 = -+pi/3) and 4 (nullclines)."""
+    from .periodic import phase_portrait
+    from .plotting import save_phase_portrait
+
+    folder = Path(folder)
+    files = []
+    for name, a1 in (("fig3a", -PI / 3), ("fig3b", PI / 3)):
+        s = cb_system("1>2,2>1,3>1", [a1, math.copysign(PI, a1) - a1, PI / 2])
+        pp = phase_portrait(s, 3, theta_range=(-PI, PI), rho_range=(0.02, 3.0), n=23, orbits=7)
+        title = f"Fig 3{name[-1]}: alpha_1 = {'-' if a1 < 0 else ''}pi/3"
+        files.append(save_phase_portrait(pp, folder / f"{name}.png", title=title))
+    s = cb_system("1>2,2>1,3>1", [PI / 3, 2 * PI / 3, PI / 2])
+    pp = phase_portrait(s, 3, theta_range=(-PI, PI), rho_range=(0.02, 2.5), n=23, orbits=0)
+    files.append(
+        save_phase_portrait(pp, folder / "fig4.png", title="Fig 4: nullclines, alpha_1 = pi/3")
+    )
+    return files
+
+
+def write_paper_report(
+    folder: Path | str, claims: list[Claim] | None = None, figures: bool = True
+) -> Path:
+    """Write ``report.md`` (claim by claim) and the paper's figures into `folder`."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    if figures:
+        paper_figures(folder)
+    claims = all_claims() if claims is None else claims
+    held = sum(c.holds for c in claims)
+    lines = [
+        "# Constant Bearing Pursuit on Branching Graphs: reproduction",
+        "",
+        "Each claim of the paper (K. S. Galloway and B. Dey), what ERRATA.md corrects, and "
+        "what cbopt computes from scratch (equilibria, exact-Jacobian stability, full-state "
+        f"simulation). {held} of {len(claims)} corrected statements hold in cbopt's "
+        "computation. Regenerate with `cbopt study run studies/paper.toml`.",
+        "",
+        "| claim | holds | figures |",
+        "|---|---|---|",
+    ]
+    lines += [
+        f"| {c.key} | {'yes' if c.holds else '**no**'} | "
+        f"{', '.join(f'[{f}]({f})' for f in c.figures)} |"
+        for c in claims
+    ]
+    lines.append("")
+    for c in claims:
+        lines += [
+            f"## {c.key}",
+            "",
+            f"- **Paper:** {c.paper}",
+            f"- **Errata:** {c.errata or 'agrees with the paper'}",
+            f"- **cbopt:** {c.computed}",
+            f"- **Holds:** {'yes' if c.holds else 'no'}",
+            "",
+        ]
+        lines += [f"![{f}]({f})" for f in c.figures if (folder / f).exists()]
+        lines.append("")
+    path = folder / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
