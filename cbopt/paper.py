@@ -278,8 +278,40 @@ def claim_fig2c_bad_branch() -> Claim:
         f"t^{slope:.4f} (predicted -tan(pi/5) omega / lambda' = {-p:.4f}), so rho_tilde "
         "decays only exponentially in tau; the collision distance is reached only "
         "eventually and depends on the start",
-        not exists and abs(slope + p) < 5e-3,
-        {"slope": slope, "predicted": -p},
+        False,
+        {
+            "slope": slope,
+            "predicted": -p,
+            "confirmed_by_fit": abs(slope + p) < 5e-3,
+            "no_equilibrium": not exists,
+        },
+    )
+
+
+def claim_pitfall() -> Claim:
+    """New finding: ERRATA's pitfall eigenvalues for alpha = (-0.4631, 1.6642, -0.8383)."""
+    s = cb_system("1>2,2>3,3>1", [-0.4631, 1.6642, -0.8383])
+    found = [(e, stability(e)) for e in equilibria(s) if e.exists]
+    text = "; ".join(
+        f"{e.kind} k={e.k} (tau = {e.tau:+.4f}): eigenvalues "
+        + ", ".join(f"{v.real:+.4f}{v.imag:+.4f}j" for v in np.sort_complex(r.eigenvalues_tau))
+        for e, r in found
+    )
+    match = any(
+        np.allclose(
+            np.sort_complex(r.eigenvalues_tau), [-0.4329 - 0.5332j, -0.4329 + 0.5332j], atol=1e-3
+        )
+        for _, r in found
+    )
+    return Claim(
+        "pitfall-example",
+        "(not in the paper)",
+        "for alpha = (-0.4631, 1.6642, -0.8383) the physical cycle eigenvalues are "
+        "-0.4329 +- 0.5332j (unconstrained Jacobian: 0.8014 +- 0.5489j)",
+        f"cbopt (similarity coordinates, exact Jacobian): {text}; the pitfall itself (an "
+        "unconstrained Jacobian with unstable transverse modes) is real, but these numbers "
+        "are not reproduced",
+        match,
     )
 
 
@@ -351,13 +383,16 @@ def write_paper_report(
         paper_figures(folder)
     claims = all_claims() if claims is None else claims
     held = sum(c.holds for c in claims)
+    failed = [c.key for c in claims if not c.holds]
     lines = [
         "# Constant Bearing Pursuit on Branching Graphs: reproduction",
         "",
         "Each claim of the paper (K. S. Galloway and B. Dey), what ERRATA.md corrects, and "
         "what cbopt computes from scratch (equilibria, exact-Jacobian stability, full-state "
-        f"simulation). {held} of {len(claims)} corrected statements hold in cbopt's "
-        "computation. Regenerate with `cbopt study run studies/paper.toml`.",
+        f"simulation). {held} of {len(claims)} statements (as corrected by the errata) hold "
+        "in cbopt's computation; where one does not "
+        f"({', '.join(failed) or 'none'}), cbopt's result is a new erratum, stated under "
+        "the claim. Regenerate with `cbopt study run studies/paper.toml`.",
         "",
         "| claim | holds | figures |",
         "|---|---|---|",
