@@ -325,6 +325,7 @@ def all_claims(quick: bool = False) -> list[Claim]:
         claim_prop41(15 if quick else 41),
         claim_rectilinear_remark(),
         claim_fig2c_bad_branch(),
+        claim_pitfall(),
     ]
     return [*claim_fig2(), *claims] if not quick else claims
 
