@@ -1,0 +1,525 @@
+"""Placing many agents at once (one NLP per parent assignment) and coverage."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from types import SimpleNamespace
+
+import casadi as ca
+import numpy as np
+
+from ..angles import wrap
+from ..equilibria import circling
+from ..errors import GraphError, ParameterError
+from ..graph import Label, PursuitGraph
+from ..system import CBSystem
+from .common import (
+    _CA,
+    _NP,
+    _OK,
+    EDGE,
+    EXACT,
+    TWO_PI,
+    MultiPlacement,
+    PlacedAgent,
+    _Circle,
+    _circle,
+    _half_range,
+    _ipopt,
+    _lag_error,
+    _level,
+    _m,
+    _margin,
+    _rh_rows,
+    _small,
+    _solve_1d,
+    branch_values,
+    fa,
+)
+
+
+# ------------------------------------------------------------------ many agents
+@lru_cache(maxsize=8)
+def _multi_solver(n_total: int, pos: tuple, ppos: tuple) -> tuple[ca.Function, float]:
+    """ONE NLP for k stations; cached on the sizes and the index vectors.
+
+    x = [Z (n_total stations, sorted order); alpha (k new agents); gap],
+    p = [target (k); weight (k); wrap (k); alpha_ref; min_margin; cover].
+    """
+    start = time.perf_counter()
+    k = len(pos)
+    z, a, gap = ca.SX.sym("z", n_total), ca.SX.sym("alpha", k), ca.SX.sym("gap")
+    p = ca.SX.sym("p", 3 * k + 3)
+    tgt, w, nwrap = p[:k], p[k : 2 * k], p[2 * k : 3 * k]
+    ar, m, cover = p[3 * k], p[3 * k + 1], p[3 * k + 2]
+    zn, zp = z[list(pos)], z[list(ppos)]
+    f = ca.dot(w, 1 - ca.cos(zn - tgt)) - cover * gap
+    link = zn - zp - 2 * ca.sign(ca.sin(ar)) * a + TWO_PI * nwrap
+    h1, h2 = _rh_rows(_CA, a, ar, 0.0, m)
+    gaps = ca.vertcat(z[1:] - z[:-1], z[0] + TWO_PI - z[n_total - 1]) - gap
+    nlp = {"x": ca.vertcat(z, a, gap), "p": p, "f": f, "g": ca.vertcat(link, h1, h2, gaps)}
+    solver = ca.nlpsol("place_many", "ipopt", nlp, _ipopt(1e-10))
+    return solver, time.perf_counter() - start
+
+
+@dataclass(frozen=True)
+class _Layout:
+    labels: tuple  # existing agents (graph order), then the new ones (request order)
+    n_e: int
+    lam0: np.ndarray  # initial station of every agent (lag behind the reference)
+    posof: np.ndarray  # agent -> position in the fixed cyclic order
+
+
+def _layout(circ: _Circle, graph: PursuitGraph, new_lags: np.ndarray) -> _Layout:
+    n_e = graph.n - len(new_lags)
+    lam = np.concatenate([[circ.lag_ref[lab] for lab in graph.labels[:n_e]], new_lags])
+    is_new = np.arange(graph.n) >= n_e
+    order = np.lexsort((np.arange(graph.n), is_new, lam))
+    posof = np.empty(graph.n, dtype=int)
+    posof[order] = np.arange(graph.n)
+    return _Layout(graph.labels, n_e, lam, posof)
+
+
+def _choose(circ, lay, lam, m, rule, allow_chains, fixed) -> np.ndarray:
+    """Parent of every new agent (agent indices): nearest ahead or largest margin."""
+    n_e = lay.n_e
+    t = lam[n_e:]
+    rel = np.mod(t[:, None] - lam[None, :], TWO_PI)
+    allowed = np.ones(rel.shape, dtype=bool)
+    earlier = lay.posof[None, n_e:] < lay.posof[n_e:, None]
+    allowed[:, n_e:] = earlier if allow_chains else False
+    allowed &= (rel > 2 * EDGE) & (rel < TWO_PI - 2 * EDGE)
+    with np.errstate(all="ignore"):
+        mar = np.where(allowed, _margin(_NP, circ.sense * rel / 2, circ.alpha_ref, 0.0), -np.inf)
+    ok = mar >= (-np.inf if m is None else m + 1e-6)  # a buffer: no borderline parents
+    score = np.where(ok, rel if rule == "nearest-ahead" else -mar, np.inf)
+    choice = np.argmin(score, axis=1)
+    none = ~ok.any(axis=1)
+    choice[none] = np.argmax(mar[none], axis=1)
+    for j, par in fixed.items():
+        choice[j] = par
+    return choice
+
+
+def _solve(circ, lay, parent, lam_init, tgt, w, cover, m, sep):
+    """Build (or reuse) and solve the NLP for one parent assignment."""
+    n_total, n_e = len(lay.lam0), lay.n_e
+    k = n_total - n_e
+    pos, ppos = lay.posof[n_e:], lay.posof[parent]
+    hits = _multi_solver.cache_info().hits
+    solver, build = _multi_solver(n_total, tuple(pos.tolist()), tuple(ppos.tolist()))
+    cached = _multi_solver.cache_info().hits > hits
+    nwrap = (ppos > pos).astype(float)
+    a_lo, a_hi = _half_range(circ.sense)
+    z_lo, z_hi = np.full(n_total, -math.pi), np.full(n_total, 3 * math.pi)
+    z_lo[lay.posof[:n_e]] = z_hi[lay.posof[:n_e]] = lay.lam0[:n_e]
+    z0 = np.empty(n_total)
+    z0[lay.posof] = lam_init
+    rel0 = lam_init[n_e:] - lam_init[parent] + TWO_PI * nwrap
+    a0 = np.clip(circ.sense * rel0 / 2, a_lo, a_hi)
+    new_at = np.zeros(n_total, dtype=bool)
+    new_at[pos] = True
+    pair = new_at | np.roll(new_at, -1)  # gap i -> i+1 touches a new agent
+    inf = np.full(k, np.inf)
+    lbg = np.concatenate(
+        [np.zeros(k), -inf, np.zeros(k) if m is not None else -inf, np.where(pair, 0.0, -np.inf)]
+    )
+    ubg = np.concatenate(
+        [np.zeros(k), np.zeros(k) if m is not None else inf, inf, np.full(n_total, np.inf)]
+    )
+    tic = time.perf_counter()
+    res = solver(
+        x0=np.concatenate([z0, a0, [sep]]),
+        p=np.concatenate([tgt, w, nwrap, [circ.alpha_ref, m or 0.0, cover]]),
+        lbx=np.concatenate([z_lo, np.full(k, a_lo), [sep]]),
+        ubx=np.concatenate([z_hi, np.full(k, a_hi), [TWO_PI if cover else sep]]),
+        lbg=lbg,
+        ubg=ubg,
+    )
+    secs = time.perf_counter() - tic
+    st = solver.stats()
+    x = np.asarray(res["x"]).ravel()
+    z, alpha = x[:n_total], np.clip(x[n_total : n_total + k], a_lo, a_hi)
+    gaps = np.diff(np.concatenate([z, [z[0] + TWO_PI]]))
+    margin = branch_values(alpha, circ.alpha_ref)["margin"]
+    err = _lag_error(z[pos], tgt) * (w > 0)
+    smallest = float(gaps[pair].min()) if pair.any() else math.inf
+    ok = st["return_status"] in _OK
+    ok = ok and (m is None or margin.min() >= m - 1e-7) and smallest >= sep - 1e-7
+    return SimpleNamespace(
+        parent=parent,
+        lam=z[lay.posof],
+        alpha=alpha,
+        margin=margin,
+        err=err,
+        gap=smallest,
+        feasible=bool(ok),
+        status=st["return_status"],
+        iterations=int(st["iter_count"]),
+        time=secs,
+        build=build,
+        cached=cached,
+        gaps=gaps,
+        pair=pair,
+    )
+
+
+def _better(new, old, cover) -> bool:
+    if new.feasible != old.feasible:
+        return new.feasible
+    e_new, e_old = float(new.err.max(initial=0)), float(old.err.max(initial=0))
+    if abs(e_new - e_old) > max(EXACT, 1e-3 * e_old):
+        return e_new < e_old
+    if cover and abs(new.gap - old.gap) > 1e-9:
+        return new.gap > old.gap
+    return float(new.margin.min()) > float(old.margin.min()) + 1e-9
+
+
+def _record(rule, sol, changed, accepted) -> dict:
+    return {
+        "rule": rule,
+        "parents_changed": changed,
+        "status": sol.status,
+        "iterations": sol.iterations,
+        "max_lag_error": float(sol.err.max(initial=0)),
+        "min_margin": float(sol.margin.min()),
+        "smallest_gap": sol.gap,
+        "feasible": sol.feasible,
+        "accepted": accepted,
+        "rebuilt": not sol.cached,
+    }
+
+
+def _place_many(circ, graph, new_lags, tgt, w, cover, m, sep, fixed, allow_chains, max_passes):
+    start = time.perf_counter()
+    lay = _layout(circ, graph, new_lags)
+    parent = _choose(circ, lay, lay.lam0, m, "nearest-ahead", allow_chains, fixed)
+    best = _solve(circ, lay, parent, lay.lam0, tgt, w, cover, m, sep)
+    tried = [_record("nearest-ahead", best, len(parent), True)]
+    sols = [best]
+    for _ in range(max_passes):
+        cand = _choose(circ, lay, best.lam, m, "largest-margin", allow_chains, fixed)
+        changed = int(np.sum(cand != best.parent))
+        if not changed:
+            break
+        sol = _solve(circ, lay, cand, best.lam, tgt, w, cover, m, sep)
+        sols.append(sol)
+        accepted = _better(sol, best, cover)
+        tried.append(_record("largest-margin", sol, changed, accepted))
+        if not accepted:
+            break
+        best = sol
+    return lay, best, tried, sols, time.perf_counter() - start
+
+
+def _finish(circ, lay, best, tried, sols, elapsed, tgt, m, sep, cover, extra) -> MultiPlacement:
+    system, n_e = circ.system, lay.n_e
+    k = len(lay.labels) - n_e
+    graph = PursuitGraph(lay.labels, (*system.graph.targets, *best.parent.tolist()))
+    new = CBSystem(graph, (*system.alpha, *best.alpha.tolist()), (*system.mu, *(1.0,) * k))
+    eq = circling(new)
+    lag_ref = np.array([eq.stations[lab].lag_ref for lab in lay.labels])
+    v = branch_values(best.alpha, circ.alpha_ref)
+    lag = np.mod(v["lag"], TWO_PI)
+    err = _lag_error(lag_ref[n_e:], tgt) if not cover else np.zeros(k)
+    agents = {
+        lab: PlacedAgent(
+            lab,
+            lay.labels[best.parent[j]],
+            float(best.alpha[j]),
+            float(lag[j]),
+            float(lag_ref[n_e + j]),
+            None if cover else float(tgt[j]),
+            float(err[j]),
+            float(v["margin"][j]),
+            float(v["d_lag"][j]),
+            float(v["d_margin"][j]),
+        )
+        for j, lab in enumerate(lay.labels[n_e:])
+    }
+    ring = np.sort(lag_ref)
+    smallest = float(np.diff(np.concatenate([ring, [ring[0] + TWO_PI]])).min())
+    ok = best.feasible and float(err.max(initial=0)) <= EXACT
+    if ok:
+        head = "covered" if cover else f"placed {k} agents"
+        message = (
+            f"{head}: max lag error {float(err.max(initial=0)):.2g} rad, smallest margin "
+            f"{_m(float(v['margin'].min()))}, smallest gap {fa(smallest)}"
+        )
+    else:
+        message = _explain_many(circ, lay, best, err, m, sep, len(lag_ref))
+    stats = {
+        "status": best.status,
+        "iterations": sum(s.iterations for s in sols),
+        "time": elapsed,
+        "solver_time": sum(s.time for s in sols),
+        "build_time": sum(s.build for s in sols if not s.cached),
+        "solves": len(sols),
+    } | extra
+    return MultiPlacement(ok, message, agents, new, smallest, tuple(tried), stats)
+
+
+def _lag_window(m: float | None, alpha_ref: float) -> tuple[float, float] | None:
+    """Lags behind the parent with ``margin >= m`` on circling (closed form of the RH rows).
+
+    With ``a = sense alpha_b`` in (0, pi): ``h1 <= 0`` iff ``cot a >= 2m/|s|`` and, for
+    m > 0, ``h2 >= 0`` iff ``cot a <= (2 s^2 + m^2)/(m |s|)`` (for m < 0 a second lower
+    bound), ``s = sin alpha_ref``. Returns ``(2 a_lo, 2 a_hi)`` or None if empty.
+    """
+    if m is None:
+        return 0.0, TWO_PI
+    s = abs(math.sin(alpha_ref))
+    top = (2 * s * s + m * m) / (m * s) if m > 0 else math.inf
+    low = 2 * m / s if m >= 0 else max(2 * m / s, (2 * s * s + m * m) / (m * s))
+    if low > top:
+        return None
+    return 2 * math.atan2(1.0, top), 2 * math.atan2(1.0, low)
+
+
+def _explain_many(circ, lay, sol, err, m, sep, n_total) -> str:
+    parts = []
+    if sol.status not in _OK:
+        parts.append(f"the NLP did not converge ({sol.status})")
+    if sep > 0 and n_total * sep > TWO_PI + 1e-12:
+        parts.append(
+            f"min separation {fa(sep)} fits at most {math.floor(TWO_PI / sep)} agents on the "
+            f"circle, the collective would have {n_total}"
+        )
+    n_e, lam = lay.n_e, lay.lam0
+    at_pos = np.argsort(lay.posof)  # position -> agent
+    window = _lag_window(m, circ.alpha_ref)
+    bad = np.nonzero((err > EXACT) | (sol.margin < (-np.inf if m is None else m - 1e-7)))[0]
+    for j in bad[:5]:
+        u, par = n_e + j, int(sol.parent[j])
+        why = []
+        rel = float(np.mod(lam[u] - lam[par], TWO_PI))
+        if window is None:
+            why.append(f"no lag reaches margin {m:g} on this circle")
+        elif not window[0] <= rel <= window[1]:
+            lo, hi = (float(np.mod(lam[par] + w, TWO_PI)) for w in window)
+            why.append(f"margin >= {m:g} via {lay.labels[par]} allows lags {fa(lo)} to {fa(hi)}")
+        at = lay.posof[u]
+        prev, nxt = at_pos[at - 1], at_pos[(at + 1) % n_total]
+        for v in (prev, nxt):
+            if sep > 0 and _lag_error(lam[v], lam[u]) < sep:
+                why.append(f"separation {fa(sep)} from {lay.labels[v]} (at {fa(lam[v])})")
+        if why and window is not None and sol.status not in _OK:
+            why.append(
+                f"the fixed cyclic order keeps it between {lay.labels[prev]} at "
+                f"{fa(lam[prev])} and {lay.labels[nxt]} at {fa(lam[nxt])}"
+            )
+        kids = np.nonzero(sol.parent == u)[0]
+        if m is not None and kids.size and np.min(np.abs(sol.margin[kids] - m)) < 1e-5:
+            why.append(f"the margin of its pursuer {lay.labels[n_e + kids[0]]}")
+        parts.append(
+            f"agent {lay.labels[u]} misses lag {fa(lam[u])} behind {circ.ref} by "
+            f"{_small(err[j])} (margin {_m(sol.margin[j])}): {'; '.join(why) or 'see the solver'}"
+        )
+    if len(bad) > 5:
+        parts.append(f"... {len(bad) - 5} more agents off station")
+    return "; ".join(parts) or "constraints not met"
+
+
+def _new_graph(system: CBSystem, labels: Sequence[Label]) -> PursuitGraph:
+    """The graph with the new labels appended (validated once; targets filled later)."""
+    g = system.graph
+    clash = [lab for lab in labels if str(lab) in {str(x) for x in g.labels}]
+    if clash:
+        raise GraphError(f"agent {clash[0]} already exists; choose a new label")
+    return PursuitGraph((*g.labels, *labels), (*g.targets, *(0,) * len(labels)))
+
+
+def _fixed(graph: PursuitGraph, n_e: int, parents: Mapping | None) -> dict[int, int]:
+    out = {}
+    for child, par in (parents or {}).items():
+        j = graph.index(child) - n_e
+        if j < 0:
+            raise ParameterError(f"parents: agent {child} is not a new agent")
+        out[j] = graph.index(par)
+    for j in out:  # no cycle among new agents
+        seen, u = set(), j
+        while u in out and out[u] >= n_e:
+            if u in seen:
+                raise ParameterError(
+                    f"parents: new agents form a cycle through {graph.label(n_e + j)}"
+                )
+            seen.add(u)
+            u = out[u] - n_e
+    return out
+
+
+def place_agents(
+    system: CBSystem,
+    requests: Mapping[Label, float] | Sequence[tuple],
+    *,
+    min_margin: float | None = 0.0,
+    min_separation: float = 0.0,
+    parents: Mapping[Label, Label] | None = None,
+    allow_chains: bool = True,
+    max_passes: int = 3,
+) -> MultiPlacement:
+    """Place k new agents at k target lags with one NLP (see the module's Design).
+
+    Parameters
+    ----------
+    system : CBSystem
+        A connected collective with a circling equilibrium.
+    requests : mapping or sequence
+        ``{label: lag}`` or ``(label, lag)`` / ``(label, lag, behind)`` tuples; lags in
+        radians behind `behind` (default the reference agent, an existing agent).
+    min_margin : float or None
+        Every new agent's margin must be at least this (1/tau); None: no requirement.
+    min_separation : float
+        Smallest allowed gap (rad) between consecutive stations involving a new agent;
+        the cyclic order (sorted by target lag) is kept fixed.
+    parents : mapping, optional
+        Fixed parents ``{new label: parent label}`` (existing or new agents).
+    allow_chains : bool
+        New agents may pursue earlier new agents (earlier in the cyclic order).
+    max_passes : int
+        Improvement passes after the greedy nearest-ahead assignment.
+
+    Examples
+    --------
+    >>> from cbopt import cb_system
+    >>> s = cb_system("1>2,2>3,3>1", [math.pi / 3, math.pi / 4, 5 * math.pi / 12])
+    >>> r = place_agents(s, {4: math.radians(200), 5: math.radians(300)}, min_margin=0.1)
+    >>> r.success, [r.agents[lab].pursues for lab in (4, 5)]
+    (True, [3, 2])
+    """
+    circ = _circle(system)
+    items = list(requests.items()) if isinstance(requests, Mapping) else list(requests)
+    if not items:
+        raise ParameterError("no placement requests")
+    labels, lags = [], []
+    for item in items:
+        if not 2 <= len(item) <= 3:
+            raise ParameterError(f"bad request {item!r}: use (label, lag) or (label, lag, behind)")
+        behind = item[2] if len(item) == 3 else circ.ref
+        behind = system.graph.label(system.graph.index(behind))
+        labels.append(item[0])
+        lags.append(float(np.mod(float(item[1]) + circ.lag_ref[behind], TWO_PI)))
+    graph = _new_graph(system, labels)
+    tgt = np.asarray(lags)
+    fixed = _fixed(graph, system.n, parents)
+    m, sep = _level(min_margin), float(min_separation)
+    args = (tgt, np.ones(len(tgt)), 0.0, m, sep, fixed, allow_chains, max_passes)
+    lay, best, tried, sols, elapsed = _place_many(circ, graph, tgt, *args)
+    return _finish(circ, lay, best, tried, sols, elapsed, tgt, m, sep, False, {})
+
+
+def cover(
+    system: CBSystem,
+    k: int,
+    *,
+    min_margin: float | None = 0.0,
+    min_separation: float = 0.0,
+    labels: Sequence[Label] | None = None,
+    allow_chains: bool = True,
+    max_passes: int = 3,
+) -> MultiPlacement:
+    """Add k agents spreading the collective evenly: maximise the smallest phase gap.
+
+    The count per arc between existing stations is the greedy max-min allocation (each
+    next agent to the arc whose gap ``arc/(n + 1)`` is largest; optimal without margins,
+    reported as ``stats["gap_bound"]``); one NLP then maximises the smallest gap touching a
+    new agent with every margin >= `min_margin` and gap >= `min_separation`.
+
+    Examples
+    --------
+    >>> from cbopt import cb_system
+    >>> s = cb_system("1>2,2>3,3>1", [math.pi / 3, math.pi / 4, 5 * math.pi / 12])
+    >>> r = cover(s, 6, min_margin=0.1)
+    >>> r.success, round(math.degrees(r.smallest_gap), 6)
+    (True, 37.5)
+    """
+    circ = _circle(system)
+    k = int(k)
+    if k < 1:
+        raise ParameterError(f"coverage needs k >= 1 new agents, got {k}")
+    g = system.graph
+    if labels is None:
+        ints = [lab for lab in g.labels if isinstance(lab, int)]
+        first = max(ints, default=0) + 1
+        labels = list(range(first, first + k))
+    if len(labels) != k:
+        raise ParameterError(f"{k} labels needed, got {len(labels)}")
+    ring = np.sort(np.asarray(list(circ.lag_ref.values())))
+    arcs = np.diff(np.concatenate([ring, [ring[0] + TWO_PI]]))
+    count = np.zeros(len(arcs), dtype=int)
+    for _ in range(k):
+        count[np.argmax(arcs / (count + 1))] += 1
+    guess = np.concatenate(
+        [ring[i] + arcs[i] * np.arange(1, c + 1) / (c + 1) for i, c in enumerate(count)]
+    )
+    graph = _new_graph(system, labels)
+    m, sep = _level(min_margin), float(min_separation)
+    args = (guess, np.zeros(k), 1.0, m, sep, {}, allow_chains, max_passes)
+    lay, best, tried, sols, elapsed = _place_many(circ, graph, guess, *args)
+    extra = {"gap_bound": float(np.min(arcs / (count + 1))), "allocation": count.tolist()}
+    return _finish(circ, lay, best, tried, sols, elapsed, guess, m, sep, True, extra)
+
+
+def bench_placement(sizes: Sequence[int] = (10, 100, 1000), seed: int = 0) -> list[dict]:
+    """Time the one-NLP multi-placement against k separate 1-D solves; print a table.
+
+    Fig 2b's cycle, k jittered evenly spaced target lags, ``min_margin = 0.1``,
+    ``min_separation`` a quarter of the spacing. The baseline is what a user would
+    write without the vectorised NLP: one cached 1-D NLP per agent with the same
+    parents (no separation). ``ratio = loop time / one-NLP time``; the one-NLP time
+    includes the cold build (cache cleared).
+    """
+    system = CBSystem(
+        PursuitGraph((1, 2, 3), (1, 2, 0)), (math.pi / 3, math.pi / 4, 5 * math.pi / 12), (1.0,) * 3
+    )
+    rng = np.random.default_rng(seed)
+    rows = []
+    for k in sizes:
+        step = TWO_PI / (k + 1)
+        lags = (np.arange(1, k + 1) + rng.uniform(-0.2, 0.2, k)) * step
+        for e in circling(system).stations.values():  # keep clear of the cycle's stations
+            d = wrap(lags - e.lag_ref)
+            lags = np.where(np.abs(d) < 0.3 * step, e.lag_ref + np.copysign(0.3 * step, d), lags)
+        _multi_solver.cache_clear()
+        t0 = time.perf_counter()
+        res = place_agents(
+            system,
+            [(100 + j, t) for j, t in enumerate(lags)],
+            min_margin=0.1,
+            min_separation=0.25 * step,
+        )
+        total = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        lag_ref = {lab: st.lag_ref for lab, st in circling(system).stations.items()}
+        lag_ref |= {lab: a.lag_ref for lab, a in res.agents.items()}
+        for j, a in enumerate(res.agents.values()):
+            r = float(np.mod(lags[j] - lag_ref[a.pursues], TWO_PI))
+            p = [r, 0.0, math.pi / 3, 0.0, 0.1, 0.0]
+            _solve_1d("circling", [r / 2], p, EDGE, math.pi - EDGE, 0.1)
+        loop = time.perf_counter() - t0
+        rows.append(
+            {
+                "k": k,
+                "build_s": res.stats["build_time"],
+                "solve_s": res.stats["solver_time"],
+                "total_s": total,
+                "iterations": res.stats["iterations"],
+                "status": res.stats["status"],
+                "success": res.success,
+                "loop_s": loop,
+                "ratio": loop / total,
+            }
+        )
+    head = ("k", "build s", "solve s", "total s", "iter", "loop of 1-D s", "ratio", "ok")
+    print("{:>6} {:>9} {:>9} {:>9} {:>6} {:>14} {:>7} {:>4}  status".format(*head))
+    for r in rows:
+        print(
+            f"{r['k']:>6} {r['build_s']:>9.3f} {r['solve_s']:>9.3f} {r['total_s']:>9.3f} "
+            f"{r['iterations']:>6} {r['loop_s']:>14.3f} {r['ratio']:>7.2f} "
+            f"{'yes' if r['success'] else 'no':>4}  {r['status']}"
+        )
+    return rows
