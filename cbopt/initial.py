@@ -47,6 +47,8 @@ def random_state(
     (9,)
     """
     n = graph.n
+    if seed is not None and (not isinstance(seed, int | np.integer) or seed < 0):
+        raise ParameterError(f"seed must be a non-negative integer, got {seed!r}")
     rng = np.random.default_rng(seed)
     scale = 2.0 * np.sqrt(n) if scale is None else float(scale)
     if not (np.isfinite(scale) and scale > 0):

@@ -33,8 +33,10 @@ def _deg(rad: float | None) -> str:
 
 
 def _name(e: Equilibrium) -> str:
-    comp = f", component {e.component}" if e.component else ""
-    return e.kind + ("" if e.k is None else f" (k = {e.k}{comp})")
+    parts = ([] if e.k is None else [f"k = {e.k}"]) + (
+        [f"component {e.component}"] if e.component else []
+    )
+    return e.kind + (f" ({', '.join(parts)})" if parts else "")
 
 
 def _slug(e: Equilibrium) -> str:
@@ -156,8 +158,7 @@ def _section(e, r, path, save_plane, damping_table, linearize) -> list[str]:
         closed = np.sort_complex(closed_form_branch_eigenvalues(e, lab))
         for v, cf in zip(np.sort_complex(modes.eigenvalues_tau), closed, strict=True):
             out.append(f"| agent {lab} | {_c(v)} | {_c(v / r.rho_ref)} | {_c(cf)} |")
-    lin = linearize(e)
-    rows = damping_table(lin, time="tau")
+    rows = damping_table(linearize(e), time="tau") if r.eigenvalues_tau.size else []
     if rows:
         out += [
             "",
@@ -165,10 +166,15 @@ def _section(e, r, path, save_plane, damping_table, linearize) -> list[str]:
             "|---|---|---|---|",
         ]
         for row in rows:
+            if abs(row["pole"]) <= r.tol:  # a neutral mode: no frequency or damping
+                out.append(f"| {_c(row['pole'])} | 0 | neutral | inf |")
+                continue
             out.append(
                 f"| {_c(row['pole'])} | {row['wn']:.6f} | {row['zeta']:+.6f} | "
                 f"{row['time_constant']:.6g} |"
             )
+    else:
+        out += ["", "No shape state to linearise (a lone 2-cycle: its pure shape is a point)."]
     fig = save_plane(r, path.parent / f"{path.stem}_{_slug(e)}_eigenvalues.png")
     out += ["", f"![eigenvalues]({fig.name})", ""]
     return out

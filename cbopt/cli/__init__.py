@@ -42,6 +42,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CBoptError as exc:
         print(f"cbopt: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OSError as exc:  # an output path that cannot be written
+        print(
+            f"cbopt: error: cannot write {exc.filename or ''}: {exc.strerror or exc}",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("cbopt: interrupted", file=sys.stderr)
         return 130

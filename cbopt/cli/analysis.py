@@ -118,7 +118,7 @@ def _run_stability(args: argparse.Namespace) -> int:
     from ..stability import stability_all
 
     system = system_from_args(args)
-    if not (args.tol > 0 and args.rho_ref > 0):
+    if not (0 < args.tol < math.inf and 0 < args.rho_ref < math.inf):
         raise CBoptError("--tol and --rho-ref must be > 0")
     pairs = stability_all(system, tol=args.tol, rho_ref=args.rho_ref)
     if args.report:

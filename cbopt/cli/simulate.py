@@ -66,7 +66,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
     from ..schedule import parse_event, simulate_schedule
 
     system = system_from_args(args)
-    if not (math.isfinite(args.t_final) and args.t_final > 0):
+    if not (math.isfinite(args.t_final) and 0 < args.t_final <= 1e6):
         raise CBoptError("--t-final must be a positive number")
     samples = args.samples or max(200, round(10 * args.t_final) + 1)
     if samples < 2:
@@ -172,6 +172,8 @@ def _run_demo(args: argparse.Namespace) -> int:
     from ..demo import FIG2, run_scenario
     from ..plotting import animate_trajectory, fig2_panel, save_trajectory_figure
 
+    if not (0 < args.t_final <= 1e6 and 0 < args.plot_time < math.inf):
+        raise CBoptError("--t-final must be in (0, 1e6] and --plot-time positive")
     start = time.perf_counter()
     results = []
     for sc in tqdm(FIG2, desc="Fig 2 scenarios", disable=args.json, leave=False):
