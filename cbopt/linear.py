@@ -444,3 +444,29 @@ def controllability(lin: Linearization) -> dict:
         "uncontrollable_states": n - rank,
         "agents": agents,
     }
+
+
+def lqr_gain(a, b, q, r) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Continuous-time LQR gain by `control.lqr` (python-control's convention).
+
+    Minimises ``integral (z' Q z + v' R v)`` for ``z' = A z + B v`` with the
+    feedback ``v = -K z``. The same ``K`` serves rescaled and real time (scaling
+    time scales the cost by a constant and the poles by ``1/rho_ref``).
+
+    Returns
+    -------
+    gain : ndarray (m, n)
+        ``K`` (apply ``v = -K z``).
+    riccati : ndarray (n, n)
+        The stabilising solution ``S`` of the algebraic Riccati equation.
+    poles : ndarray of complex (n,)
+        Closed-loop poles, the eigenvalues of ``A - B K``.
+
+    Examples
+    --------
+    >>> k, s, e = lqr_gain([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], [[1.0, 0.0], [0.0, 1.0]], 1.0)
+    >>> bool(np.all(e.real < 0))
+    True
+    """
+    k, s, e = ct.lqr(np.atleast_2d(a), np.atleast_2d(b), np.atleast_2d(q), np.atleast_2d(r))
+    return np.asarray(k, dtype=float), np.asarray(s, dtype=float), np.asarray(e, dtype=complex)

@@ -11,6 +11,12 @@ from .analysis import plot_phase_portrait as plot_phase_portrait
 from .analysis import save_alpha_locus as save_alpha_locus
 from .analysis import save_eigenvalue_plane as save_eigenvalue_plane
 from .analysis import save_phase_portrait as save_phase_portrait
+from .steering import feedback_demo as feedback_demo
+from .steering import plot_feedback as plot_feedback
+from .steering import plot_steering as plot_steering
+from .steering import save_feedback_figure as save_feedback_figure
+from .steering import save_steering_figure as save_steering_figure
+from .steering import transient_demo as transient_demo
 from .trajectories import MANY_AGENTS as MANY_AGENTS
 from .trajectories import animate_trajectory as animate_trajectory
 from .trajectories import fig2_panel as fig2_panel
