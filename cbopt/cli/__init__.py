@@ -12,7 +12,7 @@ import sys
 from collections.abc import Sequence
 
 from ..errors import CBoptError
-from . import analysis, bench, place, simulate
+from . import analysis, bench, place, simulate, study
 from .common import EXIT_BAD_INPUT, Parser
 
 
@@ -31,6 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
     analysis.add_locus_parser(sub)
     bench.add_parser(sub)
     place.add_parser(sub)
+    study.add_parser(sub)
     return parser
 
 

@@ -11,6 +11,11 @@ from .analysis import plot_phase_portrait as plot_phase_portrait
 from .analysis import save_alpha_locus as save_alpha_locus
 from .analysis import save_eigenvalue_plane as save_eigenvalue_plane
 from .analysis import save_phase_portrait as save_phase_portrait
+from .maps import plot_category_map as plot_category_map
+from .maps import save_category_map as save_category_map
+from .maps import save_histogram as save_histogram
+from .maps import save_loss_matrix as save_loss_matrix
+from .maps import save_stability_map as save_stability_map
 from .steering import feedback_demo as feedback_demo
 from .steering import plot_feedback as plot_feedback
 from .steering import plot_steering as plot_steering

@@ -1,0 +1,163 @@
+"""``cbopt study``: run, inspect, report and export batch studies.
+
+Sub-commands: ``run FILE`` (plan -> resumable run -> report), ``status FILE``,
+``report FILE`` and ``export FILE --format parquet|csv``. Every one takes
+``--tiny`` (the file's ``[tiny]`` overrides, results in ``<name>-tiny``) and
+``--results DIR`` (default ``results``). ``run`` exits 0 when every case is
+done, 1 when some failed (rerun with ``--retry-failed``), 130 when
+interrupted (finished cases are kept: rerun to continue).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .common import print_json
+
+EXIT_FAILED_CASES = 1
+EXIT_INTERRUPTED = 130
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "study",
+        help="batch studies from TOML files: run, status, report, export",
+        description="Batch studies: a TOML file names a task (simulate, equilibria, stability, "
+        "loss, or a registered one) and a parameter sweep. Cases have stable ids hashed from "
+        "their parameters; finished cases are stored in <results>/<name>/store.sqlite and "
+        "skipped on rerun.",
+    )
+    commands = p.add_subparsers(dest="study_command", required=True, parser_class=type(p))
+
+    run = commands.add_parser("run", help="run the cases not stored yet, then write the report")
+    _common(run)
+    run.add_argument(
+        "--executor",
+        choices=("serial", "process", "dask"),
+        default=None,
+        help="where cases run: this process, a process pool (default), or Dask",
+    )
+    run.add_argument(
+        "--scheduler",
+        metavar="ADDR",
+        help="join a running Dask cluster, e.g. tcp://host:8786 (implies --executor dask)",
+    )
+    run.add_argument("--workers", type=int, help="worker processes (default: all cores)")
+    run.add_argument("--retry-failed", action="store_true", help="rerun cases that failed")
+    run.set_defaults(run=_run)
+
+    status = commands.add_parser("status", help="done / failed / pending cases per part")
+    _common(status)
+    status.set_defaults(run=_status)
+
+    report = commands.add_parser("report", help="write report.md and the figures")
+    _common(report)
+    report.set_defaults(run=_report)
+
+    export = commands.add_parser("export", help="flat table per part (parameters + metrics)")
+    _common(export)
+    export.add_argument("--format", choices=("parquet", "csv"), default="parquet")
+    export.set_defaults(run=_export)
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("file", type=Path, metavar="FILE", help="study file (TOML)")
+    p.add_argument("--tiny", action="store_true", help="apply the file's [tiny] overrides")
+    p.add_argument(
+        "--results", type=Path, default=Path("results"), help="results root (default results)"
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _load(args: argparse.Namespace):
+    from ..study import load_study
+
+    return load_study(args.file, tiny=args.tiny)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from ..study import plan_study, run_study, write_report
+
+    spec = _load(args)
+    plan_study(spec)  # every bad value is reported before anything runs
+    executor = args.executor or ("dask" if args.scheduler else "process")
+    summary = run_study(
+        spec,
+        results=args.results,
+        executor=executor,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        retry_failed=args.retry_failed,
+        progress=not args.json and sys.stderr.isatty(),
+    )
+    out = summary.as_dict()
+    if not summary.interrupted:
+        out["report"] = str(write_report(spec, args.results))
+    if args.json:
+        print_json(out)
+    else:
+        print(
+            f"{spec.name}: {summary.ran} cases run ({summary.ran_failed} failed), "
+            f"{summary.skipped} already stored; {summary.done}/{summary.planned} done, "
+            f"{summary.failed} failed, {summary.pending} pending "
+            f"({summary.elapsed:.1f} s, {summary.rate:.1f} cases/s, {summary.executor} "
+            f"x{summary.workers})"
+        )
+        if "report" in out:
+            print(f"report: {out['report']}")
+    if summary.interrupted:
+        print(
+            f"cbopt: interrupted: {summary.done} of {summary.planned} cases done and saved "
+            f"({summary.ran} this run); rerun to continue",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
+    if summary.failed:
+        if not args.json:
+            print(f"{summary.failed} failed cases: see the report; rerun with --retry-failed")
+        return EXIT_FAILED_CASES
+    return 0
+
+
+def _status(args: argparse.Namespace) -> int:
+    from ..study import study_status
+
+    st = study_status(_load(args), args.results)
+    if args.json:
+        print_json(st.as_dict())
+        return 0
+    print(f"{st.study}: {st.done}/{st.planned} done, {st.failed} failed, {st.pending} pending")
+    for p in st.parts:
+        print(
+            f"    {p.part} ({p.task}): {p.done}/{p.planned} done, {p.failed} failed, "
+            f"{p.pending} pending"
+        )
+    if st.other:
+        print(f"    ({st.other} stored cases are not in the current plan)")
+    print(f"store: {st.store}")
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from ..study import write_report
+
+    path = write_report(_load(args), args.results)
+    if args.json:
+        print_json({"report": str(path)})
+    else:
+        print(f"report: {path}")
+    return 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    from ..study import export_study
+
+    paths = export_study(_load(args), args.format, args.results)
+    if args.json:
+        print_json({"files": [str(p) for p in paths]})
+    else:
+        for path in paths:
+            print(path)
+    return 0

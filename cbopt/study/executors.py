@@ -1,0 +1,178 @@
+"""Where chunks of cases run: in this process, a process pool, or on Dask.
+
+Every executor takes jobs ``(task, [(id, params), ...])`` and yields each
+job's results as it completes. Only worker processes run tasks (the serial
+executor excepted); CasADi objects are never shipped (see `cbopt.study.worker`).
+
+- ``serial``: one chunk after another in this process.
+- ``process``: `concurrent.futures.ProcessPoolExecutor` with the forkserver
+  start method where available (spawn otherwise; never fork, which would copy
+  CasADi state), one worker per core by default.
+- ``dask``: a Dask ``LocalCluster(processes=True, threads_per_worker=1)``, or an
+  existing cluster when a scheduler address is given. This module is the only
+  one in cbopt that imports Dask.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing as mp
+import os
+from collections.abc import Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+
+from .errors import StudyError
+from .registry import Task
+from .store import CaseResult
+from .worker import init_worker, run_chunk
+
+EXECUTORS = ("serial", "process", "dask")
+Job = tuple[Task, list[tuple[str, dict]]]
+
+
+class SerialExecutor:
+    """Run chunks in this process, in order."""
+
+    name = "serial"
+
+    def __init__(self, workers: int | None = None) -> None:
+        self.workers = 1
+
+    def __enter__(self) -> SerialExecutor:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        return None
+
+    def run(self, jobs: Sequence[Job]) -> Iterator[list[CaseResult]]:
+        """Yield each job's results."""
+        for task, cases in jobs:
+            yield run_chunk(task, cases)
+
+    def stop(self) -> None:
+        """Nothing is pending."""
+
+
+class ProcessExecutor:
+    """A pool of worker processes (forkserver or spawn)."""
+
+    name = "process"
+
+    def __init__(self, workers: int | None = None) -> None:
+        self.workers = workers or os.cpu_count() or 1
+        self._pool: ProcessPoolExecutor | None = None
+        self._futures: list = []
+
+    def __enter__(self) -> ProcessExecutor:
+        method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
+        ctx = mp.get_context(method)
+        if method == "forkserver":
+            ctx.set_forkserver_preload([f"{__package__}.worker", f"{__package__}.tasks"])
+        self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=init_worker)
+        return self
+
+    def run(self, jobs: Sequence[Job]) -> Iterator[list[CaseResult]]:
+        """Submit every job, yield results as they complete."""
+        pool = self._pool
+        if pool is None:
+            raise RuntimeError("use the executor as a context manager")
+        self._futures = [pool.submit(run_chunk, task, cases) for task, cases in jobs]
+        for future in as_completed(self._futures):
+            yield future.result()
+
+    def stop(self) -> None:
+        """Cancel pending chunks and end the workers now (running chunks are lost)."""
+        if self._pool is None:
+            return
+        for f in self._futures:
+            f.cancel()
+        processes = list(getattr(self._pool, "_processes", {}).values())
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for p in processes:
+            p.terminate()
+        for p in processes:
+            p.join(timeout=5)
+        self._pool = None
+
+    def __exit__(self, exc_type, *exc) -> None:
+        if exc_type is not None:
+            self.stop()
+        elif self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+
+
+class DaskExecutor:
+    """Chunks as Dask futures on a local or remote cluster."""
+
+    name = "dask"
+
+    def __init__(self, workers: int | None = None, scheduler: str | None = None) -> None:
+        self.workers = workers or os.cpu_count() or 1
+        self.scheduler = scheduler
+        self._client = None
+        self._cluster = None
+        self._futures: list = []
+
+    def __enter__(self) -> DaskExecutor:
+        try:
+            from dask.distributed import Client, LocalCluster
+        except ImportError as exc:
+            raise StudyError(f"the dask executor needs dask[distributed]: {exc}") from None
+        if self.scheduler:
+            try:
+                self._client = Client(self.scheduler, timeout="20s")
+            except OSError as exc:
+                raise StudyError(
+                    f"cannot reach the Dask scheduler {self.scheduler}: {exc}"
+                ) from None
+            self.workers = max(1, len(self._client.nthreads()))
+        else:
+            self._cluster = LocalCluster(
+                n_workers=self.workers,
+                processes=True,
+                threads_per_worker=1,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            )
+            self._client = Client(self._cluster)
+        return self
+
+    def run(self, jobs: Sequence[Job]) -> Iterator[list[CaseResult]]:
+        """Submit every job, yield results as they complete."""
+        from dask.distributed import as_completed as dask_completed
+
+        client = self._client
+        self._futures = [client.submit(run_chunk, t, c, pure=False) for t, c in jobs]
+        for future in dask_completed(self._futures):
+            yield future.result()
+
+    def stop(self) -> None:
+        """Cancel pending chunks."""
+        if self._client is not None and self._futures:
+            self._client.cancel(self._futures)
+            self._futures = []
+
+    def __exit__(self, exc_type, *exc) -> None:
+        if exc_type is not None:
+            self.stop()
+        if self._client is not None:
+            self._client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+        self._client = self._cluster = None
+
+
+def make_executor(name: str, workers: int | None = None, scheduler: str | None = None):
+    """An executor by name (``serial``, ``process``, ``dask``)."""
+    if workers is not None and workers < 1:
+        raise StudyError(f"workers must be >= 1, got {workers}")
+    if scheduler and name != "dask":
+        raise StudyError("--scheduler joins a Dask cluster: use it with --executor dask")
+    if name == "serial":
+        return SerialExecutor()
+    if name == "process":
+        return ProcessExecutor(workers)
+    if name == "dask":
+        return DaskExecutor(workers, scheduler)
+    raise StudyError(f"unknown executor {name!r}; choose one of {', '.join(EXECUTORS)}")

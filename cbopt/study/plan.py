@@ -1,0 +1,225 @@
+"""Plan a study: resolve every case's parameters and give it a stable id.
+
+Resolution merges a part's ``[fixed]`` values with each sweep row (the row
+wins), evaluates study variables (``var.<name>``) first and every expression
+with them, fills the task's defaults, and writes the result as one flat
+mapping in canonical order: ``graph`` (normalised), ``alpha.<label>`` and
+``mu.<label>`` for every agent in graph order, the task's parameters, the
+variables, and ``tag`` when given. Per-agent values are layered: a part's
+fixed ``alpha`` (one angle for all, a list in agent order, or a table), then
+fixed ``alpha.<label>`` entries, then the same from the sweep row.
+
+The case id (`cbopt.study.records.case_id`) hashes the task name, its version
+and these parameters; the study's name and the part are not part of it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+from ..errors import CBoptError
+from ..graph import PursuitGraph
+from .errors import StudyError
+from .records import case_id
+from .registry import Param
+from .spec import PartSpec, StudySpec
+from .sweeps import Row, Value
+from .values import evaluate_scalar
+
+
+@dataclass(frozen=True)
+class Case:
+    """One planned case: id, part, task name and resolved parameters."""
+
+    id: str
+    part: str
+    task: str
+    params: dict
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Every case of a study, part by part (ids may repeat across parts).
+
+    Attributes
+    ----------
+    spec : StudySpec
+    cases : tuple of Case
+    duplicates : tuple of (str, int)
+        Per part, sweep rows dropped because they resolve to an earlier case.
+    """
+
+    spec: StudySpec
+    cases: tuple[Case, ...]
+    duplicates: tuple[tuple[str, int], ...] = ()
+
+    def part_cases(self, part: str) -> tuple[Case, ...]:
+        """The cases of one part, in sweep order."""
+        return tuple(c for c in self.cases if c.part == part)
+
+    def unique(self) -> dict[str, Case]:
+        """Cases by id (first occurrence)."""
+        out: dict[str, Case] = {}
+        for c in self.cases:
+            out.setdefault(c.id, c)
+        return out
+
+
+def plan_study(spec: StudySpec) -> Plan:
+    """Resolve every case of `spec` (StudyError naming the key path on bad values).
+
+    Examples
+    --------
+    >>> plan = plan_study(load_study("studies/basin.toml", tiny=True))  # doctest: +SKIP
+    >>> len(plan.cases)  # doctest: +SKIP
+    6
+    """
+    cases: list[Case] = []
+    duplicates = []
+    graphs: dict[str, PursuitGraph] = {}
+    with spec.located():
+        for part in spec.parts:
+            seen: set[str] = set()
+            dropped = 0
+            for row in part.sweep.rows:
+                params = resolve(part, row, graphs)
+                cid = case_id(part.task.name, part.task.version, params)
+                if cid in seen:
+                    dropped += 1
+                    continue
+                seen.add(cid)
+                cases.append(Case(cid, part.name, part.task.name, params))
+            duplicates.append((part.name, dropped))
+    return Plan(spec, tuple(cases), tuple(duplicates))
+
+
+def resolve(part: PartSpec, row: Row, graphs: dict[str, PursuitGraph] | None = None) -> dict:
+    """The resolved, flat parameters of one sweep row of `part`."""
+    task = part.task
+    layers = (dict(part.fixed), dict(row))
+    prefix = "fixed" if part.name == "main" else f"parts.{part.name}.fixed"
+    variables: dict[str, float] = {}
+    for layer in layers:
+        for name, value in layer.items():
+            if name.startswith("var."):
+                variables[name[4:]] = float(evaluate_scalar("angle", value.raw, value.path, {}))
+    out: dict = {}
+    labels: tuple = ()
+    if task.system:
+        graph = _graph(_last(layers, "graph"), prefix, graphs)
+        labels = graph.labels
+        out["graph"] = graph.to_string()
+        for name, kind, default in (("alpha", "angle", None), ("mu", "number", 1.0)):
+            values = _per_agent(name, kind, layers, labels, variables, default, prefix)
+            out.update({f"{name}.{lab}": values[str(lab)] for lab in labels})
+    for name, param in task.params:
+        out[name] = _scalar(name, param, _last(layers, name), variables, labels, prefix)
+    for name in sorted(variables):
+        out[f"var.{name}"] = variables[name]
+    tag = _last(layers, "tag")
+    if tag is not None:
+        out["tag"] = tag.raw
+    return out
+
+
+def _last(layers: Sequence[Mapping[str, Value]], name: str) -> Value | None:
+    for layer in reversed(layers):
+        if name in layer:
+            return layer[name]
+    return None
+
+
+def _graph(value: Value | None, prefix: str, graphs) -> PursuitGraph:
+    if value is None:
+        raise StudyError(f'{prefix}.graph: missing; set graph = "1>2,2>1" in [fixed]')
+    text = str(value.raw)
+    if graphs is not None and text in graphs:
+        return graphs[text]
+    try:
+        graph = PursuitGraph.from_string(text)
+    except CBoptError as exc:
+        raise StudyError(f"{value.path}: {exc}") from None
+    if graphs is not None:
+        graphs[text] = graph
+    return graph
+
+
+def _check(name: str, kind: str, v: float, path: str, positive: bool) -> float:
+    if positive and not v > 0:
+        raise StudyError(f"{path}: {name} must be > 0, got {v:g}")
+    return v
+
+
+def _per_agent(name, kind, layers, labels, variables, default, prefix) -> dict[str, float]:
+    index = [str(lab) for lab in labels]
+    got: dict[str, float] = {}
+    positive = name == "mu"
+
+    def value(raw, path):
+        return _check(
+            name, kind, float(evaluate_scalar(kind, raw, path, variables)), path, positive
+        )
+
+    for layer in layers:
+        base = layer.get(name)
+        if base is not None:
+            raw, path = base.raw, base.path
+            if isinstance(raw, list):
+                if len(raw) != len(index):
+                    raise StudyError(
+                        f"{path}: {len(index)} values needed (agents {', '.join(index)}), "
+                        f"got {len(raw)}"
+                    )
+                got.update(
+                    {
+                        lab: value(v, f"{path}[{i}]")
+                        for i, (lab, v) in enumerate(zip(index, raw, strict=True))
+                    }
+                )
+            elif isinstance(raw, dict):
+                for key, v in raw.items():
+                    if key not in index:
+                        raise StudyError(
+                            f"{path}.{key}: no agent {key} in the graph (agents {', '.join(index)})"
+                        )
+                    got[key] = value(v, f"{path}.{key}")
+            else:
+                got.update(dict.fromkeys(index, value(raw, path)))
+        for key, v in layer.items():
+            if key.startswith(name + "."):
+                lab = key[len(name) + 1 :]
+                if lab not in index:
+                    raise StudyError(
+                        f"{v.path}: no agent {lab} in the graph (agents {', '.join(index)})"
+                    )
+                got[lab] = value(v.raw, v.path)
+    missing = [lab for lab in index if lab not in got]
+    if missing and default is None:
+        raise StudyError(
+            f"{prefix}: no {name} for agent {missing[0]}: give {name} in [fixed] "
+            f"or {name}.{missing[0]} in the sweep"
+        )
+    return {lab: got.get(lab, default) for lab in index}
+
+
+def _scalar(name: str, param: Param, value: Value | None, variables, labels, prefix):
+    if value is None:
+        if param.required:
+            raise StudyError(
+                f"{prefix}.{name}: parameter {name!r} is required: set it in [fixed] or the sweep"
+            )
+        return param.default
+    v = evaluate_scalar(param.kind, value.raw, value.path, variables)
+    if param.kind in ("angle", "number"):
+        return _check(name, param.kind, float(v), value.path, param.positive)
+    if param.kind == "int" and param.positive and not v > 0:
+        raise StudyError(f"{value.path}: {name} must be > 0, got {v}")
+    if param.kind == "label":
+        by_text = {str(lab): lab for lab in labels}
+        if str(v) not in by_text:
+            raise StudyError(
+                f"{value.path}: no agent {v} in the graph (agents {', '.join(by_text)})"
+            )
+        return by_text[str(v)]
+    return v

@@ -1,0 +1,212 @@
+"""``report.md`` of a study: parameters, counts, figures, cases, failures.
+
+Extra sections come from *report generators* named in the study's
+``[report] generators = [...]``: functions ``fn(context) -> list of Markdown
+lines`` registered with `register_report_generator` (a study's ``imports``
+may register more). An unknown generator name is skipped with a
+`StudyWarning` and a note in the report; it never fails the report.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from . import manifest
+from .errors import StudyWarning
+from .export import Record, collect
+from .figures import draw
+from .plan import Plan, plan_study
+from .records import select
+from .runner import DEFAULT_RESULTS, study_folder
+from .spec import PartSpec, StudySpec
+
+MAX_CASE_ROWS = 40
+MAX_CATEGORIES = 12
+
+
+@dataclass(frozen=True)
+class ReportContext:
+    """What a report generator gets: the study, its records and where to write."""
+
+    spec: StudySpec
+    plan: Plan
+    records: dict[str, list[Record]]
+    folder: Path
+    figures: Path
+    options: dict = field(default_factory=dict)
+
+
+Generator = Callable[[ReportContext], list[str]]
+_GENERATORS: dict[str, Generator] = {}
+
+
+def register_report_generator(name: str, fn: Generator) -> None:
+    """Make `fn` available as ``[report] generators = ["name"]``."""
+    _GENERATORS[name] = fn
+
+
+def _fmt(value: object) -> str:
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    text = "" if value is None else str(value)
+    text = text.replace("|", "\\|").replace("\n", " ")
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _table(header: list[str], rows: list[list[object]]) -> list[str]:
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(_fmt(v) for v in row) + " |" for row in rows]
+    return [*out, ""]
+
+
+def _counts(part: PartSpec, records: list[Record]) -> list[str]:
+    done = [r for r in records if r.status == "done"]
+    flat = [select(r.flat, part.metrics) for r in done]
+    keys = list(dict.fromkeys(k for f in flat for k in f))
+    lines = []
+    for key in keys:
+        if key.endswith(("message", "reason")):
+            continue
+        values = [f.get(key) for f in flat]
+        if not all(v is None or isinstance(v, str | bool) for v in values):
+            continue
+        counts = Counter("none" if v is None else str(v) for v in values)
+        if len(counts) > MAX_CATEGORIES:
+            continue
+        rows = [[k, n, f"{n / len(values):.1%}"] for k, n in counts.most_common()]
+        lines += [f"`{key}`:", "", *_table(["value", "cases", "fraction"], rows)]
+    return lines
+
+
+def _cases(part: PartSpec, records: list[Record]) -> list[str]:
+    done = [r for r in records if r.status is not None]
+    if not done or len(done) > MAX_CASE_ROWS:
+        return []
+    varying = [k for k in done[0].params if len({str(r.params.get(k)) for r in done}) > 1]
+    if "tag" in done[0].params and "tag" not in varying:
+        varying.insert(0, "tag")
+    metrics = part.metrics or ("outcome",)
+    keys = list(dict.fromkeys(k for r in done for k in select(r.flat, metrics)))
+    rows = [
+        [
+            r.id,
+            *(r.params.get(k) for k in varying),
+            r.status,
+            *(select(r.flat, metrics).get(k) for k in keys),
+        ]
+        for r in done
+    ]
+    return ["### Cases", "", *_table(["id", *varying, "case", *keys], rows)]
+
+
+def _part(part: PartSpec, records: list[Record], figures: Path, folder: Path) -> list[str]:
+    task = part.task
+    n = len(records)
+    done = sum(r.status == "done" for r in records)
+    failed = sum(r.status == "failed" for r in records)
+    lines = [f"## Part `{part.name}`: task `{task.name}` (version {task.version})", ""]
+    if part.description:
+        lines += [part.description, ""]
+    lines += ["### Parameters", ""]
+    if part.fixed:
+        lines += _table(["fixed", "as written"], [[k, v.raw] for k, v in part.fixed])
+    if part.sweep.axes:
+        seed = (
+            "" if part.sweep.sampler_seed is None else f", sampler seed {part.sweep.sampler_seed}"
+        )
+        lines += [f"Sweep: `{part.sweep.mode}`, {len(part.sweep.rows)} rows{seed}.", ""]
+        lines += _table(["swept", "values"], [list(a) for a in part.sweep.axes])
+    lines += [f"Cases: {n} ({done} done, {failed} failed, {n - done - failed} pending).", ""]
+    counts = _counts(part, records)
+    if counts:
+        lines += ["### Counts", "", *counts]
+    drawn = [draw(part, records, p, i, figures) for i, p in enumerate(part.plots)]
+    if drawn:
+        lines += ["### Figures", ""]
+        for f in drawn:
+            if f.path is None:
+                lines += [f"- {f.title}: not drawn ({f.note})", ""]
+            else:
+                rel = f.path.relative_to(folder).as_posix()
+                note = f" ({f.note})" if f.note else ""
+                lines += [f"![{f.title}]({rel})", "", f"*{f.title}*{note}", ""]
+    lines += _cases(part, records)
+    fails = [r for r in records if r.status == "failed"]
+    if fails:
+        lines += [
+            "### Failures",
+            "",
+            *_table(["id", "error"], [[r.id, r.error] for r in fails[:10]]),
+        ]
+    return lines
+
+
+def write_report(spec: StudySpec, results: str | Path = DEFAULT_RESULTS) -> Path:
+    """Write ``<results>/<study>/report.md`` and its figures; returns its path."""
+    plan = plan_study(spec)
+    folder = study_folder(spec, results)
+    figures = folder / "figures"
+    records = collect(plan, results)
+    info = manifest.read(folder / "manifest.json")
+    git = info.get("git") or {}
+    version = (info.get("versions") or manifest.versions()).get("cbopt")
+    lines = [f"# Study `{spec.name}`{' (tiny)' if spec.tiny else ''}", ""]
+    if spec.description:
+        lines += [spec.description, ""]
+    lines += [
+        f"- study file: `{spec.source}` (sha256 `{spec.sha256[:16]}`)",
+        f"- results: `{folder}` (store `store.sqlite`, manifest `manifest.json`)",
+        f"- cbopt {version}, git commit `{git.get('commit', 'unknown')}`"
+        f"{' (dirty)' if git.get('dirty') else ''}",
+        f"- report written {manifest.now()}",
+        "",
+    ]
+    summary = []
+    for part in spec.parts:
+        recs = records[part.name]
+        done = sum(r.status == "done" for r in recs)
+        failed = sum(r.status == "failed" for r in recs)
+        summary.append(
+            [part.name, part.task.name, len(recs), done, failed, len(recs) - done - failed]
+        )
+    lines += [
+        "## Summary",
+        "",
+        *_table(["part", "task", "cases", "done", "failed", "pending"], summary),
+    ]
+    for part in spec.parts:
+        lines += _part(part, records[part.name], figures, folder)
+    options = dict(spec.report.options)
+    for name in spec.report.generators:
+        fn = _GENERATORS.get(name)
+        if fn is None:
+            warnings.warn(
+                f"{spec.source}: report generator {name!r} is unknown; skipped",
+                StudyWarning,
+                stacklevel=2,
+            )
+            lines += [f"> report generator `{name}` is not registered; skipped", ""]
+            continue
+        context = ReportContext(spec, plan, records, folder, figures, options.get(name, {}))
+        lines += fn(context)
+    path = folder / "report.md"
+    folder.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines).rstrip() + "\n")
+    return path
+
+
+def _failures(context: ReportContext) -> list[str]:
+    lines = ["## Failures with tracebacks", ""]
+    for part, recs in context.records.items():
+        for r in recs:
+            if r.status == "failed":
+                tb = (r.traceback or "").rstrip()
+                lines += [f"### `{part}` case `{r.id}`: {r.error}", "", "```", tb, "```", ""]
+    return lines if len(lines) > 2 else [*lines, "No failed cases.", ""]
+
+
+register_report_generator("failures", _failures)

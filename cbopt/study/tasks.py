@@ -1,0 +1,161 @@
+"""The built-in study tasks: ``simulate``, ``equilibria`` and ``stability``.
+
+Each task turns one case's resolved parameters into a JSON-ready dictionary
+whose nested keys flatten (with dots) into export columns. Tasks build their
+own systems and initial states from the parameters; the CasADi integrators
+they use are cached per worker process by `cbopt.simulate`.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Mapping
+
+import numpy as np
+
+from ..graph import PursuitGraph
+from ..system import CBSystem
+from .registry import Param, register_task
+
+SIMULATE_PARAMS: dict[str, Param] = {
+    "t_final": Param("number", 200.0, positive=True, doc="simulated time"),
+    "samples": Param("int", None, doc="output samples (default 10 per unit time, >= 200)"),
+    "seed": Param("int", 0, doc="seed of the random start"),
+    "start": Param("str", "random", choices=("random", "manifold"), doc="kind of start"),
+    "method": Param("str", "cvodes", choices=("cvodes", "rk"), doc="integrator"),
+    "rtol": Param("number", 1e-8, positive=True, doc="CVODES relative tolerance"),
+    "atol": Param("number", 1e-10, positive=True, doc="CVODES absolute tolerance"),
+    "collision_distance": Param("number", 1e-3, positive=True, doc="collision arc length"),
+    "classify": Param("bool", True, doc="classify the outcome (cbopt.classify)"),
+}
+STABILITY_PARAMS: dict[str, Param] = {
+    "tol": Param("number", 1e-8, positive=True, doc="real parts within tol of 0 are marginal"),
+    "rho_ref": Param("number", 1.0, positive=True, doc="reference length of real-time spectra"),
+}
+
+
+@functools.lru_cache(maxsize=256)
+def _graph(spec: str) -> PursuitGraph:
+    return PursuitGraph.from_string(spec)
+
+
+def system_from_params(params: Mapping[str, object]) -> CBSystem:
+    """The `CBSystem` of a case (``graph``, ``alpha.<label>``, ``mu.<label>``)."""
+    graph = _graph(str(params["graph"]))
+    alpha = tuple(float(params[f"alpha.{lab}"]) for lab in graph.labels)
+    mu = tuple(float(params[f"mu.{lab}"]) for lab in graph.labels)
+    return CBSystem(graph, alpha, mu)
+
+
+def timepts(params: Mapping[str, object]) -> np.ndarray:
+    """Output times ``linspace(0, t_final, samples)`` of a simulation case."""
+    t_final = float(params["t_final"])
+    samples = params["samples"] or max(200, round(10 * t_final) + 1)
+    return np.linspace(0.0, t_final, int(samples))
+
+
+def initial_state(system: CBSystem, params: Mapping[str, object]) -> np.ndarray:
+    """The seeded random (or CB-manifold) start of a simulation case."""
+    from ..initial import manifold_state, random_state
+
+    if params["start"] == "manifold":
+        return manifold_state(system, seed=int(params["seed"]))
+    return random_state(system.graph, seed=int(params["seed"]))
+
+
+def sim_options(params: Mapping[str, object]) -> dict:
+    """Keyword options of `cbopt.simulate` named by a case."""
+    keys = ("method", "rtol", "atol", "collision_distance")
+    return {k: params[k] for k in keys}
+
+
+def simulate_task(params: Mapping[str, object]) -> dict:
+    """Simulate from a seeded start and classify the outcome.
+
+    Returns ``outcome`` (a `cbopt.classify.KINDS` entry, or None without
+    classification), ``outcome_message``, ``numbers`` (the classifier's),
+    ``status``, ``message``, ``t_end``, ``collision`` (None or time/agents/distance)
+    and the final arc lengths ``rho_min`` / ``rho_max``.
+    """
+    from ..classify import classify
+    from ..simulate import simulate
+
+    system = system_from_params(params)
+    traj = simulate(system, initial_state(system, params), timepts(params), **sim_options(params))
+    outcome = classify(traj) if params["classify"] else None
+    return {
+        "outcome": outcome.kind if outcome else None,
+        "outcome_message": outcome.message if outcome else "",
+        "status": traj.status,
+        "message": traj.message,
+        "t_end": traj.t_final,
+        "collision": traj.collision.as_dict() if traj.collision else None,
+        "rho_min": float(traj.rho[-1].min()),
+        "rho_max": float(traj.rho[-1].max()),
+        "numbers": outcome.numbers if outcome else {},
+    }
+
+
+def equilibrium_name(e) -> str:
+    """Result key of an equilibrium: ``rectilinear``, ``circling``, ``pure_shape_k1``.
+
+    Equilibria of component c > 0 carry a ``c<c>.`` prefix.
+    """
+    name = f"pure_shape_k{e.k}" if e.kind == "pure_shape" else e.kind
+    return f"c{e.component}.{name}" if e.component else name
+
+
+def equilibria_task(params: Mapping[str, object]) -> dict:
+    """Every equilibrium of every component (`cbopt.equilibria`), keyed by name.
+
+    Each entry is the equilibrium's ``as_dict()``; ``existing`` lists the
+    names of those that exist.
+    """
+    from ..equilibria import equilibria
+
+    out: dict = {}
+    existing = []
+    for e in equilibria(system_from_params(params)):
+        name = equilibrium_name(e)
+        out[name] = e.as_dict()
+        if e.exists:
+            existing.append(name)
+    return {"existing": existing, **out}
+
+
+def stability_task(params: Mapping[str, object]) -> dict:
+    """Linear stability of every equilibrium (`cbopt.stability.stability_all`).
+
+    Per equilibrium name: ``exists``, ``verdict`` (``stable``, ``unstable``,
+    ``marginal`` or ``absent``), ``max_real`` (largest non-neutral real part in
+    tau; None if absent or no non-neutral spectrum), ``k``, ``tau``, ``reason``,
+    ``eigenvalues_tau`` ([re, im] pairs). Also ``stable`` (names) and ``n_exist``.
+    """
+    from ..stability import stability_all
+
+    pairs = stability_all(
+        system_from_params(params), tol=float(params["tol"]), rho_ref=float(params["rho_ref"])
+    )
+    out: dict = {}
+    stable, exist = [], 0
+    for e, r in pairs:
+        name = equilibrium_name(e)
+        entry = {
+            "exists": e.exists,
+            "verdict": r.verdict if r is not None else "absent",
+            "max_real": r.max_real if r is not None else None,
+            "k": e.k,
+            "tau": e.tau if e.exists else None,
+            "reason": e.reason,
+            "eigenvalues_tau": [[v.real, v.imag] for v in r.eigenvalues_tau] if r else [],
+        }
+        exist += e.exists
+        if entry["verdict"] == "stable":
+            stable.append(name)
+        out[name] = entry
+    return {"stable": stable, "n_exist": exist, **out}
+
+
+register_task("simulate", simulate_task, 1, SIMULATE_PARAMS, doc="simulate and classify")
+register_task("equilibria", equilibria_task, 1, {}, doc="equilibria of every component")
+register_task("stability", stability_task, 1, STABILITY_PARAMS, doc="eigenvalue stability")

@@ -1,0 +1,74 @@
+"""What runs in a worker process: one chunk of cases of one task.
+
+Workers receive the `Task` (its function pickled by reference) and the cases'
+resolved parameters, never a CasADi object: each process builds and caches
+its own integrators (`cbopt.simulate.integrator_for` is an ``lru_cache``).
+A process-wide lock lets only one chunk run at a time, so even a worker with
+several threads (a Dask worker joined with ``--nthreads > 1``) never calls one
+CasADi Function from two threads at once. Results go back as JSON text, so
+the parent process only writes them.
+"""
+
+from __future__ import annotations
+
+import datetime
+import multiprocessing
+import os
+import signal
+import socket
+import threading
+import time
+import traceback
+from collections.abc import Mapping, Sequence
+
+from .records import dumps
+from .registry import Task
+from .store import CaseResult
+
+_CASADI_LOCK = threading.Lock()
+
+
+def worker_name() -> str:
+    """``host:pid`` of this process."""
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def run_case(task: Task, cid: str, params: Mapping[str, object]) -> CaseResult:
+    """Run one case; an exception becomes a ``failed`` result with its traceback."""
+    start = time.perf_counter()
+    try:
+        text, status, error, tb = dumps(task.fn(params)), "done", None, None
+    except Exception as exc:
+        lines = str(exc).strip().splitlines() or [""]
+        text, status = None, "failed"
+        error = f"{type(exc).__name__}: {lines[0]}".rstrip(": ")
+        tb = traceback.format_exc()
+    finished = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
+    elapsed = time.perf_counter() - start
+    return CaseResult(cid, status, text, error, tb, elapsed, worker_name(), finished)
+
+
+def run_chunk(task: Task, cases: Sequence[tuple[str, dict]]) -> list[CaseResult]:
+    """Run a chunk of ``(id, params)`` cases in order (one chunk per process at a time)."""
+    with _CASADI_LOCK:
+        return [run_case(task, cid, params) for cid, params in cases]
+
+
+def init_worker() -> None:
+    """Pool initializer: leave Ctrl-C to the parent, exit when the parent dies.
+
+    The parent cancels and terminates workers itself on Ctrl-C. A parent that
+    is killed outright (SIGKILL) cannot, so a daemon thread waits on the
+    parent's sentinel (`multiprocessing.parent_process`, which closes when the
+    parent process dies, also under forkserver) and ends this process then.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = multiprocessing.parent_process()
+    if parent is None:
+        return
+
+    def watch() -> None:
+        parent.join()
+        os._exit(1)
+
+    threading.Thread(target=watch, name="cbopt-parent-watch", daemon=True).start()
