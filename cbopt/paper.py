@@ -237,7 +237,7 @@ def claim_prop41(points: int = 41) -> Claim:
         f"{det_err:.1e}",
         agree == total and det_err < 1e-9,
         {"agree": agree, "total": total, "det_error": det_err},
-        ("prop41_map.png",),
+        ("figures/prop41_stability_map.png",),
     )
 
 
@@ -374,39 +374,37 @@ def periodic_figures(folder: Path | str) -> list[Path]:
     return files
 
 
-def write_paper_report(
-    folder: Path | str, claims: list[Claim] | None = None, figures: bool = True
-) -> Path:
-    """Write ``report.md`` (claim by claim) and the paper's figures into `folder`."""
+def claims_markdown(claims: list[Claim], folder: Path | str) -> list[str]:
+    """The claim-by-claim Markdown (summary table, then one section per claim).
+
+    Figures are linked relative to `folder` and only if they exist there.
+    """
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    if figures:
-        paper_figures(folder)
-    claims = all_claims() if claims is None else claims
     held = sum(c.holds for c in claims)
     failed = [c.key for c in claims if not c.holds]
     lines = [
-        "# Constant Bearing Pursuit on Branching Graphs: reproduction",
+        "## The paper, claim by claim",
         "",
         "Each claim of the paper (K. S. Galloway and B. Dey), what ERRATA.md corrects, and "
         "what cbopt computes from scratch (equilibria, exact-Jacobian stability, full-state "
         f"simulation). {held} of {len(claims)} statements (as corrected by the errata) hold "
         "in cbopt's computation; where one does not "
         f"({', '.join(failed) or 'none'}), cbopt's result is a new erratum, stated under "
-        "the claim. Regenerate with `cbopt study run studies/paper.toml`.",
+        "the claim.",
         "",
         "| claim | holds | figures |",
         "|---|---|---|",
     ]
-    lines += [
-        f"| {c.key} | {'yes' if c.holds else '**no**'} | "
-        f"{', '.join(f'[{f}]({f})' for f in c.figures)} |"
-        for c in claims
-    ]
+    for c in claims:
+        figs = [f for f in c.figures if (folder / f).exists()]
+        lines.append(
+            f"| {c.key} | {'yes' if c.holds else '**no**'} | "
+            f"{', '.join(f'[{f}]({f})' for f in figs)} |"
+        )
     lines.append("")
     for c in claims:
         lines += [
-            f"## {c.key}",
+            f"### {c.key}",
             "",
             f"- **Paper:** {c.paper}",
             f"- **Errata:** {c.errata or 'agrees with the paper'}",
@@ -416,6 +414,23 @@ def write_paper_report(
         ]
         lines += [f"![{f}]({f})" for f in c.figures if (folder / f).exists()]
         lines.append("")
+    return lines
+
+
+def write_paper_report(
+    folder: Path | str, claims: list[Claim] | None = None, figures: bool = True
+) -> Path:
+    """Write ``report.md`` (claim by claim) and the paper's figures into `folder`."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    if figures:
+        paper_figures(folder)
+    claims = all_claims() if claims is None else claims
+    lines = [
+        "# Constant Bearing Pursuit on Branching Graphs: reproduction",
+        "",
+        *claims_markdown(claims, folder),
+    ]
     path = folder / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path

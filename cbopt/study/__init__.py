@@ -8,6 +8,7 @@ parameters and the task's version); `run_study` runs the cases not stored yet
 package is the only part of cbopt that imports Dask.
 """
 
+from . import paper as _paper  # noqa: F401  (registers the paper report generator)
 from .boundaries import BOUNDARIES as BOUNDARIES
 from .boundaries import Boundary as Boundary
 from .errors import StudyError as StudyError
