@@ -29,4 +29,4 @@ from .simulate import simulate as simulate
 from .system import CBSystem as CBSystem
 from .system import cb_system as cb_system
 
-__version__ = "0.1.0"
+__version__ = "0.4.0"

@@ -14,6 +14,7 @@ from .analysis import save_phase_portrait as save_phase_portrait
 from .maps import plot_category_map as plot_category_map
 from .maps import save_category_map as save_category_map
 from .maps import save_histogram as save_histogram
+from .maps import save_line as save_line
 from .maps import save_loss_matrix as save_loss_matrix
 from .maps import save_stability_map as save_stability_map
 from .steering import feedback_demo as feedback_demo

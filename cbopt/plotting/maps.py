@@ -291,3 +291,14 @@ def save_loss_matrix(
     ax.set(xlabel="agent", ylabel="lost agent", title=title)
     fig.colorbar(art, ax=ax, label="fraction of runs changed")
     return _save(fig, path)
+
+
+def save_line(xs, ys, path, *, title: str = "", xlabel: str = "", ylabel: str = ""):
+    """Write a line plot with markers of one metric against one parameter."""
+    fig, (ax,) = _figure((6.0, 4.0))
+    ax.plot(xs, ys, "o-", color="tab:blue", lw=1.5, ms=5)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)

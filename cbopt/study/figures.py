@@ -99,6 +99,25 @@ def draw(part: PartSpec, records: list[Record], spec: PlotSpec, index: int, fold
             return Figure(kind, title, None, "no finished cases")
         maps.save_histogram({part.name: dict(counts)}, path, title=title, xlabel=metric)
         return Figure(kind, title, path)
+    if kind == "line":
+        x, y = str(spec.get("x")), str(spec.get("y"))
+        pts = sorted(
+            (float(r.params[x]), float(r.flat[y]))
+            for r in records
+            if r.status == "done" and x in r.params and isinstance(r.flat.get(y), int | float)
+        )
+        if not pts:
+            return Figure(kind, title, None, f"no finished case has {y!r}")
+        xs, ys = (np.array(v) for v in zip(*pts, strict=True))
+        maps.save_line(
+            xs,
+            ys,
+            path,
+            title=title,
+            xlabel=str(spec.get("xlabel") or x),
+            ylabel=str(spec.get("ylabel") or y),
+        )
+        return Figure(kind, title, path)
     return _loss_matrix(part, records, title, path)
 
 

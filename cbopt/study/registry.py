@@ -141,6 +141,7 @@ def _same(a: Task, b: Task) -> bool:
 def _builtins() -> None:
     importlib.import_module(f"{__package__}.tasks")
     importlib.import_module(f"{__package__}.loss")
+    importlib.import_module(f"{__package__}.design")
 
 
 def get_task(name: str) -> Task:

@@ -35,6 +35,7 @@ PLOT_OPTIONS = {
     "stability_map": {**_AXES, "equilibrium": True, "title": False},
     "histogram": {"metric": False, "title": False},
     "loss_matrix": {"title": False},
+    "line": {"x": True, "y": True, "xlabel": False, "ylabel": False, "title": False},
 }
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 _VECTOR = frozenset({"alpha", "mu"})
@@ -358,7 +359,7 @@ def _plots(items: object, where: str, lookup) -> tuple[PlotSpec, ...]:
         for key, required in options.items():
             if required and key not in body:
                 raise StudyError(f"{path}: {kind} needs {key} = ...")
-        for axis in ("x", "y"):
+        for axis in ("x",) if kind == "line" else ("x", "y"):  # a line's y is a metric
             if axis in body:
                 param = lookup(body[axis], f"{path}.{axis}")
                 if param.kind not in ("angle", "number", "int"):

@@ -1,0 +1,145 @@
+"""Study tasks for design: coverage placement, transient steering, feedback holding.
+
+``coverage`` places k new agents on a circling collective to maximise the
+smallest phase gap (`cbopt.placement.cover`); ``transient`` steers a branch agent
+from one station to another by direct multiple shooting
+(`cbopt.steering.steer_to_station`); ``feedback`` holds an unstable station by
+LQR state feedback (`cbopt.steering.hold_station`). The ``steering_figures``
+report generator draws the worked examples' figures into the study folder.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+from .registry import Param, register_task
+from .report import ReportContext, register_report_generator
+from .tasks import system_from_params
+
+COVERAGE_PARAMS = {
+    "k": Param("int", required=True, doc="number of new agents"),
+    "min_margin": Param("number", 0.1, doc="smallest admissible margin (tau)"),
+    "min_separation": Param("angle", 0.0, doc="smallest phase gap between agents"),
+}
+
+
+def coverage_task(params: Mapping[str, object]) -> dict:
+    """Place ``k`` agents for coverage; report the smallest gap and margins."""
+    from ..placement import cover
+
+    system = system_from_params(params)
+    res = cover(
+        system,
+        int(params["k"]),
+        min_margin=float(params["min_margin"]),
+        min_separation=float(params["min_separation"]),
+    )
+    margins = [a.margin for a in res.agents.values()]
+    return {
+        "success": res.success,
+        "message": res.message,
+        "smallest_gap_deg": math.degrees(float(res.smallest_gap)),
+        "smallest_margin": min(margins) if margins else None,
+        "parents": {str(lab): a.pursues for lab, a in res.agents.items()},
+    }
+
+
+STEER_PARAMS = {
+    "agent": Param("label", required=True, doc="the branch agent to steer"),
+    "start_alpha": Param("angle", required=True, doc="alpha of the station it starts on"),
+    "lag": Param("angle", required=True, doc="target lag behind its target"),
+    "t_final": Param("number", 6.0, positive=True, doc="arrival time"),
+    "segments": Param("int", 10, doc="piecewise-constant alpha segments"),
+    "u_max": Param("number", 3.0, positive=True, doc="steering rate bound"),
+    "safety": Param("number", 0.2, positive=True, doc="safety distance"),
+    "hessian": Param("str", "exact", choices=("exact", "limited-memory"), doc="IPOPT Hessian"),
+}
+
+
+def transient_task(params: Mapping[str, object]) -> dict:
+    """Steer ``agent`` from its ``start_alpha`` station to ``lag`` by ``t_final``."""
+    from ..steering import branch_station, steer_to_station
+
+    system = system_from_params(params)
+    label = params["agent"]
+    x0 = branch_station(system, label, alpha=float(params["start_alpha"])).equilibrium
+    res = steer_to_station(
+        system,
+        label,
+        x0.full_state(),
+        float(params["lag"]),
+        float(params["t_final"]),
+        segments=int(params["segments"]),
+        u_max=float(params["u_max"]),
+        safety_distance=float(params["safety"]),
+        hessian=str(params["hessian"]),
+        method="rk",
+    )
+    d = res.as_dict()
+    keep = (
+        "success",
+        "message",
+        "predicted_error",
+        "simulated_error",
+        "max_u",
+        "min_rho",
+        "min_clearance",
+        "alpha",
+    )
+    return {k: d[k] for k in keep if k in d}
+
+
+FEEDBACK_PARAMS = {
+    "agent": Param("label", required=True, doc="the branch agent to hold"),
+    "lag": Param("angle", required=True, doc="station lag behind its target"),
+    "design": Param("str", "heading", choices=("shape", "heading"), doc="LQR model"),
+    "t_final": Param("number", 60.0, positive=True, doc="simulated time"),
+}
+
+
+def feedback_task(params: Mapping[str, object]) -> dict:
+    """Hold ``agent`` at ``lag`` by LQR feedback; compare with the open loop."""
+    from ..steering import hold_station
+
+    system = system_from_params(params)
+    res = hold_station(
+        system,
+        params["agent"],
+        float(params["lag"]),
+        design=str(params["design"]),
+        t_final=float(params["t_final"]),
+    )
+    d = res.as_dict()
+    keep = (
+        "success",
+        "message",
+        "final_error",
+        "open_loop_final_error",
+        "margin_open_loop",
+        "poles",
+        "gain",
+    )
+    return {k: d[k] for k in keep if k in d}
+
+
+def steering_figures(context: ReportContext) -> list[str]:
+    """Run the worked examples once and link their figures (skipped in tiny mode)."""
+    if context.spec.folder.endswith("-tiny"):
+        return ["_Worked-example figures are drawn only by the full study._", ""]
+    from ..plotting.steering import feedback_demo, transient_demo
+
+    which = context.options.get("examples", ["transient", "feedback"])
+    lines = ["## Worked examples", ""]
+    for name, demo in (("transient", transient_demo), ("feedback", feedback_demo)):
+        if name in which:
+            out = demo(context.folder)
+            fig = out["figure"].relative_to(context.folder)
+            lines += [f"### {name}", "", f"![{name}]({fig})", ""]
+    return lines
+
+
+register_task("coverage", coverage_task, 1, COVERAGE_PARAMS, doc="coverage placement")
+register_task("transient", transient_task, 1, STEER_PARAMS, doc="transient-aware placement")
+register_task("feedback", feedback_task, 1, FEEDBACK_PARAMS, doc="holding a station by LQR")
+register_report_generator("steering_figures", steering_figures)
