@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from pathlib import Path
 
 from .registry import Param, register_task
 from .report import ReportContext, register_report_generator
@@ -134,7 +135,7 @@ def steering_figures(context: ReportContext) -> list[str]:
     for name, demo in (("transient", transient_demo), ("feedback", feedback_demo)):
         if name in which:
             out = demo(context.folder)
-            fig = out["figure"].relative_to(context.folder)
+            fig = Path(out["figure"]).resolve().relative_to(context.folder.resolve())
             lines += [f"### {name}", "", f"![{name}]({fig})", ""]
     return lines
 
