@@ -33,74 +33,22 @@ CVODES (serial N_Vector) use one core. Run ``python -m cbopt.bench [--quick]``.
 
 from __future__ import annotations
 
-import gc
-import os
-import platform
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass, field
 
 import casadi as ca
 import numpy as np
 
-from .graph import PursuitGraph, cycle
-from .initial import manifold_state, on_manifold, random_state
-from .models import CBModel, GraphStructure, model_for
-from .simulate import simulate
-from .system import CBSystem, cb_system
+from ..graph import PursuitGraph, cycle
+from ..initial import manifold_state, on_manifold, random_state
+from ..models import CBModel, GraphStructure, model_for
+from ..simulate import simulate
+from ..system import CBSystem, cb_system
+from .core import BenchmarkError, BenchResult, fmt_s, log_result, summarise, time_alternating
 
 RHS = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 FIG2B_GRAPH = "1>2,2>3,3>1,4>1"
 FIG2B_ALPHA = (np.pi / 3, np.pi / 4, 5 * np.pi / 12, np.pi / 6)  # paper Fig 2b, circling
-
-
-class BenchmarkError(RuntimeError):
-    """cbopt and the baseline disagree, or the benchmark case is invalid."""
-
-
-@dataclass(frozen=True)
-class BenchResult:
-    """Timing of one benchmark: cbopt against a named baseline.
-
-    Attributes
-    ----------
-    name : str
-        Benchmark name (``"model_build_rhs"``, ``"simulate_1000"``, ...).
-    baseline : str
-        What cbopt is compared against.
-    n : int
-        Number of agents.
-    cbopt_s, baseline_s : float
-        Median wall-clock seconds of cbopt and of the baseline.
-    ratio : float
-        ``baseline_s / cbopt_s``; > 1 means cbopt is faster.
-    target : float or None
-        Minimum ratio cbopt should reach, if one has been set.
-    met : bool or None
-        ``ratio >= target`` (None without a target).
-    spread : dict
-        ``{"cbopt": [min, max], "baseline": [min, max]}`` seconds over the repeats.
-    repeats : int
-        Timed repeats of each side.
-    note : str
-        Agreement achieved and other measurements (rates, cold times, ...).
-    """
-
-    name: str
-    baseline: str
-    n: int
-    cbopt_s: float
-    baseline_s: float
-    ratio: float
-    target: float | None = None
-    met: bool | None = None
-    spread: dict = field(default_factory=dict)
-    repeats: int = 0
-    note: str = ""
-
-    def as_dict(self) -> dict:
-        """JSON-ready dict of every field."""
-        return asdict(self)
 
 
 # ------------------------------------------------------------------ baseline
@@ -140,52 +88,6 @@ def numpy_rhs(x: np.ndarray, alpha: np.ndarray, mu: np.ndarray, targets: np.ndar
     return np.column_stack([np.cos(phi), np.sin(phi), u]).reshape(-1)
 
 
-# ------------------------------------------------------------------- helpers
-def _time_alternating(fns: Sequence[Callable[[], object]], repeats: int) -> list[list[float]]:
-    """Wall-clock seconds of each of `fns`, run in alternating (ABBA) order."""
-    times: list[list[float]] = [[] for _ in fns]
-    for r in range(repeats):
-        order = range(len(fns)) if r % 2 == 0 else reversed(range(len(fns)))
-        for k in order:
-            gc.collect()
-            t0 = time.perf_counter()
-            fns[k]()
-            times[k].append(time.perf_counter() - t0)
-    return times
-
-
-def _result(
-    name: str,
-    baseline: str,
-    n: int,
-    t_cb: Sequence[float],
-    t_base: Sequence[float],
-    target: float | None,
-    note: str,
-    per: int = 1,
-) -> BenchResult:
-    """Summarise timings (each covering `per` operations) as a BenchResult."""
-    cb, base = np.asarray(t_cb) / per, np.asarray(t_base) / per
-    cb_s, base_s = float(np.median(cb)), float(np.median(base))
-    ratio = base_s / cb_s
-    return BenchResult(
-        name=name,
-        baseline=baseline,
-        n=n,
-        cbopt_s=cb_s,
-        baseline_s=base_s,
-        ratio=ratio,
-        target=target,
-        met=None if target is None else bool(ratio >= target),
-        spread={
-            "cbopt": [float(cb.min()), float(cb.max())],
-            "baseline": [float(base.min()), float(base.max())],
-        },
-        repeats=len(t_cb),
-        note=note,
-    )
-
-
 def _check_rhs(what: str, y_cb: np.ndarray, y_base: np.ndarray, rtol: float) -> float:
     """Relative max difference of two RHS values; raise if above `rtol`."""
     err = float(np.max(np.abs(y_cb - y_base)) / max(1.0, float(np.max(np.abs(y_cb)))))
@@ -204,19 +106,6 @@ def _rhs_case(n: int, seed: int) -> tuple[PursuitGraph, CBSystem, np.ndarray]:
     system = cb_system(graph, alpha)
     _ = graph.components  # decompose the graph once, outside any timing
     return graph, system, random_state(graph, seed=seed)
-
-
-def _log(progress: bool, text: str) -> None:
-    if progress:
-        print(text, flush=True)
-
-
-def _log_result(progress: bool, r: BenchResult) -> None:
-    _log(
-        progress,
-        f"  {r.name:<18} n={r.n:<7d} cbopt {_fmt_s(r.cbopt_s):>9}  {r.baseline}: "
-        f"{_fmt_s(r.baseline_s):>9}  ratio {r.ratio:.3g}  ({r.note})",
-    )
 
 
 # ------------------------------------------------------------ RHS benchmarks
@@ -282,14 +171,13 @@ def bench_model_build(
 
         err = _check_rhs(f"model_build_rhs n={n}", run_cbopt(), run_base(), rtol)
         split.clear()
-        t_cb, t_base = _time_alternating([run_cbopt, run_base], repeats)
+        t_cb, t_base = time_alternating([run_cbopt, run_base], repeats)
         build, first = np.median(np.asarray(split), axis=0)
         note = (
-            f"cbopt = build {_fmt_s(build)} + first eval {_fmt_s(first)}; "
-            f"RHS agree to {err:.1e} rel"
+            f"cbopt = build {fmt_s(build)} + first eval {fmt_s(first)}; RHS agree to {err:.1e} rel"
         )
-        res = _result("model_build_rhs", "numpy RHS, 1 eval", n, t_cb, t_base, target, note)
-        _log_result(progress, res)
+        res = summarise("model_build_rhs", "numpy RHS, 1 eval", n, t_cb, t_base, target, note)
+        log_result(progress, res)
         results.append(res)
     return results
 
@@ -348,8 +236,8 @@ def bench_rhs_eval(
             for _ in range(k):
                 f(x_dm, p_dm)
 
-        t_cb, t_base, t_dm = _time_alternating([run_cbopt, run_base, run_dm], repeats)
-        res = _result("rhs_eval", "numpy RHS", n, t_cb, t_base, target, "", per=k)
+        t_cb, t_base, t_dm = time_alternating([run_cbopt, run_base, run_dm], repeats)
+        res = summarise("rhs_eval", "numpy RHS", n, t_cb, t_base, target, "", per=k)
         rate_dm = n * k / float(np.median(t_dm))
         note = (
             f"agent-evals/s: cbopt {n / res.cbopt_s:.3g} ({f.class_name()}; "
@@ -357,7 +245,7 @@ def bench_rhs_eval(
             f"{k} evals per repeat; RHS agree to {err:.1e} rel"
         )
         res = BenchResult(**{**res.as_dict(), "note": note})
-        _log_result(progress, res)
+        log_result(progress, res)
         results.append(res)
     return results
 
@@ -483,23 +371,23 @@ def bench_simulate(
         diffs[m] = _check_final(f"{name} vs solve_ivp {m}", traj, sol, agree_tol)
         nfev[m] = sol.nfev
         runners.append(run)
-    t_cb, *t_scipy = _time_alternating([run_cbopt, *runners], repeats)
+    t_cb, *t_scipy = time_alternating([run_cbopt, *runners], repeats)
     medians = [float(np.median(t)) for t in t_scipy]
     best = int(np.argmin(medians))
     m = methods[best]
     others = "; ".join(
-        f"{o} {_fmt_s(t)}"
+        f"{o} {fmt_s(t)}"
         for k, (o, t) in enumerate(zip(methods, medians, strict=True))
         if k != best
     )
     note = (
-        f"final positions agree to {diffs[m]:.1e}; cbopt cold first call {_fmt_s(cold)}, "
+        f"final positions agree to {diffs[m]:.1e}; cbopt cold first call {fmt_s(cold)}, "
         f"{traj.stats['refined_intervals']} refined intervals of {len(timepts) - 1}; "
         f"{m} nfev {nfev[m]}" + (f"; also tried {others}" if others else "")
     )
     baseline = f"solve_ivp {m} + numpy RHS"
-    res = _result(name, baseline, system.n, t_cb, t_scipy[best], target, note)
-    _log_result(progress, res)
+    res = summarise(name, baseline, system.n, t_cb, t_scipy[best], target, note)
+    log_result(progress, res)
     return res
 
 
@@ -542,59 +430,11 @@ def bench_simulate_fig2b(
     )
 
 
-# --------------------------------------------------------------------- suite
-def environment() -> dict:
-    """Versions and machine facts that the timings depend on."""
-    import scipy
-
-    return {
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "scipy": scipy.__version__,
-        "casadi": ca.__version__,
-        "machine": platform.machine(),
-        "cpus": os.cpu_count(),
-    }
-
-
-TARGETS = {"simulate_1000": 5.0, "simulate_fig2b": 10.0}
-"""Minimum ratios (baseline / cbopt) from the performance issue; others are reported only."""
-
-
-def run_benchmarks(
-    quick: bool = False,
-    progress: bool = True,
-    targets: Mapping[str, float] | None = None,
-) -> list[BenchResult]:
-    """Run every benchmark and return the results.
-
-    Full mode takes well under three minutes on two cores; quick mode (fewer
-    repeats, smaller sizes) a few seconds.
-
-    Parameters
-    ----------
-    quick : bool
-        Sizes 1e3 and 1e4 for the RHS, a 200-agent simulation, 3 repeats.
-    progress : bool
-        Print each result as it is measured.
-    targets : mapping of str to float, optional
-        Minimum ratio per benchmark name (e.g. ``{"simulate_1000": 1.0}``).
-
-    Returns
-    -------
-    list of BenchResult
-
-    Examples
-    --------
-    >>> results = run_benchmarks(quick=True, progress=False)  # doctest: +SKIP
-    >>> print(format_table(results))  # doctest: +SKIP
-    """
-    targets = dict(targets or {})
+def suite(quick: bool, targets: Mapping[str, float], progress: bool) -> list[BenchResult]:
+    """The RHS and simulation benchmarks of `cbopt.bench.run_benchmarks`."""
     repeats = 3 if quick else 7
     sizes = (1_000, 10_000) if quick else (1_000, 10_000, 100_000)
     n_sim = 200 if quick else 1000
-    _log(progress, "cbopt benchmarks (ratio = baseline / cbopt, > 1: cbopt faster)")
-    _log(progress, "  " + ", ".join(f"{k} {v}" for k, v in environment().items()))
     _ = CBModel(GraphStructure.of(cycle(3))).dynamics  # warm CasADi up, untimed
     kw = {"repeats": repeats, "progress": progress}
     results = [
@@ -603,69 +443,5 @@ def run_benchmarks(
     ]
     name = f"simulate_{n_sim}"
     results.append(bench_simulate_cycle(n_sim, target=targets.get(name), **kw))
-    if not quick:
-        name = f"simulate_{n_sim}_dt0.5"
-        results.append(
-            bench_simulate_cycle(n_sim, dt=0.5, name=name, target=targets.get(name), **kw)
-        )
     results.append(bench_simulate_fig2b(target=targets.get("simulate_fig2b"), **kw))
-    results.extend(bench_placement_rows((10, 100) if quick else (10, 100, 1000), progress))
     return results
-
-
-def bench_placement_rows(sizes: Sequence[int], progress: bool = True) -> list[BenchResult]:
-    """Station placement time against agent count (one NLP vs a loop of 1-D NLPs).
-
-    Wraps `cbopt.placement.bench_placement` (cold build included, parent search,
-    min_margin 0.1, separation) as `BenchResult` rows; one run per size.
-    """
-    import contextlib
-    import io
-
-    from .placement import bench_placement
-
-    with contextlib.redirect_stdout(io.StringIO()):
-        rows = bench_placement(tuple(sizes))
-    out = []
-    for r in rows:
-        res = BenchResult(
-            "placement",
-            "loop of per-agent 1-D NLPs (no separation)",
-            int(r["k"]),
-            float(r["total_s"]),
-            float(r["loop_s"]),
-            float(r["ratio"]),
-            note=f"build {r['build_s']:.3f} s, solve {r['solve_s']:.3f} s, "
-            f"{r['iterations']} IPOPT iterations, {r['status']}",
-        )
-        _log_result(progress, res)
-        out.append(res)
-    return out
-
-
-def _fmt_s(seconds: float) -> str:
-    if seconds >= 1.0:
-        return f"{seconds:.3g} s"
-    if seconds >= 1e-3:
-        return f"{seconds * 1e3:.3g} ms"
-    return f"{seconds * 1e6:.3g} us"
-
-
-def format_table(results: Sequence[BenchResult]) -> str:
-    """A Markdown table of results, one row per benchmark.
-
-    Columns: name, n, cbopt median, baseline median (and what it is), ratio
-    ``baseline / cbopt`` (> 1: cbopt faster), target, met.
-    """
-    rows = [
-        "| benchmark | n | cbopt | baseline | ratio | target | met |",
-        "|---|---:|---:|---|---:|---:|---|",
-    ]
-    for r in results:
-        target = "-" if r.target is None else f"{r.target:g}"
-        met = "-" if r.met is None else ("yes" if r.met else "no")
-        rows.append(
-            f"| {r.name} | {r.n} | {_fmt_s(r.cbopt_s)} | {_fmt_s(r.baseline_s)} "
-            f"({r.baseline}) | {r.ratio:.3g} | {target} | {met} |"
-        )
-    return "\n".join(rows)
