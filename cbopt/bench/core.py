@@ -39,13 +39,17 @@ class BenchResult:
     target : float or None
         Minimum ratio cbopt should reach, if one has been set.
     met : bool or None
-        ``ratio >= target`` (None without a target).
+        ``ratio >= target`` and, with a time budget, ``cbopt_s <= budget_s``
+        (None when neither is set).
     spread : dict
         ``{"cbopt": [min, max], "baseline": [min, max]}`` seconds over the repeats.
     repeats : int
         Timed repeats of each side.
     note : str
         Agreement achieved and other measurements (rates, cold times, ...).
+    budget_s : float or None
+        Absolute time cbopt must stay within (seconds), for targets stated as a
+        time rather than a ratio (e.g. placement of 10,000 agents in < 0.2 s).
     """
 
     name: str
@@ -59,6 +63,7 @@ class BenchResult:
     spread: dict = field(default_factory=dict)
     repeats: int = 0
     note: str = ""
+    budget_s: float | None = None
 
     def as_dict(self) -> dict:
         """JSON-ready dict of every field."""
@@ -87,11 +92,21 @@ def summarise(
     target: float | None,
     note: str,
     per: int = 1,
+    budget_s: float | None = None,
 ) -> BenchResult:
-    """Summarise timings (each covering `per` operations) as a BenchResult."""
+    """Summarise timings (each covering `per` operations) as a BenchResult.
+
+    ``met`` combines the ratio `target` and the time budget `budget_s`
+    (seconds per operation); it is None when neither is given.
+    """
     cb, base = np.asarray(t_cb) / per, np.asarray(t_base) / per
     cb_s, base_s = float(np.median(cb)), float(np.median(base))
     ratio = base_s / cb_s
+    checks = []
+    if target is not None:
+        checks.append(ratio >= target)
+    if budget_s is not None:
+        checks.append(cb_s <= budget_s)
     return BenchResult(
         name=name,
         baseline=baseline,
@@ -100,13 +115,14 @@ def summarise(
         baseline_s=base_s,
         ratio=ratio,
         target=target,
-        met=None if target is None else bool(ratio >= target),
+        met=bool(all(checks)) if checks else None,
         spread={
             "cbopt": [float(cb.min()), float(cb.max())],
             "baseline": [float(base.min()), float(base.max())],
         },
         repeats=len(t_cb),
         note=note,
+        budget_s=budget_s,
     )
 
 
@@ -142,7 +158,9 @@ def format_table(results: Sequence[BenchResult]) -> str:
         "|---|---:|---:|---|---:|---:|---|",
     ]
     for r in results:
-        target = "-" if r.target is None else f"{r.target:g}"
+        target = "-" if r.target is None else f"{r.target:g}x"
+        if r.budget_s is not None:
+            target = ("" if r.target is None else target + ", ") + f"< {fmt_s(r.budget_s)}"
         met = "-" if r.met is None else ("yes" if r.met else "no")
         rows.append(
             f"| {r.name} | {r.n} | {fmt_s(r.cbopt_s)} | {fmt_s(r.baseline_s)} "
