@@ -83,5 +83,5 @@ def test_format_table_one_row_per_result():
     ]
     lines = format_table(rows).splitlines()
     assert len(lines) == 4 and lines[0].startswith("| benchmark | n |")
-    assert lines[2].startswith("| a | 10 |") and "| 1.5 | yes |" in lines[2]
+    assert lines[2].startswith("| a | 10 |") and "| 1.5x | yes |" in lines[2]
     assert lines[3].startswith("| b | 20 |") and lines[3].endswith("| - | - |")
