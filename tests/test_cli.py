@@ -783,9 +783,11 @@ def test_bench_quick_writes_its_json(capsys, tmp_path):
         assert keys <= row.keys()
         assert row["cbopt_s"] > 0 and row["baseline_s"] > 0
         assert row["ratio"] == pytest.approx(row["baseline_s"] / row["cbopt_s"], rel=1e-12)
-        if row["target"] is None:
-            assert row["met"] is None
-        else:
-            assert row["met"] == (row["ratio"] >= row["target"])
+        checks = []
+        if row["target"] is not None:
+            checks.append(row["ratio"] >= row["target"])
+        if row.get("budget_s") is not None:
+            checks.append(row["cbopt_s"] <= row["budget_s"])
+        assert row["met"] == (all(checks) if checks else None)
     assert json.loads((folder / "bench.json").read_text()) == rows
     assert (folder / "bench.md").read_text().startswith("# cbopt bench")

@@ -46,5 +46,5 @@ def test_graph_and_system_know_nothing_of_casadi():
 
 
 def test_scipy_is_only_a_benchmark_baseline():
-    # scipy is a dev dependency: the package may use it only in the benchmark module
-    assert _importers("scipy") <= {"bench.py"}
+    # scipy is a dev dependency: the package may use it only in the benchmark package
+    assert all(name.startswith("bench/") for name in _importers("scipy"))

@@ -43,7 +43,7 @@ Design
   the smallest gap g. Links ``Z_j = Z_parent + 2 sense alpha_j - 2 pi wrap_j`` (lags add
   along chains), the Routh-Hurwitz rows, and adjacent gaps ``Z_i+1 - Z_i >= g`` (with
   ``g = min_separation`` fixed for target requests, maximised for coverage). The graph is
-  built from array expressions (index vectors, no per-agent Python loop), cached on the
+  built from MX array expressions (index vectors, no per-agent Python loop), cached on the
   sizes and the two index vectors (new agents' and parents' positions): the parent
   assignment is structure, so each call builds at most ``1 + max_passes`` graphs, never one
   per agent; targets, weights, wraps, alpha_ref and min_margin are NLP parameters. Parents:
@@ -52,6 +52,13 @@ Design
   `max_passes` improvement passes giving each agent the parent with the largest margin at
   the solved stations, re-solving and keeping the result only if it is better (smaller
   station error, larger gap, then larger smallest margin). Every pass is reported.
+- Fixed parents (`place_agents(..., parents=...)` naming every new agent's parent, no
+  separation): the NLP separates into one bearing per agent (`fixed`): built once per
+  agent count from vectorised MX expressions, started at the closed-form bearing, then
+  every station and margin re-checked in closed form with numpy (chains summed by pointer
+  doubling). 10,000 agents take about 0.1 s end to end, 100,000 about 1.3 s. Input checks
+  (`inputs`) are vectorised too. Every cached nlpsol belongs to one thread (the thread id
+  is part of the cache key); `clear_solver_caches` drops them for cold timings.
 - Coverage: the count of new agents per arc between existing stations comes from the
   greedy allocation "next agent to the arc with the largest current gap arc/(n + 1)",
   which is optimal for max-min of decreasing functions; the NLP then places them.
@@ -62,14 +69,16 @@ Design
   carries the new `CBSystem`.
 """
 
+from .common import AgentTable as AgentTable
 from .common import Candidate as Candidate
 from .common import MultiPlacement as MultiPlacement
 from .common import PlacedAgent as PlacedAgent
 from .common import Placement as Placement
 from .common import branch_values as branch_values
-from .many import bench_placement as bench_placement
 from .many import cover as cover
 from .many import place_agents as place_agents
 from .single import place_agent as place_agent
 from .single import place_pure_shape as place_pure_shape
 from .single import place_rectilinear as place_rectilinear
+from .timing import bench_placement as bench_placement
+from .timing import clear_solver_caches as clear_solver_caches

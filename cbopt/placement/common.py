@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import math
+import threading
 import time
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from functools import cache
+from functools import cache, cached_property, lru_cache
 from types import SimpleNamespace
 
 import casadi as ca
@@ -96,8 +98,14 @@ def branch_values(alpha_b, alpha_ref: float, tau: float = 0.0) -> dict[str, np.n
     (0.929, 2.0)
     """
     a = np.atleast_1d(np.asarray(alpha_b, dtype=float)).reshape(1, -1)
-    res = _branch_function()(alpha_b=a, alpha_ref=alpha_ref, tau=tau)
+    res = _branch_map(a.shape[1])(alpha_b=a, alpha_ref=alpha_ref, tau=tau)
     return {k: np.asarray(v).reshape(-1) for k, v in res.items()}
+
+
+@lru_cache(maxsize=8)
+def _branch_map(n: int) -> ca.Function:
+    """`_branch_function` mapped over n agents (one C loop instead of n calls)."""
+    return _branch_function() if n == 1 else _branch_function().map(n)
 
 
 # ---------------------------------------------------------------------- results
@@ -226,6 +234,74 @@ class PlacedAgent:
     d_margin_d_alpha: float
 
 
+class AgentTable(Mapping):
+    """Read-only ``label -> PlacedAgent`` view over per-agent numpy arrays.
+
+    A multi-placement of 100,000 agents keeps its per-agent results as arrays; the
+    `PlacedAgent` of one label is built when it is looked up. `columns` gives the
+    arrays themselves (read-only, in the order of `labels`).
+
+    Parameters
+    ----------
+    labels, pursues : sequence of Label
+        The new agents (request order) and the agent each pursues.
+    columns : mapping of str to ndarray
+        ``alpha``, ``lag``, ``lag_ref`` (radians), ``target_lag_ref`` (radians, or None
+        for coverage), ``lag_error`` (rad), ``margin`` (1/tau), ``d_lag_d_alpha``,
+        ``d_margin_d_alpha``: one value per agent.
+    """
+
+    _FIELDS = (
+        "alpha",
+        "lag",
+        "lag_ref",
+        "target_lag_ref",
+        "lag_error",
+        "margin",
+        "d_lag_d_alpha",
+        "d_margin_d_alpha",
+    )
+
+    def __init__(self, labels: Sequence[Label], pursues: Sequence[Label], columns: Mapping):
+        self.labels = tuple(labels)
+        self.pursues = tuple(pursues)
+        cols = {}
+        for name in self._FIELDS:
+            col = columns.get(name)
+            if col is not None:
+                col = np.array(col, dtype=float).reshape(-1)
+                col.flags.writeable = False
+                if len(col) != len(self.labels):
+                    raise ValueError(f"column {name}: {len(col)} values for {len(self.labels)}")
+            cols[name] = col
+        self.columns = cols
+
+    @cached_property
+    def _index(self) -> dict:
+        return {lab: j for j, lab in enumerate(self.labels)}
+
+    def __getitem__(self, label: Label) -> PlacedAgent:
+        j = self._index[label]
+        c = self.columns
+        tgt = c["target_lag_ref"]
+        return PlacedAgent(
+            self.labels[j],
+            self.pursues[j],
+            *(float(c[k][j]) for k in ("alpha", "lag", "lag_ref")),
+            None if tgt is None else float(tgt[j]),
+            *(float(c[k][j]) for k in self._FIELDS[4:]),
+        )
+
+    def __iter__(self) -> Iterator[Label]:
+        return iter(self.labels)
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    def __repr__(self) -> str:
+        return f"AgentTable({len(self)} agents)"
+
+
 @dataclass(frozen=True)
 class MultiPlacement:
     """k new agents placed by one NLP.
@@ -234,8 +310,9 @@ class MultiPlacement:
     ----------
     success : bool
     message : str
-    agents : dict
-        Label -> `PlacedAgent`.
+    agents : AgentTable
+        Label -> `PlacedAgent` (a read-only mapping; ``agents.columns`` holds the
+        per-agent arrays).
     system : CBSystem
         The collective with every new agent.
     smallest_gap : float
@@ -342,8 +419,13 @@ def _ipopt(tol: float) -> dict:
     }
 
 
-@cache
 def _single_solver(kind: str) -> ca.Function:
+    """The calling thread's cached 1-D NLP (nlpsol objects are never shared by threads)."""
+    return _single_solver_for(kind, threading.get_ident())
+
+
+@lru_cache(maxsize=16)
+def _single_solver_for(kind: str, thread: int) -> ca.Function:
     """1-D NLP in alpha_b; p = [target_1, target_2, alpha_ref, tau, min_margin, weight]."""
     a, p = ca.SX.sym("alpha_b"), ca.SX.sym("p", 6)
     t1, t2, ar, tau, m, w = ca.vertsplit(p)

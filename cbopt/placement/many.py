@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -12,9 +13,8 @@ from types import SimpleNamespace
 import casadi as ca
 import numpy as np
 
-from ..angles import wrap
 from ..equilibria import circling
-from ..errors import GraphError, ParameterError
+from ..errors import ParameterError
 from ..graph import Label, PursuitGraph
 from ..system import CBSystem
 from .common import (
@@ -24,8 +24,8 @@ from .common import (
     EDGE,
     EXACT,
     TWO_PI,
+    AgentTable,
     MultiPlacement,
-    PlacedAgent,
     _Circle,
     _circle,
     _half_range,
@@ -36,33 +36,50 @@ from .common import (
     _margin,
     _rh_rows,
     _small,
-    _solve_1d,
     branch_values,
     fa,
 )
+from .fixed import (
+    check,
+    closed_form_start,
+    lag_window,
+    relative_lags,
+    solve_fixed,
+)
+from .inputs import fixed_parents, new_graph, parse_requests
 
 
 # ------------------------------------------------------------------ many agents
+def _multi_solver(n_total: int, pos: tuple, ppos: tuple, gaps: bool) -> tuple:
+    """The calling thread's cached joint NLP: (solver, build s, cached)."""
+    hits = _multi_solver_for.cache_info().hits
+    solver, build = _multi_solver_for(n_total, pos, ppos, gaps, threading.get_ident())
+    return solver, build, _multi_solver_for.cache_info().hits > hits
+
+
 @lru_cache(maxsize=8)
-def _multi_solver(n_total: int, pos: tuple, ppos: tuple) -> tuple[ca.Function, float]:
-    """ONE NLP for k stations; cached on the sizes and the index vectors.
+def _multi_solver_for(n_total: int, pos: tuple, ppos: tuple, gaps: bool, thread: int):
+    """ONE NLP for k stations (MX); cached on the sizes, the index vectors and the thread.
 
     x = [Z (n_total stations, sorted order); alpha (k new agents); gap],
     p = [target (k); weight (k); wrap (k); alpha_ref; min_margin; cover].
+    The adjacent-gap rows are left out when no separation or coverage is asked for.
     """
     start = time.perf_counter()
     k = len(pos)
-    z, a, gap = ca.SX.sym("z", n_total), ca.SX.sym("alpha", k), ca.SX.sym("gap")
-    p = ca.SX.sym("p", 3 * k + 3)
+    z, a, gap = ca.MX.sym("z", n_total), ca.MX.sym("alpha", k), ca.MX.sym("gap")
+    p = ca.MX.sym("p", 3 * k + 3)
     tgt, w, nwrap = p[:k], p[k : 2 * k], p[2 * k : 3 * k]
     ar, m, cover = p[3 * k], p[3 * k + 1], p[3 * k + 2]
     zn, zp = z[list(pos)], z[list(ppos)]
     f = ca.dot(w, 1 - ca.cos(zn - tgt)) - cover * gap
     link = zn - zp - 2 * ca.sign(ca.sin(ar)) * a + TWO_PI * nwrap
     h1, h2 = _rh_rows(_CA, a, ar, 0.0, m)
-    gaps = ca.vertcat(z[1:] - z[:-1], z[0] + TWO_PI - z[n_total - 1]) - gap
-    nlp = {"x": ca.vertcat(z, a, gap), "p": p, "f": f, "g": ca.vertcat(link, h1, h2, gaps)}
-    solver = ca.nlpsol("place_many", "ipopt", nlp, _ipopt(1e-10))
+    rows = [link, h1, h2]
+    if gaps:
+        rows.append(ca.vertcat(z[1:] - z[:-1], z[0] + TWO_PI - z[n_total - 1]) - gap)
+    nlp = {"x": ca.vertcat(z, a, gap), "p": p, "f": f, "g": ca.vertcat(*rows)}
+    solver = ca.nlpsol("place_many", "ipopt", nlp, _ipopt(1e-12))
     return solver, time.perf_counter() - start
 
 
@@ -110,9 +127,10 @@ def _solve(circ, lay, parent, lam_init, tgt, w, cover, m, sep):
     n_total, n_e = len(lay.lam0), lay.n_e
     k = n_total - n_e
     pos, ppos = lay.posof[n_e:], lay.posof[parent]
-    hits = _multi_solver.cache_info().hits
-    solver, build = _multi_solver(n_total, tuple(pos.tolist()), tuple(ppos.tolist()))
-    cached = _multi_solver.cache_info().hits > hits
+    gaps_on = bool(cover) or sep > 0
+    solver, build, cached = _multi_solver(
+        n_total, tuple(pos.tolist()), tuple(ppos.tolist()), gaps_on
+    )
     nwrap = (ppos > pos).astype(float)
     a_lo, a_hi = _half_range(circ.sense)
     z_lo, z_hi = np.full(n_total, -math.pi), np.full(n_total, 3 * math.pi)
@@ -125,20 +143,19 @@ def _solve(circ, lay, parent, lam_init, tgt, w, cover, m, sep):
     new_at[pos] = True
     pair = new_at | np.roll(new_at, -1)  # gap i -> i+1 touches a new agent
     inf = np.full(k, np.inf)
-    lbg = np.concatenate(
-        [np.zeros(k), -inf, np.zeros(k) if m is not None else -inf, np.where(pair, 0.0, -np.inf)]
-    )
-    ubg = np.concatenate(
-        [np.zeros(k), np.zeros(k) if m is not None else inf, inf, np.full(n_total, np.inf)]
-    )
+    lbg = [np.zeros(k), -inf, np.zeros(k) if m is not None else -inf]
+    ubg = [np.zeros(k), np.zeros(k) if m is not None else inf, inf]
+    if gaps_on:
+        lbg.append(np.where(pair, 0.0, -np.inf))
+        ubg.append(np.full(n_total, np.inf))
     tic = time.perf_counter()
     res = solver(
         x0=np.concatenate([z0, a0, [sep]]),
         p=np.concatenate([tgt, w, nwrap, [circ.alpha_ref, m or 0.0, cover]]),
         lbx=np.concatenate([z_lo, np.full(k, a_lo), [sep]]),
         ubx=np.concatenate([z_hi, np.full(k, a_hi), [TWO_PI if cover else sep]]),
-        lbg=lbg,
-        ubg=ubg,
+        lbg=np.concatenate(lbg),
+        ubg=np.concatenate(ubg),
     )
     secs = time.perf_counter() - tic
     st = solver.stats()
@@ -147,9 +164,13 @@ def _solve(circ, lay, parent, lam_init, tgt, w, cover, m, sep):
     gaps = np.diff(np.concatenate([z, [z[0] + TWO_PI]]))
     margin = branch_values(alpha, circ.alpha_ref)["margin"]
     err = _lag_error(z[pos], tgt) * (w > 0)
-    smallest = float(gaps[pair].min()) if pair.any() else math.inf
+    if gaps_on:
+        smallest = float(gaps[pair].min()) if pair.any() else math.inf
+    else:  # order not enforced: the gaps of the sorted stations (no requirement)
+        ring = np.sort(np.mod(z, TWO_PI))
+        smallest = float(np.diff(np.concatenate([ring, [ring[0] + TWO_PI]])).min())
     ok = st["return_status"] in _OK
-    ok = ok and (m is None or margin.min() >= m - 1e-7) and smallest >= sep - 1e-7
+    ok = ok and (m is None or margin.min() >= m - 1e-7) and (smallest >= sep - 1e-7 or not gaps_on)
     return SimpleNamespace(
         parent=parent,
         lam=z[lay.posof],
@@ -226,21 +247,9 @@ def _finish(circ, lay, best, tried, sols, elapsed, tgt, m, sep, cover, extra) ->
     v = branch_values(best.alpha, circ.alpha_ref)
     lag = np.mod(v["lag"], TWO_PI)
     err = _lag_error(lag_ref[n_e:], tgt) if not cover else np.zeros(k)
-    agents = {
-        lab: PlacedAgent(
-            lab,
-            lay.labels[best.parent[j]],
-            float(best.alpha[j]),
-            float(lag[j]),
-            float(lag_ref[n_e + j]),
-            None if cover else float(tgt[j]),
-            float(err[j]),
-            float(v["margin"][j]),
-            float(v["d_lag"][j]),
-            float(v["d_margin"][j]),
-        )
-        for j, lab in enumerate(lay.labels[n_e:])
-    }
+    agents = _table(lay.labels, n_e, best.parent, best.alpha, lag, lag_ref[n_e:], tgt, err, v)
+    if cover:
+        agents.columns["target_lag_ref"] = None
     ring = np.sort(lag_ref)
     smallest = float(np.diff(np.concatenate([ring, [ring[0] + TWO_PI]])).min())
     ok = best.feasible and float(err.max(initial=0)) <= EXACT
@@ -263,23 +272,6 @@ def _finish(circ, lay, best, tried, sols, elapsed, tgt, m, sep, cover, extra) ->
     return MultiPlacement(ok, message, agents, new, smallest, tuple(tried), stats)
 
 
-def _lag_window(m: float | None, alpha_ref: float) -> tuple[float, float] | None:
-    """Lags behind the parent with ``margin >= m`` on circling (closed form of the RH rows).
-
-    With ``a = sense alpha_b`` in (0, pi): ``h1 <= 0`` iff ``cot a >= 2m/|s|`` and, for
-    m > 0, ``h2 >= 0`` iff ``cot a <= (2 s^2 + m^2)/(m |s|)`` (for m < 0 a second lower
-    bound), ``s = sin alpha_ref``. Returns ``(2 a_lo, 2 a_hi)`` or None if empty.
-    """
-    if m is None:
-        return 0.0, TWO_PI
-    s = abs(math.sin(alpha_ref))
-    top = (2 * s * s + m * m) / (m * s) if m > 0 else math.inf
-    low = 2 * m / s if m >= 0 else max(2 * m / s, (2 * s * s + m * m) / (m * s))
-    if low > top:
-        return None
-    return 2 * math.atan2(1.0, top), 2 * math.atan2(1.0, low)
-
-
 def _explain_many(circ, lay, sol, err, m, sep, n_total) -> str:
     parts = []
     if sol.status not in _OK:
@@ -291,7 +283,7 @@ def _explain_many(circ, lay, sol, err, m, sep, n_total) -> str:
         )
     n_e, lam = lay.n_e, lay.lam0
     at_pos = np.argsort(lay.posof)  # position -> agent
-    window = _lag_window(m, circ.alpha_ref)
+    window = lag_window(m, circ.alpha_ref)
     bad = np.nonzero((err > EXACT) | (sol.margin < (-np.inf if m is None else m - 1e-7)))[0]
     for j in bad[:5]:
         u, par = n_e + j, int(sol.parent[j])
@@ -299,9 +291,21 @@ def _explain_many(circ, lay, sol, err, m, sep, n_total) -> str:
         rel = float(np.mod(lam[u] - lam[par], TWO_PI))
         if window is None:
             why.append(f"no lag reaches margin {m:g} on this circle")
+        elif rel <= 2 * EDGE or rel >= TWO_PI - 2 * EDGE:
+            why.append(
+                f"the station is {lay.labels[par]}'s own (no bearing alpha_b != 0 holds it): "
+                "choose another parent"
+            )
         elif not window[0] <= rel <= window[1]:
             lo, hi = (float(np.mod(lam[par] + w, TWO_PI)) for w in window)
             why.append(f"margin >= {m:g} via {lay.labels[par]} allows lags {fa(lo)} to {fa(hi)}")
+        if min(rel, TWO_PI - rel) < 1e-3 and err[j] < 1e-3:
+            why.append(
+                f"it is {_small(min(rel, TWO_PI - rel))} from {lay.labels[par]}'s station: "
+                "alpha_b sits at the existence bound alpha_b = 0 (choose another parent)"
+            )
+        if par >= n_e and err[par - n_e] > EXACT:
+            why.append(f"its parent {lay.labels[par]} is off station")
         at = lay.posof[u]
         prev, nxt = at_pos[at - 1], at_pos[(at + 1) % n_total]
         for v in (prev, nxt):
@@ -324,32 +328,85 @@ def _explain_many(circ, lay, sol, err, m, sep, n_total) -> str:
     return "; ".join(parts) or "constraints not met"
 
 
-def _new_graph(system: CBSystem, labels: Sequence[Label]) -> PursuitGraph:
-    """The graph with the new labels appended (validated once; targets filled later)."""
-    g = system.graph
-    clash = [lab for lab in labels if str(lab) in {str(x) for x in g.labels}]
-    if clash:
-        raise GraphError(f"agent {clash[0]} already exists; choose a new label")
-    return PursuitGraph((*g.labels, *labels), (*g.targets, *(0,) * len(labels)))
+def _table(labels, n_e, parent, alpha, lag, lag_ref, tgt, err, v) -> AgentTable:
+    """The per-agent arrays of a multi-placement as a label -> PlacedAgent mapping."""
+    return AgentTable(
+        labels[n_e:],
+        [labels[i] for i in parent.tolist()],
+        {
+            "alpha": alpha,
+            "lag": lag,
+            "lag_ref": lag_ref,
+            "target_lag_ref": tgt,
+            "lag_error": err,
+            "margin": v["margin"],
+            "d_lag_d_alpha": v["d_lag"],
+            "d_margin_d_alpha": v["d_margin"],
+        },
+    )
 
 
-def _fixed(graph: PursuitGraph, n_e: int, parents: Mapping | None) -> dict[int, int]:
-    out = {}
-    for child, par in (parents or {}).items():
-        j = graph.index(child) - n_e
-        if j < 0:
-            raise ParameterError(f"parents: agent {child} is not a new agent")
-        out[j] = graph.index(par)
-    for j in out:  # no cycle among new agents
-        seen, u = set(), j
-        while u in out and out[u] >= n_e:
-            if u in seen:
-                raise ParameterError(
-                    f"parents: new agents form a cycle through {graph.label(n_e + j)}"
-                )
-            seen.add(u)
-            u = out[u] - n_e
-    return out
+def _place_fixed(circ, graph, tgt, fixed, m, start) -> MultiPlacement:
+    """Every parent given, no separation: the separable NLP and its closed-form check."""
+    system, n_e, k = circ.system, circ.system.n, len(tgt)
+    parent = np.empty(k, dtype=int)
+    parent[np.fromiter(fixed.keys(), int, k)] = np.fromiter(fixed.values(), int, k)
+    lag_ref_e = np.array([circ.lag_ref[lab] for lab in graph.labels[:n_e]])
+    rel = relative_lags(lag_ref_e, tgt, parent)
+    sol = solve_fixed(circ, rel, m)
+    a_lo, a_hi = _half_range(circ.sense)
+    chk = check(circ, lag_ref_e, parent, np.clip(sol.alpha, a_lo, a_hi), tgt, m)
+    alpha = np.where(np.isfinite(sol.alpha), np.clip(sol.alpha, a_lo, a_hi), np.nan)
+    bad_alpha = np.flatnonzero(~np.isfinite(alpha))
+    if bad_alpha.size:  # keep the system valid; those agents are reported as failed
+        alpha[bad_alpha] = circ.sense * closed_form_start(rel, None)[bad_alpha]
+    new = CBSystem(
+        PursuitGraph(graph.labels, (*system.graph.targets, *parent.tolist())),
+        (*system.alpha, *alpha.tolist()),
+        (*system.mu, *(1.0,) * k),
+    )
+    v = branch_values(alpha, circ.alpha_ref)
+    v["margin"] = chk.margin
+    agents = _table(graph.labels, n_e, parent, alpha, chk.lag, chk.lag_ref, tgt, chk.err, v)
+    ring = np.sort(np.concatenate([lag_ref_e, chk.lag_ref]))
+    smallest = float(np.diff(np.concatenate([ring, [ring[0] + TWO_PI]])).min())
+    ok = sol.converged and bool(chk.ok.all()) and not bad_alpha.size
+    if ok:
+        message = (
+            f"placed {k} agents (fixed parents): max lag error {float(chk.err.max()):.2g} rad, "
+            f"smallest margin {_m(float(chk.margin.min()))}, smallest gap {fa(smallest)}"
+        )
+    else:
+        lay = _layout(circ, graph, tgt)
+        why = SimpleNamespace(status=sol.status, parent=parent, margin=chk.margin)
+        message = _explain_many(circ, lay, why, chk.err, m, 0.0, n_e + k)
+        if bad_alpha.size:
+            message = (
+                f"the solver returned a non-finite bearing for agent "
+                f"{graph.labels[n_e + int(bad_alpha[0])]} ({bad_alpha.size} in all); " + message
+            )
+    record = {
+        "rule": "fixed",
+        "parents_changed": 0,
+        "status": sol.status,
+        "iterations": sol.iterations,
+        "max_lag_error": float(chk.err.max()),
+        "min_margin": float(chk.margin.min()),
+        "smallest_gap": smallest,
+        "feasible": ok,
+        "accepted": True,
+        "rebuilt": not sol.cached,
+    }
+    stats = {
+        "status": sol.status,
+        "iterations": sol.iterations,
+        "time": time.perf_counter() - start,
+        "solver_time": sol.time,
+        "build_time": 0.0 if sol.cached else sol.build,
+        "solves": 1,
+        "method": "fixed parents: separable NLP",
+    }
+    return MultiPlacement(ok, message, agents, new, smallest, (record,), stats)
 
 
 def place_agents(
@@ -377,7 +434,11 @@ def place_agents(
         Smallest allowed gap (rad) between consecutive stations involving a new agent;
         the cyclic order (sorted by target lag) is kept fixed.
     parents : mapping, optional
-        Fixed parents ``{new label: parent label}`` (existing or new agents).
+        Fixed parents ``{new label: parent label}`` (existing or new agents); the others
+        are searched. With every parent fixed and ``min_separation == 0`` the NLP
+        separates into one bearing per agent (`cbopt.placement.fixed`: 10,000 agents in
+        about 0.1 s, 100,000 in about 1 s); if a chain of new agents then misses a
+        station, the joint NLP is solved instead.
     allow_chains : bool
         New agents may pursue earlier new agents (earlier in the cyclic order).
     max_passes : int
@@ -390,23 +451,23 @@ def place_agents(
     >>> r = place_agents(s, {4: math.radians(200), 5: math.radians(300)}, min_margin=0.1)
     >>> r.success, [r.agents[lab].pursues for lab in (4, 5)]
     (True, [3, 2])
+    >>> r = place_agents(s, {4: math.radians(200), 5: math.radians(300)}, parents={4: 3, 5: 4})
+    >>> r.success, round(math.degrees(r.agents[5].alpha), 6), r.stats["method"]
+    (True, 50.0, 'fixed parents: separable NLP')
     """
+    start = time.perf_counter()
     circ = _circle(system)
-    items = list(requests.items()) if isinstance(requests, Mapping) else list(requests)
-    if not items:
-        raise ParameterError("no placement requests")
-    labels, lags = [], []
-    for item in items:
-        if not 2 <= len(item) <= 3:
-            raise ParameterError(f"bad request {item!r}: use (label, lag) or (label, lag, behind)")
-        behind = item[2] if len(item) == 3 else circ.ref
-        behind = system.graph.label(system.graph.index(behind))
-        labels.append(item[0])
-        lags.append(float(np.mod(float(item[1]) + circ.lag_ref[behind], TWO_PI)))
-    graph = _new_graph(system, labels)
-    tgt = np.asarray(lags)
-    fixed = _fixed(graph, system.n, parents)
+    labels, tgt = parse_requests(circ, system, requests)
+    graph = new_graph(system, labels)
+    fixed = fixed_parents(graph, system.n, parents)
     m, sep = _level(min_margin), float(min_separation)
+    if not (math.isfinite(sep) and sep >= 0):
+        raise ParameterError(f"min_separation must be finite and >= 0 (rad), got {sep}")
+    if len(fixed) == len(labels) and sep == 0:
+        res = _place_fixed(circ, graph, tgt, fixed, m, start)
+        if res.success or not any(p >= system.n for p in fixed.values()):
+            return res
+        # a chain missed: the joint NLP can let a pursuer make up for its parent
     args = (tgt, np.ones(len(tgt)), 0.0, m, sep, fixed, allow_chains, max_passes)
     lay, best, tried, sols, elapsed = _place_many(circ, graph, tgt, *args)
     return _finish(circ, lay, best, tried, sols, elapsed, tgt, m, sep, False, {})
@@ -456,70 +517,9 @@ def cover(
     guess = np.concatenate(
         [ring[i] + arcs[i] * np.arange(1, c + 1) / (c + 1) for i, c in enumerate(count)]
     )
-    graph = _new_graph(system, labels)
+    graph = new_graph(system, labels)
     m, sep = _level(min_margin), float(min_separation)
     args = (guess, np.zeros(k), 1.0, m, sep, {}, allow_chains, max_passes)
     lay, best, tried, sols, elapsed = _place_many(circ, graph, guess, *args)
     extra = {"gap_bound": float(np.min(arcs / (count + 1))), "allocation": count.tolist()}
     return _finish(circ, lay, best, tried, sols, elapsed, guess, m, sep, True, extra)
-
-
-def bench_placement(sizes: Sequence[int] = (10, 100, 1000), seed: int = 0) -> list[dict]:
-    """Time the one-NLP multi-placement against k separate 1-D solves; print a table.
-
-    Fig 2b's cycle, k jittered evenly spaced target lags, ``min_margin = 0.1``,
-    ``min_separation`` a quarter of the spacing. The baseline is what a user would
-    write without the vectorised NLP: one cached 1-D NLP per agent with the same
-    parents (no separation). ``ratio = loop time / one-NLP time``; the one-NLP time
-    includes the cold build (cache cleared).
-    """
-    system = CBSystem(
-        PursuitGraph((1, 2, 3), (1, 2, 0)), (math.pi / 3, math.pi / 4, 5 * math.pi / 12), (1.0,) * 3
-    )
-    rng = np.random.default_rng(seed)
-    rows = []
-    for k in sizes:
-        step = TWO_PI / (k + 1)
-        lags = (np.arange(1, k + 1) + rng.uniform(-0.2, 0.2, k)) * step
-        for e in circling(system).stations.values():  # keep clear of the cycle's stations
-            d = wrap(lags - e.lag_ref)
-            lags = np.where(np.abs(d) < 0.3 * step, e.lag_ref + np.copysign(0.3 * step, d), lags)
-        _multi_solver.cache_clear()
-        t0 = time.perf_counter()
-        res = place_agents(
-            system,
-            [(100 + j, t) for j, t in enumerate(lags)],
-            min_margin=0.1,
-            min_separation=0.25 * step,
-        )
-        total = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        lag_ref = {lab: st.lag_ref for lab, st in circling(system).stations.items()}
-        lag_ref |= {lab: a.lag_ref for lab, a in res.agents.items()}
-        for j, a in enumerate(res.agents.values()):
-            r = float(np.mod(lags[j] - lag_ref[a.pursues], TWO_PI))
-            p = [r, 0.0, math.pi / 3, 0.0, 0.1, 0.0]
-            _solve_1d("circling", [r / 2], p, EDGE, math.pi - EDGE, 0.1)
-        loop = time.perf_counter() - t0
-        rows.append(
-            {
-                "k": k,
-                "build_s": res.stats["build_time"],
-                "solve_s": res.stats["solver_time"],
-                "total_s": total,
-                "iterations": res.stats["iterations"],
-                "status": res.stats["status"],
-                "success": res.success,
-                "loop_s": loop,
-                "ratio": loop / total,
-            }
-        )
-    head = ("k", "build s", "solve s", "total s", "iter", "loop of 1-D s", "ratio", "ok")
-    print("{:>6} {:>9} {:>9} {:>9} {:>6} {:>14} {:>7} {:>4}  status".format(*head))
-    for r in rows:
-        print(
-            f"{r['k']:>6} {r['build_s']:>9.3f} {r['solve_s']:>9.3f} {r['total_s']:>9.3f} "
-            f"{r['iterations']:>6} {r['loop_s']:>14.3f} {r['ratio']:>7.2f} "
-            f"{'yes' if r['success'] else 'no':>4}  {r['status']}"
-        )
-    return rows
