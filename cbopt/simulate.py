@@ -35,13 +35,17 @@ from .graph import Label, PursuitGraph
 from .models import (
     CBModel,
     GraphStructure,
-    controls_numeric,
     model_for_structure,
+    shape_controls_numeric,
     shape_numeric,
 )
+from .rhs import fast_dynamics, hoisted_parameters
 from .system import CBSystem
 
 METHODS = ("cvodes", "rk")
+MULTISTEP = ("auto", "adams", "bdf")
+BDF_MIN_AGENTS = 200
+"""``multistep="auto"`` uses BDF from this many agents on, Adams below (see `simulate`)."""
 
 
 @dataclass(frozen=True)
@@ -153,11 +157,18 @@ class Trajectory:
 # ----------------------------------------------------------------- integrators
 @dataclass(frozen=True)
 class IntegratorMethod:
+    """How to integrate: CasADi plugin, tolerances, step limits, multistep family.
+
+    ``multistep`` is CVODES's ``"adams"`` or ``"bdf"`` (both with functional
+    iteration, which never evaluates a Jacobian).
+    """
+
     name: str
     rtol: float
     atol: float
     max_num_steps: int
     steps_per_interval: int
+    multistep: str = "adams"
 
     def options(self, intervals: int = 1) -> dict:
         """CasADi integrator options for an output grid of `intervals` intervals."""
@@ -168,7 +179,7 @@ class IntegratorMethod:
                 "max_num_steps": self.max_num_steps,
                 "disable_internal_warnings": True,
                 "show_eval_warnings": False,
-                "linear_multistep_method": "adams",
+                "linear_multistep_method": self.multistep,
                 "nonlinear_solver_iteration": "functional",
             }
         # CasADi counts RK steps over the whole horizon, not per output interval
@@ -184,14 +195,27 @@ def integrator_for(
 ) -> ca.Function:
     """Cached integrator over normalised time s in [0, 1]: dx/ds = T f(x, p).
 
-    ``kind`` is ``"full"`` (state x[3n], p = [alpha; mu]) or ``"similarity"``
-    (state ``[vec(w); lambda]`` with w column major and ``lambda = ln rho_ref``
-    per component, p = alpha; rescaled time tau). The last entry of the
-    integrator's ``p`` input is the duration T, so one object serves every
-    duration with the same normalised output `grid`.
+    ``kind`` is ``"full"`` (state x[3n], p = [alpha; mu]), ``"fast"`` (the same
+    model through `cbopt.rhs.fast_dynamics`, compiled for large n, with p = [cos
+    alpha; sin alpha; mu]) or ``"similarity"`` (state ``[vec(w); lambda]`` with w
+    column major and ``lambda = ln rho_ref`` per component, p = alpha; rescaled
+    time tau). The last entry of the integrator's ``p`` input is the duration
+    T, so one object serves every duration with the same normalised output `grid`.
     """
     model: CBModel = model_for_structure(structure)
     n = structure.n
+    if kind == "fast":
+        f, how = fast_dynamics(structure)
+        sym = ca.SX if how == "sx" else ca.MX
+        x, p = sym.sym("x", 3 * n), sym.sym("p", 3 * n + 1)
+        return ca.integrator(
+            "cb_fast",
+            method.name,
+            {"x": x, "p": p, "ode": p[3 * n] * f(x, p[: 3 * n])},
+            0.0,
+            list(grid),
+            method.options(len(grid)),
+        )
     f = model.dynamics if kind == "full" else model.similarity_dynamics
     sym = ca.SX if f.is_a("SXFunction") else ca.MX
     if kind == "full":
@@ -213,15 +237,19 @@ def integrator_for(
     )
 
 
-def call_integrator(f: ca.Function, x0: np.ndarray, p: np.ndarray, k: int) -> np.ndarray:
+def call_integrator(
+    f: ca.Function, x0: np.ndarray, p: np.ndarray, k: int, out: np.ndarray | None = None
+) -> np.ndarray:
     """Evaluate an integrator into numpy memory: states at its k output times, (k, nx).
 
     Uses `casadi.Function.buffer` (zero-copy), which is ~25x faster than
     converting a large DM output; raises RuntimeError when the integrator fails.
+    `out`, if given, is a C-contiguous (k, nx) array to write into.
     """
     x0 = np.ascontiguousarray(x0, dtype=float)
     p = np.ascontiguousarray(p, dtype=float)
-    out = np.empty((k, x0.size))
+    if out is None:
+        out = np.empty((k, x0.size))
     buf, trigger = f.buffer()
     buf.set_arg(0, memoryview(x0))
     buf.set_arg(2, memoryview(p))
@@ -230,14 +258,15 @@ def call_integrator(f: ca.Function, x0: np.ndarray, p: np.ndarray, k: int) -> np
     return out
 
 
-def _subdivision(t: np.ndarray, rho_min: float, n: int, budget: float = 4e6) -> int:
-    """Power-of-two split of each output interval: sub-steps <= rho_min / 4.
+OUTPUT_BUDGET = 25_000_000
+"""Most values (samples x 3n) held in one integrator call's oversampled output."""
 
-    Capped so the oversampled output (samples x 3n values) stays within `budget`.
-    """
+
+def _subdivision(t: np.ndarray, rho_min: float, max_sub: int = 1024) -> int:
+    """Power-of-two split of each output interval so sub-steps are <= rho_min / 4."""
     dt = float(np.max(np.diff(t)))
     sub = 1
-    while dt / sub > 0.25 * rho_min and (2 * sub * len(t)) * 3 * n <= budget:
+    while dt / sub > 0.25 * rho_min and sub < max_sub:
         sub *= 2
     return sub
 
@@ -251,10 +280,23 @@ def _refine_grid(t: np.ndarray, sub: int) -> np.ndarray:
     return np.append(inner.reshape(-1), t[-1])
 
 
+def _arc_lengths_squared(xs: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """Squared arc lengths of flat states (K, 3n) -> (K, n); gathers whole columns."""
+    targets = np.asarray(targets)
+    dx = np.take(xs, 3 * targets, axis=1)
+    dx -= xs[:, 0::3]
+    dy = np.take(xs, 3 * targets + 1, axis=1)
+    dy -= xs[:, 1::3]
+    dx *= dx
+    dy *= dy
+    dx += dy
+    return dx
+
+
 def _arc_lengths(states: np.ndarray, targets: np.ndarray) -> np.ndarray:
     """Arc lengths for states of shape (..., n, 3) -> (..., n)."""
-    pos = states[..., :2]
-    return np.linalg.norm(pos[..., targets, :] - pos, axis=-1)
+    px, py = states[..., 0], states[..., 1]
+    return np.hypot(px[..., targets] - px, py[..., targets] - py)
 
 
 # ------------------------------------------------------------------ simulate
@@ -269,6 +311,7 @@ def simulate(
     collision_distance: float = 1e-3,
     max_num_steps: int = 200_000,
     steps_per_interval: int = 20,
+    multistep: str = "auto",
 ) -> Trajectory:
     """Simulate the full CB pursuit model (paper eqs. 1, 6).
 
@@ -292,6 +335,13 @@ def simulate(
         CVODES step limit per output interval.
     steps_per_interval : int
         RK4 steps between consecutive output times.
+    multistep : {"auto", "adams", "bdf"}
+        CVODES's method family. ``"auto"`` takes Adams below `BDF_MIN_AGENTS`
+        agents and BDF from there on: measured at rtol 1e-8, Adams needs 30 %
+        fewer RHS evaluations than BDF on Fig 2b (n = 4) and is 30x more
+        accurate, while on large formations its step is held back by the
+        stability of its corrector (1971 vs 697 evaluations on a 1000-agent
+        polygon, at errors 4e-9 vs 3e-8).
 
     Returns
     -------
@@ -311,8 +361,14 @@ def simulate(
         raise SimulationError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
     if not (rtol > 0 and atol > 0 and steps_per_interval >= 1 and max_num_steps >= 1):
         raise SimulationError("rtol, atol, steps_per_interval and max_num_steps must be > 0")
+    if multistep not in MULTISTEP:
+        raise SimulationError(
+            f"unknown multistep {multistep!r}; choose one of {', '.join(MULTISTEP)}"
+        )
+    if multistep == "auto":
+        multistep = "bdf" if system.n >= BDF_MIN_AGENTS else "adams"
     how = IntegratorMethod(
-        method, float(rtol), float(atol), int(max_num_steps), int(steps_per_interval)
+        method, float(rtol), float(atol), int(max_num_steps), int(steps_per_interval), multistep
     )
     runner = _Runner(system, how, collision_distance)
     xs, t_out, collided, failure = runner.run(x0, t)
@@ -355,38 +411,45 @@ class _Runner:
         self.how = how
         self.d_c = d_c
         self.targets = np.asarray(system.graph.targets)
-        self.p = system.p
+        self.p = hoisted_parameters(system.alpha, system.mu)
         self.refinements = 0
 
-    def _call(self, x: np.ndarray, duration: float, grid: tuple[float, ...]) -> np.ndarray:
-        f = integrator_for(self.structure, "full", self.how, grid)
-        return call_integrator(f, x, np.append(self.p, duration), len(grid))
+    def _call(
+        self, x: np.ndarray, duration: float, grid: tuple[float, ...], out=None
+    ) -> np.ndarray:
+        f = integrator_for(self.structure, "fast", self.how, grid)
+        return call_integrator(f, x, np.append(self.p, duration), len(grid), out)
 
     def _rho_min(self, x: np.ndarray) -> tuple[float, int]:
         rho = _arc_lengths(x.reshape(-1, 3), self.targets)
         i = int(np.argmin(rho))
         return float(rho[i]), i
 
-    def run(self, x0: np.ndarray, t: np.ndarray, chunk: int = 32):
-        """Integrate chunk by chunk (``chunk`` output intervals each).
+    def run(self, x0: np.ndarray, t: np.ndarray, chunk: int = 128):
+        """Integrate chunk by chunk (at most ``chunk`` output intervals each).
 
         Each chunk is oversampled for the arcs' current lengths (see `_chunk`), so
-        a formation that tightens later in the run is checked at its own scale.
+        a formation that tightens later in the run is checked at its own scale;
+        chunks are shortened so the oversampled output fits `OUTPUT_BUDGET`.
         Returns the states at the user's times (cut at a collision).
         """
         if self.how.name == "rk":
             return self._fixed_steps(x0, t)
         xs, ts = [x0], [float(t[0])]
-        for k in range(0, len(t) - 1, chunk):
-            part = t[k : min(k + chunk, len(t) - 1) + 1]
-            out, times, hit, failure = self._chunk(xs[-1], part)
+        k, n_values = 0, x0.size
+        while k < len(t) - 1:
+            ahead = t[k : min(k + chunk, len(t) - 1) + 1]
+            sub = _subdivision(ahead, self._rho_min(xs[-1])[0])
+            m = int(min(len(ahead) - 1, max(1, OUTPUT_BUDGET // (sub * n_values))))
+            out, times, hit, failure = self._chunk(xs[-1], t[k : k + m + 1], sub)
             xs.extend(out)
             ts.extend(times)
             if hit is not None or failure:
                 return xs, ts, hit, failure
+            k += m
         return xs, ts, None, None
 
-    def _chunk(self, x0: np.ndarray, t: np.ndarray):
+    def _chunk(self, x0: np.ndarray, t: np.ndarray, sub: int):
         """Integrate on an oversampled grid, check it, refine unsafe intervals.
 
         Extra output points cost CVODES almost nothing (dense output), so each
@@ -394,22 +457,22 @@ class _Runner:
         that the safety bound usually holds on the first pass; only intervals
         where it fails are re-integrated. Returns the states at ``t[1:]``.
         """
-        sub = _subdivision(t, self._rho_min(x0)[0], self.system.n)
         fine = _refine_grid(t, sub)
         grid = tuple(((fine[1:] - fine[0]) / (fine[-1] - fine[0])).tolist())
         try:
-            xs = np.vstack([x0, self._call(x0, fine[-1] - fine[0], grid)])
+            xs = np.empty((len(fine), x0.size))
+            xs[0] = x0
+            self._call(x0, fine[-1] - fine[0], grid, xs[1:])
             if not np.all(np.isfinite(xs)):
                 raise RuntimeError("non-finite state")
         except RuntimeError:
             xs_c, ts_c, hit, failure = self._careful(x0, t)
             return xs_c[1:], ts_c[1:], hit, failure
-        n = self.system.n
-        rho = _arc_lengths(xs.reshape(len(fine), n, 3), self.targets)
         # one-sided: a state after an undetected collision is not a solution, so
-        # only interval starts (valid by induction) may vouch for an interval
-        bound = rho[:-1] - 2.0 * np.diff(fine)[:, None]
-        unsafe = np.nonzero(np.any(bound <= self.d_c, axis=1))[0]
+        # only interval starts (valid by induction) may vouch for an interval:
+        # unsafe where min rho_k - 2 dt_k <= d_c (compared squared, no sqrt)
+        rho2 = _arc_lengths_squared(xs[:-1], self.targets).min(axis=1)
+        unsafe = np.nonzero(rho2 <= (self.d_c + 2.0 * np.diff(fine)) ** 2)[0]
         for k in unsafe:
             x_end, t_end, hit, failure = self._advance(xs[k], fine[k], fine[k + 1])
             if hit is not None or failure:
@@ -527,8 +590,9 @@ def _make_trajectory(system, t_out, xs, arc, failure, runner: _Runner, how: Inte
     g = system.graph
     time = np.asarray(t_out, dtype=float)
     states = np.asarray(xs, dtype=float).reshape(len(time), n, 3)
-    kappa, theta, rho = shape_numeric(states, np.asarray(g.targets))
-    u = controls_numeric(kappa, theta, rho, np.asarray(system.alpha), np.asarray(system.mu))
+    kappa, theta, rho, u = shape_controls_numeric(
+        states, np.asarray(g.targets), system.alpha, system.mu
+    )
     collision = None
     if arc is not None:
         status = "collision"
@@ -551,5 +615,7 @@ def _make_trajectory(system, t_out, xs, arc, failure, runner: _Runner, how: Inte
         "rtol": how.rtol,
         "atol": how.atol,
         "refined_intervals": runner.refinements,
+        "multistep": how.multistep,
+        "rhs": fast_dynamics(runner.structure)[1],
     }
     return Trajectory(system, time, states, u, kappa, theta, rho, status, message, collision, stats)

@@ -6,7 +6,9 @@ the two alternately (ABBA order) over several repeats and reports medians, the
 min/max spread and the ratio ``baseline_s / cbopt_s`` (> 1: cbopt is faster).
 
 Modules: `cbopt.bench.core` (result rows, timing, table),
-`cbopt.bench.simulation` (RHS and single simulations), `cbopt.bench.placement`.
+`cbopt.bench.simulation` (RHS, single simulations, scaling),
+`cbopt.bench.stability` (stability maps), `cbopt.bench.batch` (many small
+simulations, workers) and `cbopt.bench.placement`.
 Run ``cbopt bench [--quick] [--json FILE]`` or ``python -m cbopt.bench``.
 """
 
@@ -19,7 +21,7 @@ from collections.abc import Mapping
 import casadi as ca
 import numpy as np
 
-from . import placement, simulation
+from . import batch, placement, simulation, stability
 from .core import BenchmarkError, BenchResult, format_table, log, time_alternating
 from .placement import bench_placement_rows
 from .simulation import (
@@ -54,7 +56,7 @@ __all__ = [
     "time_alternating",
 ]
 
-SUITES = (simulation.suite, placement.suite)
+SUITES = (simulation.suite, stability.suite, batch.suite, placement.suite)
 """Benchmark sections run in order by `run_benchmarks`: ``(quick, targets, progress) -> rows``."""
 
 
@@ -72,7 +74,13 @@ def environment() -> dict:
     }
 
 
-TARGETS = {"simulate_1000": 5.0, "simulate_fig2b": 10.0}
+TARGETS = {
+    "simulate_1000": 5.0,
+    "simulate_10000": 5.0,
+    "simulate_fig2b": 10.0,
+    **stability.TARGETS,
+    **batch.TARGETS,
+}
 """Minimum ratios (baseline / cbopt) from the performance issue; others are reported only."""
 
 

@@ -33,6 +33,7 @@ CVODES (serial N_Vector) use one core. Run ``python -m cbopt.bench [--quick]``.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable, Mapping, Sequence
 
@@ -42,6 +43,7 @@ import numpy as np
 from ..graph import PursuitGraph, cycle
 from ..initial import manifold_state, on_manifold, random_state
 from ..models import CBModel, GraphStructure, model_for
+from ..rhs import fast_dynamics, hoisted_parameters
 from ..simulate import simulate
 from ..system import CBSystem, cb_system
 from .core import BenchmarkError, BenchResult, fmt_s, log_result, summarise, time_alternating
@@ -196,8 +198,9 @@ def bench_rhs_eval(
     """Steady-state RHS evaluation: built cbopt Function against numpy.
 
     Each timed repeat makes `calls` evaluations (default ``max(5, 2e5 // n)``);
-    times are per evaluation. cbopt is called with numpy arrays and its output
-    converted to numpy; the note also gives the rate with CasADi DM in and out.
+    times are per evaluation. cbopt is `cbopt.rhs.fast_dynamics` called the way
+    its integrator calls it (zero-copy buffers); the note also gives the rate
+    of the plain model in CasADi's virtual machine with DM in and out.
 
     Returns
     -------
@@ -212,36 +215,38 @@ def bench_rhs_eval(
             np.asarray(system.mu),
             np.asarray(graph.targets),
         )
-        f = model_for(graph).dynamics
-        p = system.p
+        f, how = fast_dynamics(GraphStructure.of(graph))
+        q = hoisted_parameters(alpha, mu)
         k = calls if calls is not None else max(5, 200_000 // n)
-        err = _check_rhs(
-            f"rhs_eval n={n}",
-            np.asarray(f(x, p)).reshape(-1),
-            baseline_rhs(x, alpha, mu, targets),
-            rtol,
-        )
+        out = np.empty(3 * n)
+        buf, trigger = f.buffer()  # how CVODES calls it: no conversion
+        buf.set_arg(0, memoryview(x))
+        buf.set_arg(1, memoryview(q))
+        buf.set_res(0, memoryview(out))
+        trigger()
+        err = _check_rhs(f"rhs_eval n={n}", out, baseline_rhs(x, alpha, mu, targets), rtol)
 
-        def run_cbopt(f=f, x=x, p=p, k=k) -> None:
+        def run_cbopt(trigger=trigger, k=k) -> None:
             for _ in range(k):
-                np.asarray(f(x, p))
+                trigger()
 
         def run_base(x=x, alpha=alpha, mu=mu, targets=targets, k=k) -> None:
             for _ in range(k):
                 baseline_rhs(x, alpha, mu, targets)
 
-        x_dm, p_dm = ca.DM(x), ca.DM(p)
+        vm = model_for(graph).dynamics
+        x_dm, p_dm = ca.DM(x), ca.DM(system.p)
 
-        def run_dm(f=f, x_dm=x_dm, p_dm=p_dm, k=k) -> None:
+        def run_vm(vm=vm, x_dm=x_dm, p_dm=p_dm, k=k) -> None:
             for _ in range(k):
-                f(x_dm, p_dm)
+                vm(x_dm, p_dm)
 
-        t_cb, t_base, t_dm = time_alternating([run_cbopt, run_base, run_dm], repeats)
+        t_cb, t_base, t_vm = time_alternating([run_cbopt, run_base, run_vm], repeats)
         res = summarise("rhs_eval", "numpy RHS", n, t_cb, t_base, target, "", per=k)
-        rate_dm = n * k / float(np.median(t_dm))
+        rate_vm = n * k / float(np.median(t_vm))
         note = (
-            f"agent-evals/s: cbopt {n / res.cbopt_s:.3g} ({f.class_name()}; "
-            f"{rate_dm:.3g} with DM in/out), numpy {n / res.baseline_s:.3g}; "
+            f"agent-evals/s: cbopt {n / res.cbopt_s:.3g} ({how}), "
+            f"CasADi VM with DM in/out {rate_vm:.3g}, numpy {n / res.baseline_s:.3g}; "
             f"{k} evals per repeat; RHS agree to {err:.1e} rel"
         )
         res = BenchResult(**{**res.as_dict(), "note": note})
@@ -305,6 +310,21 @@ def _check_final(what: str, traj, sol, tol: float) -> float:
     return diff
 
 
+def _single_threaded():
+    """Limit BLAS/OpenMP pools to one thread (honest scipy baselines), if possible."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl is a dev dependency
+        return contextlib.nullcontext()
+    return threadpool_limits(1)
+
+
+def _final_error(final_positions: np.ndarray, reference: np.ndarray | None) -> float:
+    if reference is None:
+        return float("nan")
+    return float(np.max(np.abs(final_positions - reference)))
+
+
 def bench_simulate(
     system: CBSystem,
     initial_state: np.ndarray,
@@ -312,10 +332,11 @@ def bench_simulate(
     repeats: int = 5,
     *,
     name: str = "simulate",
-    methods: Sequence[str] = ("DOP853",),
+    methods: Sequence[str] = ("RK45", "DOP853", "LSODA"),
     rtol: float = 1e-8,
     atol: float = 1e-10,
     agree_tol: float = 1e-5,
+    reference: bool = True,
     baseline_rhs: RHS = numpy_rhs,
     target: float | None = None,
     progress: bool = False,
@@ -324,8 +345,11 @@ def bench_simulate(
 
     Both use the same `rtol`, `atol` and output times. Each scipy method must
     agree with cbopt on the final positions to `agree_tol`; the fastest (by
-    median) is the baseline. cbopt is timed warm; the first call, which builds
-    and caches its integrator, is reported in the note as the cold time.
+    median) is the baseline. With `reference`, a DOP853 run at rtol = atol =
+    1e-12 (untimed) gives every side's actual error in the note, so equal
+    accuracy can be read off. cbopt is timed warm (its integrator and compiled
+    RHS are cached after the first call); the first call is in the note as the
+    cold time. BLAS thread pools are limited to one thread for both sides.
 
     Parameters
     ----------
@@ -345,6 +369,8 @@ def bench_simulate(
         Tolerances of both integrators.
     agree_tol : float
         Allowed max difference of the final positions.
+    reference : bool
+        Compute the tight reference solution for the accuracy note.
     baseline_rhs : callable
         ``(x, alpha, mu, targets) -> xdot`` used by solve_ivp.
     target : float, optional
@@ -357,36 +383,48 @@ def bench_simulate(
     BenchResult
     """
     x0 = np.asarray(initial_state, dtype=float)
+    n = system.n
 
     def run_cbopt():
         return simulate(system, x0, timepts, rtol=rtol, atol=atol)
 
-    t0 = time.perf_counter()
-    traj = run_cbopt()
-    cold = time.perf_counter() - t0
-    runners, diffs, nfev = [], {}, {}
-    for m in methods:
-        run = _solve_ivp_runner(system, x0, timepts, m, rtol, atol, baseline_rhs)
-        sol = run()
-        diffs[m] = _check_final(f"{name} vs solve_ivp {m}", traj, sol, agree_tol)
-        nfev[m] = sol.nfev
-        runners.append(run)
-    t_cb, *t_scipy = time_alternating([run_cbopt, *runners], repeats)
+    with _single_threaded():
+        t0 = time.perf_counter()
+        traj = run_cbopt()
+        cold = time.perf_counter() - t0
+        ref = None
+        if reference:
+            ref_run = _solve_ivp_runner(system, x0, timepts, "DOP853", 1e-12, 1e-12, baseline_rhs)
+            ref = ref_run().y[:, -1].reshape(n, 3)[:, :2]
+        runners, diffs, nfev, errors = [], {}, {}, {}
+        for m in methods:
+            run = _solve_ivp_runner(system, x0, timepts, m, rtol, atol, baseline_rhs)
+            sol = run()
+            diffs[m] = _check_final(f"{name} vs solve_ivp {m}", traj, sol, agree_tol)
+            nfev[m] = sol.nfev
+            errors[m] = _final_error(sol.y[:, -1].reshape(n, 3)[:, :2], ref)
+            runners.append(run)
+        t_cb, *t_scipy = time_alternating([run_cbopt, *runners], repeats)
     medians = [float(np.median(t)) for t in t_scipy]
     best = int(np.argmin(medians))
     m = methods[best]
-    others = "; ".join(
-        f"{o} {fmt_s(t)}"
-        for k, (o, t) in enumerate(zip(methods, medians, strict=True))
-        if k != best
+    pairs = zip(methods, medians, strict=True)
+    others = "; ".join(f"{o} {fmt_s(t)}" for k, (o, t) in enumerate(pairs) if k != best)
+    err_cb = _final_error(traj.states[-1, :, :2], ref)
+    accuracy = (
+        f"final-position error vs DOP853 at 1e-12: cbopt {err_cb:.1e} "
+        + ", ".join(f"{k} {v:.1e}" for k, v in errors.items())
+        + "; "
+        if reference
+        else ""
     )
     note = (
-        f"final positions agree to {diffs[m]:.1e}; cbopt cold first call {fmt_s(cold)}, "
-        f"{traj.stats['refined_intervals']} refined intervals of {len(timepts) - 1}; "
+        f"{accuracy}cbopt {traj.stats['rhs']} RHS, {traj.stats['multistep']}, cold first call "
+        f"{fmt_s(cold)}, {traj.stats['refined_intervals']} refined intervals; "
         f"{m} nfev {nfev[m]}" + (f"; also tried {others}" if others else "")
     )
     baseline = f"solve_ivp {m} + numpy RHS"
-    res = summarise(name, baseline, system.n, t_cb, t_scipy[best], target, note)
+    res = summarise(name, baseline, n, t_cb, t_scipy[best], target, note)
     log_result(progress, res)
     return res
 
@@ -417,31 +455,92 @@ def bench_simulate_cycle(
 def bench_simulate_fig2b(
     repeats: int = 5, *, t_final: float = 100.0, seed: int = 0, **kwargs
 ) -> BenchResult:
-    """`bench_simulate` on the paper's Fig 2b system against RK45 and DOP853.
+    """`bench_simulate` on the paper's Fig 2b system against RK45, DOP853 and LSODA.
 
     Initial state: `cbopt.initial.manifold_state` with `seed`; output every
     unit of time up to `t_final`. Further keywords go to `bench_simulate`.
     """
     system = cb_system(FIG2B_GRAPH, FIG2B_ALPHA)
     timepts = np.linspace(0.0, t_final, round(t_final) + 1)
-    kwargs.setdefault("methods", ("RK45", "DOP853"))
     return bench_simulate(
         system, manifold_state(system, seed=seed), timepts, repeats, name="simulate_fig2b", **kwargs
     )
 
 
+def bench_scaling(
+    sizes: Sequence[int],
+    repeats: int = 3,
+    *,
+    measured: Mapping[int, float] | None = None,
+    target: float | None = 0.67,
+    progress: bool = False,
+) -> list[BenchResult]:
+    """Cost of `simulate` against n: is it linear?
+
+    The perturbed circling polygon of `bench_simulate_cycle` (T = 100, output
+    every unit, rtol 1e-8) for each n in `sizes`. The "baseline" of each row is
+    linear extrapolation from the smallest size, ``t(n0) n / n0``, so ``ratio >=
+    1`` means no worse than linear (target 0.67: at most 1.5x the linear cost;
+    CVODES's steps do not depend on n, but caches do). `measured` supplies
+    already-timed sizes (median seconds) so they are not run again.
+
+    Returns
+    -------
+    list of BenchResult
+        Named ``"simulate_scaling"``, one per size.
+    """
+    times = dict(measured or {})
+    runs: dict[int, list[float]] = {}
+    for n in sizes:
+        if n in times:
+            runs[n] = [times[n]]
+            continue
+        system = cb_system(cycle(n), np.pi / n)
+        x0 = circling_state(system)
+        timepts = np.linspace(0.0, 100.0, 101)
+        simulate(system, x0, timepts)  # cold: compile / load, build the integrator
+        (runs[n],) = time_alternating(
+            [lambda s=system, x=x0, t=timepts: simulate(s, x, t)], repeats
+        )
+    n0 = min(sizes)
+    t0 = float(np.median(runs[n0]))
+    rows = []
+    for n in sizes:
+        linear = t0 * n / n0
+        note = f"{float(np.median(runs[n])) / n * 1e9 / 100:.3g} ns per agent per unit time"
+        res = summarise(
+            "simulate_scaling", f"linear from n={n0}", n, runs[n], [linear], target, note
+        )
+        log_result(progress, res)
+        rows.append(res)
+    return rows
+
+
 def suite(quick: bool, targets: Mapping[str, float], progress: bool) -> list[BenchResult]:
-    """The RHS and simulation benchmarks of `cbopt.bench.run_benchmarks`."""
-    repeats = 3 if quick else 7
-    sizes = (1_000, 10_000) if quick else (1_000, 10_000, 100_000)
-    n_sim = 200 if quick else 1000
-    _ = CBModel(GraphStructure.of(cycle(3))).dynamics  # warm CasADi up, untimed
+    """The RHS and simulation benchmarks of `cbopt.bench.run_benchmarks`.
+
+    Quick: RHS at 1e3 (and build at 1e3, 1e4), a 200-agent simulation, Fig 2b.
+    Full: RHS and build at 1e3..1e5, simulations of 1e3 and 1e4 agents against
+    scipy, Fig 2b, and the scaling table up to 1e5 agents.
+    """
+    repeats = 3 if quick else 5
     kw = {"repeats": repeats, "progress": progress}
+    _ = CBModel(GraphStructure.of(cycle(3))).dynamics  # warm CasADi up, untimed
+    sizes = (1_000, 10_000, 100_000)
     results = [
-        *bench_model_build(sizes, target=targets.get("model_build_rhs"), **kw),
-        *bench_rhs_eval(sizes, target=targets.get("rhs_eval"), **kw),
+        *bench_model_build(
+            sizes[:2] if quick else sizes, target=targets.get("model_build_rhs"), **kw
+        ),
+        *bench_rhs_eval(sizes[:1] if quick else sizes, target=targets.get("rhs_eval"), **kw),
     ]
-    name = f"simulate_{n_sim}"
-    results.append(bench_simulate_cycle(n_sim, target=targets.get(name), **kw))
+    sims = (200,) if quick else (1_000, 10_000)
+    for n in sims:
+        name = f"simulate_{n}"
+        results.append(bench_simulate_cycle(n, target=targets.get(name), **kw))
     results.append(bench_simulate_fig2b(target=targets.get("simulate_fig2b"), **kw))
+    if not quick:
+        measured = {
+            r.n: r.cbopt_s for r in results if r.name.startswith("simulate_") and r.n in sims
+        }
+        results.extend(bench_scaling((*sims, 100_000), measured=measured, progress=progress))
     return results
