@@ -83,10 +83,6 @@ class Trajectory:
         Sample times (real time). Ends at the collision time if one occurred.
     states : ndarray, shape (K, n, 3)
         Position x, position y and heading phi (radians, unwrapped) per agent.
-    controls : ndarray, shape (K, n)
-        CB steering u (rad per unit time).
-    kappa, theta, rho : ndarray, shape (K, n)
-        Shape variables of every arc, named by the pursuer (angles in (-pi, pi]).
     status : str
         ``"success"``, ``"collision"`` or ``"failed"`` (integrator failure).
     message : str
@@ -95,19 +91,47 @@ class Trajectory:
         Set when status is ``"collision"``.
     stats : dict
         Integrator choice, tolerances, number of refinements.
+
+    The shape variables `kappa`, `theta`, `rho` and the steering `controls`
+    are computed from `states` on first access (then kept).
     """
 
     system: CBSystem
     time: np.ndarray
     states: np.ndarray
-    controls: np.ndarray
-    kappa: np.ndarray
-    theta: np.ndarray
-    rho: np.ndarray
     status: str
     message: str
     collision: Collision | None = None
     stats: dict = field(default_factory=dict)
+
+    @functools.cached_property
+    def _shape_controls(self) -> tuple[np.ndarray, ...]:
+        out = shape_controls_numeric(
+            self.states, np.asarray(self.graph.targets), self.system.alpha, self.system.mu
+        )
+        for a in out:
+            a.setflags(write=False)
+        return out
+
+    @property
+    def kappa(self) -> np.ndarray:
+        """Angle from each pursuer's heading to its line of sight, (K, n), in (-pi, pi]."""
+        return self._shape_controls[0]
+
+    @property
+    def theta(self) -> np.ndarray:
+        """Angle from the target's heading to the reversed line of sight, (K, n), in (-pi, pi]."""
+        return self._shape_controls[1]
+
+    @property
+    def rho(self) -> np.ndarray:
+        """Arc lengths, (K, n), named by the pursuer."""
+        return self._shape_controls[2]
+
+    @property
+    def controls(self) -> np.ndarray:
+        """CB steering u (rad per unit time), (K, n)."""
+        return self._shape_controls[3]
 
     @property
     def graph(self) -> PursuitGraph:
@@ -134,10 +158,7 @@ class Trajectory:
         keep = (self.time >= t0) & (self.time <= t1)
         if keep.sum() < 2:
             raise SimulationError(f"fewer than 2 samples in [{t0:g}, {t1:g}]")
-        arrays = {
-            k: getattr(self, k)[keep]
-            for k in ("time", "states", "controls", "kappa", "theta", "rho")
-        }
+        arrays = {k: getattr(self, k)[keep] for k in ("time", "states")}
         cut = self.collision if self.collision and self.collision.time <= t1 else None
         status = self.status if cut or self.status != "collision" else "success"
         return Trajectory(
@@ -590,15 +611,11 @@ def _make_trajectory(system, t_out, xs, arc, failure, runner: _Runner, how: Inte
     g = system.graph
     time = np.asarray(t_out, dtype=float)
     states = np.asarray(xs, dtype=float).reshape(len(time), n, 3)
-    kappa, theta, rho, u = shape_controls_numeric(
-        states, np.asarray(g.targets), system.alpha, system.mu
-    )
     collision = None
     if arc is not None:
         status = "collision"
-        collision = Collision(
-            float(time[-1]), (g.label(arc), g.label(g.targets[arc])), float(rho[-1, arc])
-        )
+        rho_end = float(np.sqrt(_arc_lengths_squared(states[-1].reshape(1, -1), g.targets)[0, arc]))
+        collision = Collision(float(time[-1]), (g.label(arc), g.label(g.targets[arc])), rho_end)
         message = (
             f"collision at t = {time[-1]:.6g}: agent {collision.agents[0]} reached agent "
             f"{collision.agents[1]} (distance {runner.d_c:g})"
@@ -607,7 +624,7 @@ def _make_trajectory(system, t_out, xs, arc, failure, runner: _Runner, how: Inte
         status, message = "failed", failure
     else:
         status, message = "success", f"integrated to t = {time[-1]:.6g}"
-    for a in (time, states, u, kappa, theta, rho):
+    for a in (time, states):
         a.setflags(write=False)
     stats = {
         "collision_distance": runner.d_c,
@@ -618,4 +635,4 @@ def _make_trajectory(system, t_out, xs, arc, failure, runner: _Runner, how: Inte
         "multistep": how.multistep,
         "rhs": fast_dynamics(runner.structure)[1],
     }
-    return Trajectory(system, time, states, u, kappa, theta, rho, status, message, collision, stats)
+    return Trajectory(system, time, states, status, message, collision, stats)

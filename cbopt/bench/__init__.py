@@ -113,6 +113,7 @@ def run_benchmarks(
     log(progress, "cbopt benchmarks (ratio = baseline / cbopt, > 1: cbopt faster)")
     log(progress, "  " + ", ".join(f"{k} {v}" for k, v in environment().items()))
     results: list[BenchResult] = []
-    for section in SUITES:
-        results.extend(section(quick, targets, progress))
+    with simulation._single_threaded():  # honest baselines: no threaded BLAS
+        for section in SUITES:
+            results.extend(section(quick, targets, progress))
     return results
