@@ -70,6 +70,12 @@ def compiler() -> str | None:
         path = shutil.which(name)
         if path:
             return path
+    if wanted:
+        _warn_once(
+            f"CBOPT_CC={wanted}",
+            f"CBOPT_CC={wanted!r} is not an executable compiler; using CasADi's "
+            "interpreted virtual machine instead (same results, slower)",
+        )
     return None
 
 

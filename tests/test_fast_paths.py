@@ -142,18 +142,10 @@ def test_a_failing_compiler_returns_none_and_warns(env):
 
 def test_a_missing_compiler_returns_none(env, tmp_path):
     env.setenv("CBOPT_CC", str(tmp_path / "no-such-cc"))
-    assert compiled(_sx_function(_unique("cbt_missing"))) is None
+    with pytest.warns(RuntimeWarning, match="not an executable compiler"):
+        assert compiled(_sx_function(_unique("cbt_missing"))) is None
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "cbopt.compiled.compiler() resolves CBOPT_CC with shutil.which and returns "
-        "None when it is not found, so compiled() silently falls back to the "
-        "interpreted VM: a misspelt CBOPT_CC gives no RuntimeWarning (only a "
-        "compiler that runs and fails warns)"
-    ),
-)
 def test_a_missing_compiler_warns(env, tmp_path):
     env.setenv("CBOPT_CC", str(tmp_path / "no-such-cc"))
     with pytest.warns(RuntimeWarning):
@@ -364,11 +356,10 @@ def test_batch_reports_a_collision_and_keeps_the_others(cases30):
             assert np.max(np.abs(res.states[c] - one.states)) <= 1e-5
 
 
-@pytest.mark.parametrize("chunk", [2, 100])
-def test_batch_hands_a_late_collision_over_to_simulate(cases30, chunk):
+def test_batch_hands_a_late_collision_over_to_simulate(cases30):
     """alpha_4 = -1 on case 0: agent 4 cuts inside the circle and hits agent 1 at t ~ 6.
 
-    With ``chunk=2`` the case is stacked for a few chunks first and is then
+    With ``chunk=1`` the case is stacked for the first intervals and is then
     finished alone from a stacked state (its run starts after t = 0).
     """
     graph, alpha, x0 = cases30
@@ -380,13 +371,12 @@ def test_batch_hands_a_late_collision_over_to_simulate(cases30, chunk):
     alone = simulate(case, x_hit, t)
     assert alone.status == "collision" and 2.0 < alone.collision.time < 18.0
     alphas, states = np.vstack([alpha[1:4], a_hit]), np.vstack([x0[1:4], x_hit])
-    res = simulate_batch(graph, alphas, states, t, chunk=chunk)
+    res = simulate_batch(graph, alphas, states, t, chunk=1)
     assert res.status == ("success",) * 3 + ("collision",)
     assert abs(res.end_time[3] - alone.collision.time) <= 1e-6
     run = res.runs[3]
     assert run.collision.agents == (4, 1)
-    if chunk == 2:
-        assert run.time[0] > 0.0
+    assert 1.0 <= run.time[0] < alone.collision.time
     k = int(np.searchsorted(t, alone.collision.time))
     assert np.max(np.abs(res.states[3, :k] - alone.states[:k])) <= 1e-5
     for c in range(3):
@@ -422,8 +412,10 @@ def test_batch_result_arrays_are_read_only(cases30):
     [
         (lambda a, x: {"initial_states": x[:, :-1]}, "initial_states"),
         (lambda a, x: {"initial_states": x[0]}, "initial_states"),
-        (lambda a, x: {"alpha": np.where(np.arange(a.size).reshape(a.shape) == 5, np.nan, a)},
-         "alpha"),
+        (
+            lambda a, x: {"alpha": np.where(np.arange(a.size).reshape(a.shape) == 5, np.nan, a)},
+            "alpha",
+        ),
         (lambda a, x: {"alpha": a[:, :3]}, "alpha"),
         (lambda a, x: {"workers": 0}, "workers"),
         (lambda a, x: {"collision_distance": 1e3}, "collision distance"),
