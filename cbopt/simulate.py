@@ -284,12 +284,13 @@ OUTPUT_BUDGET = 25_000_000
 
 
 def _subdivision(t: np.ndarray, rho_min: float, max_sub: int = 1024) -> int:
-    """Power-of-two split of each output interval so sub-steps are <= rho_min / 4."""
+    """Sub-intervals per output interval so that sub-steps are <= rho_min / 3.
+
+    Then an interval's start vouches for it whenever ``rho_min / 3 > d_c``
+    (the bound ``rho - 2 dt``), without more output than that needs.
+    """
     dt = float(np.max(np.diff(t)))
-    sub = 1
-    while dt / sub > 0.25 * rho_min and sub < max_sub:
-        sub *= 2
-    return sub
+    return int(min(max_sub, max(1, math.ceil(3.0 * dt / rho_min))))
 
 
 def _refine_grid(t: np.ndarray, sub: int) -> np.ndarray:
@@ -485,7 +486,7 @@ class _Runner:
         """Integrate on an oversampled grid, check it, refine unsafe intervals.
 
         Extra output points cost CVODES almost nothing (dense output), so each
-        user interval is split into ``2^j`` pieces of at most ``rho_min / 4`` so
+        user interval is split into pieces of at most ``rho_min / 3`` so
         that the safety bound usually holds on the first pass; only intervals
         where it fails are re-integrated. Returns the states at ``t[1:]``.
         """
