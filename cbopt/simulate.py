@@ -281,6 +281,10 @@ def call_integrator(
 
 OUTPUT_BUDGET = 25_000_000
 """Most values (samples x 3n) held in one integrator call's oversampled output."""
+CHEAP_VALUES = 200_000
+"""Output this small (values per chunk) costs CVODES nothing measurable."""
+CHEAP_SUB = 8
+"""Sub-intervals per output interval used whenever the output stays that small."""
 
 
 def _subdivision(t: np.ndarray, rho_min: float, max_sub: int = 1024) -> int:
@@ -473,6 +477,10 @@ class _Runner:
         while k < len(t) - 1:
             ahead = t[k : min(k + chunk, len(t) - 1) + 1]
             sub = _subdivision(ahead, self._rho_min(xs[-1])[0])
+            # small systems: oversample more while it is nearly free, so a formation
+            # that tightens within the chunk is still vouched for without refinement
+            cheap = CHEAP_VALUES // (n_values * (len(ahead) - 1))
+            sub = max(sub, min(CHEAP_SUB, cheap))
             m = int(min(len(ahead) - 1, max(1, OUTPUT_BUDGET // (sub * n_values))))
             out, times, hit, failure = self._chunk(xs[-1], t[k : k + m + 1], sub)
             xs.extend(out)
