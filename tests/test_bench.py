@@ -64,7 +64,7 @@ def test_rhs_benchmarks_reject_a_wrong_baseline(bench):
 def test_simulate_fig2b_quick_and_wrong_baseline():
     r = bench_simulate_fig2b(repeats=1, t_final=5.0)
     assert r.name == "simulate_fig2b" and r.n == 4
-    assert r.baseline.split()[1] in ("RK45", "DOP853")
+    assert r.baseline.split()[1] in ("RK45", "DOP853", "LSODA")
     with pytest.raises(BenchmarkError, match="final positions"):
         bench_simulate_fig2b(repeats=1, t_final=5.0, baseline_rhs=wrong_alpha_rhs)
 

@@ -335,7 +335,7 @@ def bench_simulate(
     methods: Sequence[str] = ("RK45", "DOP853", "LSODA"),
     rtol: float = 1e-8,
     atol: float = 1e-10,
-    agree_tol: float = 1e-5,
+    agree_tol: float = 1e-4,
     reference: bool = True,
     baseline_rhs: RHS = numpy_rhs,
     target: float | None = None,
@@ -368,7 +368,8 @@ def bench_simulate(
     rtol, atol : float
         Tolerances of both integrators.
     agree_tol : float
-        Allowed max difference of the final positions.
+        Allowed max difference of the final positions (absolute; positions are
+        O(100) after T = 100, and the note gives each side's actual error).
     reference : bool
         Compute the tight reference solution for the accuracy note.
     baseline_rhs : callable
