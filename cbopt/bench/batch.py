@@ -211,5 +211,7 @@ def suite(quick: bool, targets: Mapping[str, float], progress: bool) -> list[Ben
     goal = {**TARGETS, **targets}
     return [
         bench_batch(cases, target=goal.get("batch"), progress=progress),
-        bench_batch_workers(cases, target=goal.get("batch_2_workers"), progress=progress),
+        bench_batch_workers(
+            cases, 3 if quick else 7, target=goal.get("batch_2_workers"), progress=progress
+        ),
     ]
