@@ -14,6 +14,5 @@ if os.environ.get("CI"):
 # Compiling a right-hand side costs ~0.3 s per graph structure and the suite
 # builds hundreds of small ones: compile from 64 agents on here (the product
 # default compiles all sizes; tests that need the compiled path for small
-# systems set the variable themselves). CBOPT_CACHE_DIR keeps CI's compiled
-# libraries inside its clone.
+# systems set the variable themselves).
 os.environ.setdefault("CBOPT_COMPILE_MIN_AGENTS", "64")
