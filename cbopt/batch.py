@@ -37,7 +37,6 @@ from .errors import SimulationError
 from .graph import PursuitGraph
 from .models import GraphStructure
 from .simulate import (
-    BDF_MIN_AGENTS,
     MULTISTEP,
     OUTPUT_BUDGET,
     IntegratorMethod,
@@ -47,6 +46,7 @@ from .simulate import (
     _subdivision,
     call_integrator,
     integrator_for,
+    multistep_for,
     simulate,
 )
 from .system import CBSystem
@@ -210,8 +210,7 @@ def simulate_batch(
         )
     if not all(isinstance(v, int) and v >= 1 for v in (workers, max_stack, chunk)):
         raise SimulationError("workers, max_stack and chunk must be positive integers")
-    for c in range(cases):  # validates every case (collision at start, finiteness)
-        _system(graph, alpha_c[c], mu_c[c])
+    _check_cases(graph, x0, mu_c, rtol, atol, collision_distance)
     settings = (
         float(rtol),
         float(atol),
@@ -250,6 +249,28 @@ def simulate_batch(
     }
     t.setflags(write=False)
     return BatchResult(graph, t, states, status, end_time, runs, stats)
+
+
+def _check_cases(graph, x0, mu, rtol, atol, d_c) -> None:
+    """Vectorised input checks of every case (what `simulate` checks per run)."""
+    if not np.all(np.isfinite(x0)):
+        case = int(np.nonzero(~np.all(np.isfinite(x0), axis=1))[0][0])
+        raise SimulationError(f"initial state of case {case} contains non-finite values")
+    if not np.all(mu > 0):
+        case, agent = (int(v[0]) for v in np.nonzero(mu <= 0))
+        raise SimulationError(
+            f"gain mu of agent {graph.label(agent)} in case {case} must be > 0, "
+            f"got {mu[case, agent]}"
+        )
+    if not (rtol > 0 and atol > 0 and math.isfinite(d_c) and d_c > 0):
+        raise SimulationError("rtol, atol and collision_distance must be finite and > 0")
+    close = _arc_lengths_squared(x0, graph.targets) <= d_c**2
+    if close.any():
+        case, arc = (int(v[0]) for v in np.nonzero(close))
+        raise SimulationError(
+            f"case {case}: agents {graph.label(arc)} and {graph.label(graph.targets[arc])} "
+            f"start within the collision distance {d_c:g}"
+        )
 
 
 def _system(graph: PursuitGraph, alpha: np.ndarray, mu: np.ndarray) -> CBSystem:
@@ -302,7 +323,7 @@ def _run_stack(graph, alpha, mu, x0, t, idx, k0, acc: _Accumulator, settings) ->
     rtol, atol, d_c, multistep, chunk, _ = settings
     cases, n = x0.shape[0], graph.n
     structure = GraphStructure.of(stacked_graph(graph, cases))
-    family = multistep if multistep != "auto" else ("bdf" if n >= BDF_MIN_AGENTS else "adams")
+    family = multistep_for(n, multistep)
     # CVODES bounds a weighted RMS norm over all cases: tighten by sqrt(cases) so
     # that every case keeps the local accuracy of its own run at (rtol, atol)
     scale = math.sqrt(cases)

@@ -50,6 +50,7 @@ __all__ = [
     "Trajectory",
     "call_integrator",
     "integrator_for",
+    "multistep_for",
     "simulate",
 ]
 
@@ -286,14 +287,20 @@ def simulate(
         raise SimulationError(
             f"unknown multistep {multistep!r}; choose one of {', '.join(MULTISTEP)}"
         )
-    if multistep == "auto":
-        multistep = "bdf" if system.n >= BDF_MIN_AGENTS else "adams"
+    multistep = multistep_for(system.n, multistep)
     how = IntegratorMethod(
         method, float(rtol), float(atol), int(max_num_steps), int(steps_per_interval), multistep
     )
     runner = _Runner(system, how, collision_distance)
     xs, t_out, collided, failure = runner.run(x0, t)
     return _make_trajectory(system, t_out, xs, collided, failure, runner, how)
+
+
+def multistep_for(n: int, multistep: str = "auto") -> str:
+    """CVODES family for n agents: `multistep` itself unless ``"auto"`` (see `simulate`)."""
+    if multistep != "auto":
+        return multistep
+    return "bdf" if n >= BDF_MIN_AGENTS else "adams"
 
 
 def _check_inputs(system, initial_state, timepts, collision_distance):

@@ -421,6 +421,9 @@ def test_batch_result_arrays_are_read_only(cases30):
         (lambda a, x: {"collision_distance": 1e3}, "collision distance"),
         (lambda a, x: {"multistep": "radau"}, "multistep"),
         (lambda a, x: {"timepts": [0.0, 0.0, 1.0]}, "timepts"),
+        (lambda a, x: {"initial_states": np.where(x == x[1, 4], np.inf, x)}, "case 1"),
+        (lambda a, x: {"mu": np.where(np.arange(12).reshape(3, 4) == 6, 0.0, 1.0)}, "case 1"),
+        (lambda a, x: {"rtol": 0.0}, "rtol"),
     ],
 )
 def test_batch_rejects_bad_input(cases30, change, match):
@@ -436,5 +439,5 @@ def test_batch_rejects_a_case_starting_inside_the_collision_distance(cases30):
     graph, alpha, x0 = cases30
     states = x0[:3].copy()
     states[1, 9:11] = states[1, 0:2] + [5e-4, 0.0]  # agent 4 within 1e-3 of agent 1
-    with pytest.raises(SimulationError, match="within the collision distance"):
+    with pytest.raises(SimulationError, match="case 1: agents 4 and 1 start within the collision"):
         simulate_batch(graph, alpha[:3], states, [0.0, 1.0])

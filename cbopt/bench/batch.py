@@ -15,7 +15,7 @@ from ..initial import manifold_state, on_manifold
 from ..simulate import simulate
 from ..system import CBSystem, cb_system
 from .core import BenchmarkError, BenchResult, fmt_s, log_result, summarise, time_alternating
-from .simulation import FIG2B_ALPHA, FIG2B_GRAPH, _single_threaded, numpy_rhs
+from .simulation import FIG2B_ALPHA, FIG2B_GRAPH, _single_threaded, _solve_ivp_runner, numpy_rhs
 
 
 def fig2b_cases(cases: int, seed: int = 0, jitter: float = 0.02, spread: float = 0.05):
@@ -45,41 +45,14 @@ def fig2b_cases(cases: int, seed: int = 0, jitter: float = 0.02, spread: float =
 
 def _stacked_scipy(graph: PursuitGraph, alpha, x0, t, method: str):
     """One solve_ivp over every case stacked into one system (numpy RHS)."""
-    from scipy.integrate import solve_ivp
-
-    big = stacked_graph(graph, x0.shape[0])
-    targets, a, mu = np.asarray(big.targets), alpha.reshape(-1), np.ones(alpha.size)
-
-    def run():
-        sol = solve_ivp(
-            lambda _t, y: numpy_rhs(y, a, mu, targets),
-            (t[0], t[-1]),
-            x0.reshape(-1),
-            method=method,
-            t_eval=t,
-            rtol=1e-8,
-            atol=1e-10,
-        )
-        if not sol.success:
-            raise BenchmarkError(f"stacked solve_ivp {method} failed: {sol.message}")
-        return sol
-
-    return run
+    big = CBSystem(stacked_graph(graph, x0.shape[0]), tuple(alpha.reshape(-1)), (1.0,) * alpha.size)
+    return _solve_ivp_runner(big, x0.reshape(-1), t, method, 1e-8, 1e-10, numpy_rhs)
 
 
 def _reference(graph: PursuitGraph, alpha, x0, t) -> np.ndarray:
     """Final positions (n, 2) of one case by solve_ivp DOP853 at rtol = atol = 1e-12."""
-    from scipy.integrate import solve_ivp
-
-    targets, mu = np.asarray(graph.targets), np.ones(graph.n)
-    sol = solve_ivp(
-        lambda _t, y: numpy_rhs(y, alpha, mu, targets),
-        (t[0], t[-1]),
-        x0,
-        method="DOP853",
-        rtol=1e-12,
-        atol=1e-12,
-    )
+    system = CBSystem(graph, tuple(alpha), (1.0,) * graph.n)
+    sol = _solve_ivp_runner(system, x0, t, "DOP853", 1e-12, 1e-12, numpy_rhs)()
     return sol.y[:, -1].reshape(graph.n, 3)[:, :2]
 
 

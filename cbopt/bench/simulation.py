@@ -273,7 +273,7 @@ def circling_state(system: CBSystem, perturbation: float = 0.05, seed: int = 0) 
 
 
 def _solve_ivp_runner(system: CBSystem, x0, timepts, method, rtol, atol, rhs: RHS):
-    """A closure running solve_ivp with `rhs`; returns (run, last solution holder)."""
+    """A closure running solve_ivp with `rhs` on `system`; it returns the solution."""
     from scipy.integrate import solve_ivp  # dev dependency, only needed here
 
     alpha, mu = np.asarray(system.alpha), np.asarray(system.mu)
