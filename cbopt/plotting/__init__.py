@@ -1,6 +1,7 @@
 """Figures: the only part of cbopt that imports matplotlib (Agg, no screen needed).
 
-`cbopt.plotting.trajectories` draws runs (paper Fig 2 style) and GIF animations;
+`cbopt.plotting.trajectories` draws runs (paper Fig 2 style) and
+`cbopt.plotting.animation` writes GIF animations of them;
 `cbopt.plotting.analysis` draws eigenvalue planes, alpha-loci and phase portraits
 (paper Figs 3 and 4).
 """
@@ -11,6 +12,7 @@ from .analysis import plot_phase_portrait as plot_phase_portrait
 from .analysis import save_alpha_locus as save_alpha_locus
 from .analysis import save_eigenvalue_plane as save_eigenvalue_plane
 from .analysis import save_phase_portrait as save_phase_portrait
+from .animation import animate_trajectory as animate_trajectory
 from .maps import plot_category_map as plot_category_map
 from .maps import save_category_map as save_category_map
 from .maps import save_histogram as save_histogram
@@ -24,7 +26,6 @@ from .steering import save_feedback_figure as save_feedback_figure
 from .steering import save_steering_figure as save_steering_figure
 from .steering import transient_demo as transient_demo
 from .trajectories import MANY_AGENTS as MANY_AGENTS
-from .trajectories import animate_trajectory as animate_trajectory
 from .trajectories import fig2_panel as fig2_panel
 from .trajectories import plot_shape as plot_shape
 from .trajectories import plot_trajectory as plot_trajectory

@@ -1,4 +1,10 @@
-"""Figures and animations of CB pursuit runs (part of `cbopt.plotting`).
+"""Static figures of CB pursuit runs (part of `cbopt.plotting`).
+
+`plot_trajectory` and `save_trajectory_figure` draw a run's paths in the plane,
+`plot_shape` its arc lengths and distance to the CB manifold over time, and
+`fig2_panel` a grid of runs like the paper's Fig 2. The GIF animation
+`animate_trajectory` lives in `cbopt.plotting.animation` and the shared colours,
+styles and path helpers in `cbopt.plotting._style`; both are re-exported here.
 
 Conventions
 -----------
@@ -28,51 +34,35 @@ from typing import TYPE_CHECKING
 
 import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib import colormaps
-from matplotlib.animation import FuncAnimation, PillowWriter
 from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.collections import LineCollection
-from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import FancyArrowPatch
 
 from ..angles import wrap
+from ._style import _DASHES as _DASHES
+from ._style import _DPI as _DPI
+from ._style import _FIGURE_SUFFIXES as _FIGURE_SUFFIXES
+from ._style import _PURSUIT_GREY as _PURSUIT_GREY
+from ._style import MANY_AGENTS as MANY_AGENTS
+from ._style import _agent_colors as _agent_colors
+from ._style import _check_trajectory as _check_trajectory
+from ._style import _collision_point as _collision_point
+from ._style import _new_figure as _new_figure
+from ._style import _span as _span
+from ._style import _target_path as _target_path
+from ._style import _window as _window
+from .animation import _frame_states as _frame_states
+from .animation import _pursuit_segments as _pursuit_segments
+from .animation import _square_limits as _square_limits
+from .animation import _time_format as _time_format
+from .animation import animate_trajectory as animate_trajectory
 
 if TYPE_CHECKING:
     from ..classify import Outcome
     from ..simulate import Trajectory
 
-MANY_AGENTS = 50
-"""Above this many agents, figures drop per-agent labels and arrows."""
-
-_DPI = 150
-_FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
-_PURSUIT_GREY = "0.55"
-_DASHES = (0, (5.0, 2.5))
-
 
 # ------------------------------------------------------------------- helpers
-def _agent_colors(n: int) -> np.ndarray:
-    """One RGBA colour per agent index, shape (n, 4)."""
-    if n <= 10:
-        return colormaps["tab10"](np.arange(n))
-    if n <= 20:
-        return colormaps["tab20"](np.arange(n))
-    if n <= MANY_AGENTS:
-        return colormaps["turbo"](np.linspace(0.05, 0.95, n))
-    return colormaps["viridis"](np.linspace(0.0, 1.0, n))
-
-
-def _window(time: np.ndarray, tail: float | None) -> int:
-    """First sample index of the last `tail` time units (0 for the whole run)."""
-    if tail is None:
-        return 0
-    if not (math.isfinite(tail) and tail > 0):
-        raise ValueError(f"tail must be a finite time > 0 (or None for the whole run), got {tail}")
-    return int(np.searchsorted(time, time[-1] - tail, side="left"))
-
-
 def _title(traj: Trajectory, title: str | None, outcome: Outcome | None) -> str:
     """Panel title: the user's title, the outcome kind and any collision."""
     parts = [title] if title else []
@@ -107,22 +97,6 @@ def _alignment(d: np.ndarray) -> tuple[str, str]:
     return ha, va
 
 
-def _span(xy: np.ndarray) -> float:
-    """Largest extent of a point cloud (..., 2), never zero."""
-    pts = xy.reshape(-1, 2)
-    extent = float(np.max(np.ptp(pts, axis=0)))
-    return extent if extent > 0 else 1.0
-
-
-def _collision_point(traj: Trajectory) -> np.ndarray | None:
-    """Midpoint of the colliding pair at the end of a collision run."""
-    if traj.status != "collision" or traj.collision is None:
-        return None
-    g = traj.graph
-    i, j = (g.index(label) for label in traj.collision.agents)
-    return 0.5 * (traj.positions[-1, i] + traj.positions[-1, j])
-
-
 def _style_handles(traj: Trajectory, many: bool) -> list[Line2D]:
     """Legend proxies explaining line styles and markers (not added to any axes)."""
     handles = [Line2D([], [], color="0.2", lw=1.6, label="cycle agent")]
@@ -140,29 +114,6 @@ def _style_handles(traj: Trajectory, many: bool) -> list[Line2D]:
             Line2D([], [], ls="", marker="x", ms=8, mew=2, color="red", label="collision")
         )
     return handles
-
-
-def _target_path(path: str | pathlib.Path, default: str, allowed: Sequence[str]) -> pathlib.Path:
-    """Output path with a checked suffix (default added if none); parent dirs created."""
-    out = pathlib.Path(path)
-    if not out.suffix:
-        out = out.with_suffix(default)
-    if out.suffix.lower() not in allowed:
-        raise ValueError(f"cannot write {out.name!r}: use a file ending in {', '.join(allowed)}")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    return out
-
-
-def _new_figure(figsize: tuple[float, float], dpi: float = 100) -> Figure:
-    """A pyplot-free figure with an Agg canvas."""
-    fig = Figure(figsize=figsize, dpi=dpi, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _check_trajectory(traj: Trajectory) -> None:
-    if traj.time.size < 1 or traj.states.ndim != 3:
-        raise ValueError("the trajectory holds no samples")
 
 
 # ---------------------------------------------------------- plot_trajectory
@@ -428,153 +379,6 @@ def plot_shape(traj: Trajectory, ax: Axes | Sequence[Axes] | None = None) -> Axe
         a.grid(True, which="major", alpha=0.3)
     ax_rho.set_title("approach to the CB manifold", fontsize="medium")
     return ax_rho
-
-
-# ------------------------------------------------------------------ animation
-def _frame_states(traj: Trajectory, times: np.ndarray) -> np.ndarray:
-    """States (F, n, 3) linearly interpolated at `times` (headings are unwrapped)."""
-    flat = traj.states.reshape(traj.time.size, -1)
-    cols = [np.interp(times, traj.time, flat[:, c]) for c in range(flat.shape[1])]
-    return np.stack(cols, axis=1).reshape(times.size, traj.graph.n, 3)
-
-
-def _square_limits(xy: np.ndarray, margin: float = 0.1) -> tuple[tuple, tuple]:
-    """Equal x and y ranges around all points, with a relative margin."""
-    pts = xy.reshape(-1, 2)
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    centre, half = 0.5 * (lo + hi), 0.5 * _span(pts) * (1.0 + 2.0 * margin)
-    return (centre[0] - half, centre[0] + half), (centre[1] - half, centre[1] + half)
-
-
-def _time_format(times: np.ndarray) -> str:
-    """Format giving distinct text to consecutive frame times."""
-    step = float(np.min(np.diff(times))) if times.size > 1 else 1.0
-    decimals = max(0, math.ceil(-math.log10(step))) if step > 0 else 3
-    return f"t = {{:.{min(decimals, 9)}f}}"
-
-
-def _pursuit_segments(pos: np.ndarray, targets: np.ndarray, gap: float) -> np.ndarray:
-    """Segments (n, 2, 2) from each agent toward its target, shortened by `gap` at both ends."""
-    d = pos[targets] - pos
-    dist = np.linalg.norm(d, axis=1, keepdims=True)
-    unit = np.divide(d, dist, out=np.zeros_like(d), where=dist > 0)
-    cut = np.minimum(gap, 0.45 * dist)
-    return np.stack([pos + cut * unit, pos[targets] - cut * unit], axis=1)
-
-
-def animate_trajectory(
-    traj: Trajectory,
-    path: str | pathlib.Path,
-    *,
-    frames: int = 120,
-    fps: int = 20,
-    tail: float | None = None,
-) -> pathlib.Path:
-    """Write an animated GIF of a run (matplotlib's PillowWriter, no ffmpeg needed).
-
-    Frames are evenly spaced in time over the whole run (states linearly interpolated
-    between samples). Each shows the paths so far, the agents with heading arrows and
-    labels, and grey pursuit lines; the axes limits are fixed from the whole run.
-
-    Parameters
-    ----------
-    traj : Trajectory
-        A run from `cbopt.simulate`.
-    path : str or pathlib.Path
-        Output file ending in ``.gif`` (added when there is no suffix).
-    frames : int
-        Number of frames (>= 1).
-    fps : int
-        Frames per second (> 0).
-    tail : float, optional
-        Show only the last `tail` time units of each path.
-
-    Returns
-    -------
-    pathlib.Path
-        The file written.
-
-    Examples
-    --------
-    >>> animate_trajectory(traj, tmp / "run.gif", frames=60)  # doctest: +SKIP
-    """
-    _check_trajectory(traj)
-    if int(frames) != frames or frames < 1:
-        raise ValueError(f"frames must be a positive integer, got {frames}")
-    if not (math.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps must be > 0, got {fps}")
-    if tail is not None:
-        _window(traj.time, tail)  # validates tail
-    out = _target_path(path, ".gif", (".gif",))
-    g = traj.graph
-    n, many = g.n, g.n > MANY_AGENTS
-    times = np.linspace(traj.time[0], traj.time[-1], int(frames))
-    at = _frame_states(traj, times)
-    xlim, ylim = _square_limits(traj.positions)
-    span = xlim[1] - xlim[0]
-    colors = _agent_colors(n)
-    targets = np.asarray(g.targets)
-    fmt = _time_format(times)
-    hit = _collision_point(traj)
-
-    fig = Figure(figsize=(5.0, 5.0), dpi=80)
-    FigureCanvasAgg(fig)
-    ax = fig.add_axes((0.12, 0.1, 0.84, 0.82))
-    ax.set(xlim=xlim, ylim=ylim, xlabel="x", ylabel="y")
-    ax.set_aspect("equal", adjustable="box")
-    lw = 0.5 if many else 1.5
-    paths = [
-        ax.plot([], [], color=colors[i], lw=lw, ls=_DASHES if g.tier[i] else "-")[0]
-        for i in range(n)
-    ]
-    pursuit = LineCollection([], colors=_PURSUIT_GREY, linewidths=0.8, zorder=1)
-    ax.add_collection(pursuit, autolim=False)
-    dots = ax.scatter(*at[0, :, :2].T, s=6 if many else 30, c=colors, edgecolors="k", zorder=4)
-    quiver = None
-    labels = []
-    if not many:
-        quiver = ax.quiver(
-            *at[0, :, :2].T,
-            np.cos(at[0, :, 2]),
-            np.sin(at[0, :, 2]),
-            color=colors,
-            angles="xy",
-            scale_units="xy",
-            scale=1.0 / (0.06 * span),
-            width=0.006,
-            zorder=5,
-        )
-        labels = [
-            ax.annotate(str(lab), xy=(0, 0), xytext=(6, 6), textcoords="offset points")
-            for lab in g.labels
-        ]
-    marker = ax.plot([], [], ls="", marker="x", ms=10, mew=2.5, color="red", zorder=6)[0]
-    clock = ax.set_title("", fontsize="medium")
-
-    def update(f: int) -> list:
-        t, state = times[f], at[f]
-        k = int(np.searchsorted(traj.time, t, side="right"))
-        k0 = 0 if tail is None else int(np.searchsorted(traj.time, t - tail, side="left"))
-        k0 = min(k0, k)
-        for i, line in enumerate(paths):
-            xs = np.append(traj.positions[k0:k, i, 0], state[i, 0])
-            ys = np.append(traj.positions[k0:k, i, 1], state[i, 1])
-            line.set_data(xs, ys)
-        dots.set_offsets(state[:, :2])
-        if quiver is not None:
-            quiver.set_offsets(state[:, :2])
-            quiver.set_UVC(np.cos(state[:, 2]), np.sin(state[:, 2]))
-            pursuit.set_segments(_pursuit_segments(state[:, :2], targets, 0.025 * span))
-            for text, p in zip(labels, state[:, :2], strict=True):
-                text.xy = tuple(p)
-        done = hit is not None and f == len(times) - 1
-        marker.set_data(*([[hit[0]], [hit[1]]] if done else [[], []]))
-        clock.set_text(fmt.format(t) + ("  (collision)" if done else ""))
-        return [*paths, dots, pursuit, marker, clock, *labels]
-
-    anim = FuncAnimation(fig, update, frames=len(times), blit=False, repeat=False)
-    anim.save(out, writer=PillowWriter(fps=fps), dpi=80)
-    return out
 
 
 # ----------------------------------------------------------------- fig2_panel
