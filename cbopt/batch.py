@@ -36,14 +36,11 @@ import numpy as np
 from .errors import SimulationError
 from .graph import PursuitGraph
 from .models import GraphStructure
+from .sampling import OUTPUT_BUDGET, arc_lengths_squared, refine_grid, subdivision, vouched
 from .simulate import (
     MULTISTEP,
-    OUTPUT_BUDGET,
     IntegratorMethod,
     Trajectory,
-    _arc_lengths_squared,
-    _refine_grid,
-    _subdivision,
     call_integrator,
     integrator_for,
     multistep_for,
@@ -168,7 +165,7 @@ def simulate_batch(
         not be shared between threads.
     max_stack : int
         Most cases in one stacked system (also kept small enough that the
-        oversampled output fits `cbopt.simulate.OUTPUT_BUDGET`). 250 four-agent
+        oversampled output fits `cbopt.sampling.OUTPUT_BUDGET`). 250 four-agent
         cases already amortise CVODES's per-step work; larger stacks only
         move more memory (measured: 10,000 Fig 2b cases in 4.1 s with stacks
         of 250, 5.7 s with stacks of 1250, on one core).
@@ -264,7 +261,7 @@ def _check_cases(graph, x0, mu, rtol, atol, d_c) -> None:
         )
     if not (rtol > 0 and atol > 0 and math.isfinite(d_c) and d_c > 0):
         raise SimulationError("rtol, atol and collision_distance must be finite and > 0")
-    close = _arc_lengths_squared(x0, graph.targets) <= d_c**2
+    close = arc_lengths_squared(x0, graph.targets) <= d_c**2
     if close.any():
         case, arc = (int(v[0]) for v in np.nonzero(close))
         raise SimulationError(
@@ -337,9 +334,9 @@ def _run_stack(graph, alpha, mu, x0, t, idx, k0, acc: _Accumulator, settings) ->
         donor = int(np.argmax(live))
         x[~live], a[~live], m[~live] = x[donor], a[donor], m[donor]
         tc = t[k : min(k + chunk, len(t) - 1) + 1]
-        rho0 = float(np.sqrt(_arc_lengths_squared(x[live], graph.targets).min()))
-        sub = _subdivision(tc, rho0, MAX_SUB)
-        fine = _refine_grid(tc, sub)
+        rho0 = float(np.sqrt(arc_lengths_squared(x[live], graph.targets).min()))
+        sub = subdivision(tc, rho0, MAX_SUB)
+        fine = refine_grid(tc, sub)
         out = _stacked_run(structure, how, a, m, x, fine)
         acc.stacked_calls += 1
         if out is None and live.sum() > 1:
@@ -387,10 +384,10 @@ def _safe(states, graph: PursuitGraph, t: np.ndarray, d_c: float, guard: float, 
     interval's start vouches for it (``min rho_k - 2 dt_k > d_c``).
     """
     cases, k = states.shape[:2]
-    rho2 = _arc_lengths_squared(states.reshape(cases * k, -1), graph.targets)
+    rho2 = arc_lengths_squared(states.reshape(cases * k, -1), graph.targets)
     rho = np.sqrt(rho2).reshape(cases, k, -1)
     rate = (rho[:, -1] - rho[:, -2]) / (t[-1] - t[-2])
     heading = np.any(rho[:, -1] + np.minimum(rate, 0.0) * ahead < guard, axis=1)
     low = rho.min(axis=2)
-    vouched = np.all(low[:, :-1] > d_c + 2.0 * np.diff(t)[None, :], axis=1)
-    return vouched & np.all(low > guard, axis=1) & ~heading
+    ok = np.all(vouched(low[:, :-1] ** 2, t, d_c), axis=1)
+    return ok & np.all(low > guard, axis=1) & ~heading

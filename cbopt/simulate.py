@@ -38,6 +38,16 @@ from .models import (
     shape_numeric,
 )
 from .rhs import fast_dynamics, hoisted_parameters
+from .sampling import (
+    CHEAP_SUB,
+    CHEAP_VALUES,
+    OUTPUT_BUDGET,
+    arc_lengths,
+    arc_lengths_squared,
+    refine_grid,
+    subdivision,
+    vouched,
+)
 from .system import CBSystem
 from .trajectory import Collision, Trajectory
 
@@ -164,63 +174,6 @@ def call_integrator(
     return out
 
 
-OUTPUT_BUDGET = 25_000_000
-"""Most values (samples x 3n) held in one integrator call's oversampled output."""
-CHEAP_VALUES = 200_000
-"""Output this small (values per chunk) costs CVODES nothing measurable."""
-CHEAP_SUB = 8
-"""Sub-intervals per output interval used whenever the output stays that small."""
-
-
-def _subdivision(t: np.ndarray, rho_min: float, max_sub: int = 1024) -> int:
-    """Sub-intervals per output interval so that sub-steps are <= rho_min / 3.
-
-    Then an interval's start vouches for it whenever ``rho_min / 3 > d_c``
-    (the bound ``rho - 2 dt``), without more output than that needs.
-    """
-    dt = float(np.max(np.diff(t)))
-    return int(min(max_sub, max(1, math.ceil(3.0 * dt / rho_min))))
-
-
-def _refine_grid(t: np.ndarray, sub: int) -> np.ndarray:
-    """`t` with every interval split into `sub` equal parts (t is every sub-th point)."""
-    if sub == 1:
-        return t
-    frac = np.arange(sub) / sub
-    inner = t[:-1, None] + frac[None, :] * np.diff(t)[:, None]
-    return np.append(inner.reshape(-1), t[-1])
-
-
-def _arc_lengths_squared(xs: np.ndarray, targets: np.ndarray) -> np.ndarray:
-    """Squared arc lengths of flat states (K, 3n) -> (K, n).
-
-    Large rows are done one by one (their gathers stay in cache: 2-4x faster
-    than gathering whole columns of a large (K, 3n) array at once).
-    """
-    targets = np.asarray(targets)
-    if targets.size < 5000:  # small rows: gather whole columns (less Python overhead)
-        dx = np.take(xs, 3 * targets, axis=1)
-        dx -= xs[:, 0::3]
-        dy = np.take(xs, 3 * targets + 1, axis=1)
-        dy -= xs[:, 1::3]
-        dx *= dx
-        dx += dy * dy
-        return dx
-    out = np.empty((xs.shape[0], targets.size))
-    for row, res in zip(xs, out, strict=True):
-        px, py = row[0::3], row[1::3]
-        dx, dy = px[targets] - px, py[targets] - py
-        np.multiply(dx, dx, out=res)
-        res += dy * dy
-    return out
-
-
-def _arc_lengths(states: np.ndarray, targets: np.ndarray) -> np.ndarray:
-    """Arc lengths for states of shape (..., n, 3) -> (..., n)."""
-    px, py = states[..., 0], states[..., 1]
-    return np.hypot(px[..., targets] - px, py[..., targets] - py)
-
-
 # ------------------------------------------------------------------ simulate
 def simulate(
     system: CBSystem,
@@ -319,7 +272,7 @@ def _check_inputs(system, initial_state, timepts, collision_distance):
         raise SimulationError("timepts must be at least 2 finite, strictly increasing times")
     if not (math.isfinite(collision_distance) and collision_distance > 0):
         raise SimulationError("collision_distance must be finite and > 0")
-    rho = _arc_lengths(x0.reshape(n, 3), np.asarray(system.graph.targets))
+    rho = arc_lengths(x0.reshape(n, 3), np.asarray(system.graph.targets))
     i = int(np.argmin(rho))
     if rho[i] <= collision_distance:
         g = system.graph
@@ -349,7 +302,7 @@ class _Runner:
         return call_integrator(f, x, np.append(self.p, duration), len(grid), out)
 
     def _rho_min(self, x: np.ndarray) -> tuple[float, int]:
-        rho = _arc_lengths(x.reshape(-1, 3), self.targets)
+        rho = arc_lengths(x.reshape(-1, 3), self.targets)
         i = int(np.argmin(rho))
         return float(rho[i]), i
 
@@ -367,7 +320,7 @@ class _Runner:
         k, n_values = 0, x0.size
         while k < len(t) - 1:
             ahead = t[k : min(k + chunk, len(t) - 1) + 1]
-            sub = _subdivision(ahead, self._rho_min(xs[-1])[0])
+            sub = subdivision(ahead, self._rho_min(xs[-1])[0])
             # small systems: oversample more while it is nearly free, so a formation
             # that tightens within the chunk is still vouched for without refinement
             cheap = CHEAP_VALUES // (n_values * (len(ahead) - 1))
@@ -389,7 +342,7 @@ class _Runner:
         that the safety bound usually holds on the first pass; only intervals
         where it fails are re-integrated. Returns the states at ``t[1:]``.
         """
-        fine = _refine_grid(t, sub)
+        fine = refine_grid(t, sub)
         grid = tuple(((fine[1:] - fine[0]) / (fine[-1] - fine[0])).tolist())
         try:
             xs = np.empty((len(fine), x0.size))
@@ -397,7 +350,7 @@ class _Runner:
             self._call(x0, fine[-1] - fine[0], grid, xs[1:])
             # a NaN anywhere reaches the positions of a later row, so checking
             # the arcs of every row but the last, and the whole last row, suffices
-            rho2 = _arc_lengths_squared(xs[:-1], self.targets).min(axis=1)
+            rho2 = arc_lengths_squared(xs[:-1], self.targets).min(axis=1)
             if np.isnan(rho2).any() or not np.all(np.isfinite(xs[-1])):
                 raise RuntimeError("non-finite state")
         except RuntimeError:
@@ -406,7 +359,7 @@ class _Runner:
         # one-sided: a state after an undetected collision is not a solution, so
         # only interval starts (valid by induction) may vouch for an interval:
         # unsafe where min rho_k - 2 dt_k <= d_c (compared squared, no sqrt)
-        unsafe = np.nonzero(rho2 <= (self.d_c + 2.0 * np.diff(fine)) ** 2)[0]
+        unsafe = np.nonzero(~vouched(rho2, fine, self.d_c))[0]
         for k in unsafe:
             x_end, t_end, hit, failure = self._advance(xs[k], fine[k], fine[k + 1])
             if hit is not None or failure:
@@ -527,7 +480,7 @@ def _make_trajectory(system, t_out, xs, arc, failure, runner: _Runner, how: Inte
     collision = None
     if arc is not None:
         status = "collision"
-        rho_end = float(np.sqrt(_arc_lengths_squared(states[-1].reshape(1, -1), g.targets)[0, arc]))
+        rho_end = float(np.sqrt(arc_lengths_squared(states[-1].reshape(1, -1), g.targets)[0, arc]))
         collision = Collision(float(time[-1]), (g.label(arc), g.label(g.targets[arc])), rho_end)
         message = (
             f"collision at t = {time[-1]:.6g}: agent {collision.agents[0]} reached agent "
