@@ -17,12 +17,14 @@ Conventions
 
 All algorithms are iterative and O(n) or O(n log n), so graphs of 1e5 agents (long cycles,
 deep chains) build and decompose in a fraction of a second.
+
+This module holds `PursuitGraph` and the constructors `cycle`, `cycle_with_branches`,
+`chain` and `random_graph`; it re-exports `Label` (from `cbopt._graph_parse`, label and
+arc parsing) and `Component` (from `cbopt._decompose`, the cycle/tier decomposition).
 """
 
 from __future__ import annotations
 
-import operator
-import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -30,173 +32,20 @@ from numbers import Integral
 
 import numpy as np
 
+from ._decompose import Component as Component
+from ._decompose import _decompose, _Decomposition, _pursuer_lists
+from ._graph_parse import Label as Label
+from ._graph_parse import (
+    _as_label,
+    _checked_label,
+    _count,
+    _edge_labels,
+    _format_labels,
+    _parse_arc,
+)
 from .errors import GraphError
 
-Label = int | str
-
-_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_.-]*")
-_DIGITS = re.compile(r"[0-9]+")
-_LABEL_RULE = "a non-negative integer or a name matching [A-Za-z_][A-Za-z0-9_.-]*"
 _EMPTY = "empty pursuit graph: give arcs like '1>2,2>1'"
-
-
-def _as_label(value: object) -> Label | None:
-    """Return the canonical label for `value`, or None if it is not a valid label."""
-    if isinstance(value, bool):
-        return None
-    if isinstance(value, Integral):
-        return int(value) if value >= 0 else None
-    if isinstance(value, str):
-        if _DIGITS.fullmatch(value):
-            return int(value)
-        if _NAME.fullmatch(value):
-            return value
-    return None
-
-
-def _checked_label(value: object, where: str = "") -> Label:
-    """Return the canonical label for `value` or raise a GraphError."""
-    label = _as_label(value)
-    if label is None:
-        raise GraphError(f"bad agent {value!r}{where}: use {_LABEL_RULE}")
-    return label
-
-
-def _format_labels(labels: Sequence[Label], limit: int = 10) -> str:
-    """Comma-separated labels, shortened for long lists."""
-    text = ", ".join(str(label) for label in labels[:limit])
-    return text if len(labels) <= limit else f"{text}, ... ({len(labels)} agents)"
-
-
-def _count(value: object, name: str) -> int:
-    """Return `value` as an int count or raise a GraphError."""
-    try:
-        return operator.index(value)
-    except TypeError:
-        raise GraphError(f"{name} must be an integer, got {value!r}") from None
-
-
-def _parse_arc(token: str) -> tuple[Label, Label]:
-    """Parse one ``'pursuer>target'`` token."""
-    arc = token.strip()
-    parts = [part.strip() for part in arc.split(">")]
-    if len(parts) != 2 or not all(parts):
-        raise GraphError(f"bad arc {arc!r}: expected 'pursuer>target'")
-    where = f" in arc {arc!r}"
-    return _checked_label(parts[0], where), _checked_label(parts[1], where)
-
-
-def _edge_labels(edge: object) -> tuple[Label, Label]:
-    """Validate one ``(pursuer, target)`` pair."""
-    try:
-        if isinstance(edge, str):
-            raise TypeError
-        pursuer, target = edge  # type: ignore[misc]
-    except (TypeError, ValueError):
-        raise GraphError(f"bad edge {edge!r}: expected a (pursuer, target) pair") from None
-    where = f" in edge {edge!r}"
-    return _checked_label(pursuer, where), _checked_label(target, where)
-
-
-def _pursuer_lists(targets: Sequence[int]) -> tuple[tuple[int, ...], ...]:
-    """Per agent index, the indices of the agents that pursue it (ascending)."""
-    lists: list[list[int]] = [[] for _ in targets]
-    for i, t in enumerate(targets):
-        lists[t].append(i)
-    return tuple(tuple(chasers) for chasers in lists)
-
-
-@dataclass(frozen=True)
-class Component:
-    """One weakly connected component of a pursuit graph.
-
-    All entries are agent indices (see `PursuitGraph.labels` for the labels).
-
-    Attributes
-    ----------
-    agents : tuple of int
-        The component's agents in graph order (ascending index).
-    cycle : tuple of int
-        The directed cycle, starting at the reference agent, with
-        ``cycle[k + 1] == target(cycle[k])``.
-    reference : int
-        ``cycle[0]``, the first-given cycle agent; its arc is the reference arc.
-    branch_order : tuple of int
-        The non-cycle agents in tier order (tier 1 first), ties by index.
-    """
-
-    agents: tuple[int, ...]
-    cycle: tuple[int, ...]
-    reference: int
-    branch_order: tuple[int, ...]
-
-
-@dataclass(frozen=True)
-class _Decomposition:
-    """Per-agent tier, attach point and component, plus the components."""
-
-    tier: tuple[int, ...]
-    attach: tuple[int, ...]
-    component_of: tuple[int, ...]
-    components: tuple[Component, ...]
-
-
-def _find_cycles(targets: Sequence[int]) -> list[list[int]]:
-    """Every directed cycle of a functional graph, each in pursuit order."""
-    walk = [0] * len(targets)
-    cycles = []
-    for start in range(len(targets)):
-        v = start
-        while not walk[v]:
-            walk[v] = start + 1
-            v = targets[v]
-        if walk[v] == start + 1:  # this walk closed on itself: a new cycle through v
-            members = [v]
-            u = targets[v]
-            while u != v:
-                members.append(u)
-                u = targets[u]
-            cycles.append(members)
-    return cycles
-
-
-def _decompose(targets: Sequence[int], pursuers: Sequence[Sequence[int]]) -> _Decomposition:
-    """Split a functional graph into cycles and branch tiers (iterative, O(n log n))."""
-    n = len(targets)
-    cycles = _find_cycles(targets)
-    raw = [-1] * n
-    for k, members in enumerate(cycles):
-        for v in members:
-            raw[v] = k
-    on_cycle = [r >= 0 for r in raw]
-    tier = [0] * n
-    attach = list(range(n))
-    queue = [i for i in range(n) if on_cycle[i]]
-    head = 0
-    while head < len(queue):  # breadth first from the cycles, against the arcs
-        v = queue[head]
-        head += 1
-        for p in pursuers[v]:
-            if not on_cycle[p]:
-                tier[p], attach[p], raw[p] = tier[v] + 1, attach[v], raw[v]
-                queue.append(p)
-    rank: dict[int, int] = {}
-    for r in raw:  # components ordered by their smallest agent index
-        rank.setdefault(r, len(rank))
-    component_of = [rank[r] for r in raw]
-    agents: list[list[int]] = [[] for _ in cycles]
-    branches: list[list[int]] = [[] for _ in cycles]
-    for i in range(n):
-        agents[component_of[i]].append(i)
-    for i in sorted((i for i in range(n) if not on_cycle[i]), key=tier.__getitem__):
-        branches[component_of[i]].append(i)
-    components = []
-    for members in sorted(cycles, key=lambda c: rank[raw[c[0]]]):
-        k = members.index(min(members))
-        ordered = tuple(members[k:] + members[:k])
-        c = rank[raw[ordered[0]]]
-        components.append(Component(tuple(agents[c]), ordered, ordered[0], tuple(branches[c])))
-    return _Decomposition(tuple(tier), tuple(attach), tuple(component_of), tuple(components))
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,82 @@
+"""Agent labels and arc parsing for pursuit graphs.
+
+Private module; the public API is `cbopt.graph`.
+
+Holds the `Label` type, label validation (a string of digits is the int label), the
+parsing of ``pursuer>target`` arcs and ``(pursuer, target)`` edges, and the small count
+and label-list helpers shared by `PursuitGraph` and the graph constructors.
+`cbopt.graph` re-exports `Label`; the label conventions are in its module docstring.
+"""
+
+from __future__ import annotations
+
+import operator
+import re
+from collections.abc import Sequence
+from numbers import Integral
+
+from .errors import GraphError
+
+Label = int | str
+
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_.-]*")
+_DIGITS = re.compile(r"[0-9]+")
+_LABEL_RULE = "a non-negative integer or a name matching [A-Za-z_][A-Za-z0-9_.-]*"
+
+
+def _as_label(value: object) -> Label | None:
+    """Return the canonical label for `value`, or None if it is not a valid label."""
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, Integral):
+        return int(value) if value >= 0 else None
+    if isinstance(value, str):
+        if _DIGITS.fullmatch(value):
+            return int(value)
+        if _NAME.fullmatch(value):
+            return value
+    return None
+
+
+def _checked_label(value: object, where: str = "") -> Label:
+    """Return the canonical label for `value` or raise a GraphError."""
+    label = _as_label(value)
+    if label is None:
+        raise GraphError(f"bad agent {value!r}{where}: use {_LABEL_RULE}")
+    return label
+
+
+def _format_labels(labels: Sequence[Label], limit: int = 10) -> str:
+    """Comma-separated labels, shortened for long lists."""
+    text = ", ".join(str(label) for label in labels[:limit])
+    return text if len(labels) <= limit else f"{text}, ... ({len(labels)} agents)"
+
+
+def _count(value: object, name: str) -> int:
+    """Return `value` as an int count or raise a GraphError."""
+    try:
+        return operator.index(value)
+    except TypeError:
+        raise GraphError(f"{name} must be an integer, got {value!r}") from None
+
+
+def _parse_arc(token: str) -> tuple[Label, Label]:
+    """Parse one ``'pursuer>target'`` token."""
+    arc = token.strip()
+    parts = [part.strip() for part in arc.split(">")]
+    if len(parts) != 2 or not all(parts):
+        raise GraphError(f"bad arc {arc!r}: expected 'pursuer>target'")
+    where = f" in arc {arc!r}"
+    return _checked_label(parts[0], where), _checked_label(parts[1], where)
+
+
+def _edge_labels(edge: object) -> tuple[Label, Label]:
+    """Validate one ``(pursuer, target)`` pair."""
+    try:
+        if isinstance(edge, str):
+            raise TypeError
+        pursuer, target = edge  # type: ignore[misc]
+    except (TypeError, ValueError):
+        raise GraphError(f"bad edge {edge!r}: expected a (pursuer, target) pair") from None
+    where = f" in edge {edge!r}"
+    return _checked_label(pursuer, where), _checked_label(target, where)
