@@ -145,7 +145,7 @@ def sweep_alpha(
     if kind == "pure_shape" and k is None:
         raise ValueError("kind='pure_shape' needs k")
     alphas = np.asarray(alphas, dtype=float)
-    system.graph.index(label)
+    label = system.graph.label(system.graph.index(label))
     results = [_evaluate(system, label, a, kind, k) for a in alphas]
     dim = max((len(r.eigenvalues_tau) for _, r in results if r is not None), default=0)
     is_branch = system.graph.tier[system.graph.index(label)] > 0

@@ -210,6 +210,30 @@ def test_steering_rejects_a_start_inside_the_safety_distance():
         steer_to_station(s, 4, x0, st, 3.0, u_max=2.0, safety_distance=0.1, alpha_limits=(1, 2))
 
 
+def test_steering_rejects_a_station_inside_the_safety_distance():
+    # Fig 2b's cycle circles rigidly; the 140 deg station of agent 4 sits next to
+    # agent 3 (the cycle agents' positions do not depend on agent 4's schedule)
+    s = cb_system(*FIG2B)
+    start = branch_station(s, 4, alpha=PI / 6).equilibrium.full_state()
+    target = branch_station(s, 4, lag=math.radians(140.0))
+    pos = target.equilibrium.full_state().reshape(-1, 3)[:, :2]
+    gap = np.linalg.norm(pos[:3] - pos[3], axis=1)  # independent: the equilibrium itself
+    nearest = int(np.argmin(gap))
+    assert gap[nearest] < 0.2
+    with pytest.raises(ParameterError, match=rf"lies {gap[nearest]:.3g} from agent {nearest + 1}"):
+        steer_to_station(s, 4, start, target, 6.0, segments=4, u_max=3.0, safety_distance=0.2)
+    # below that gap the request is admitted: the check is the station's, not a blanket refusal
+    res = steer_to_station(s, 4, start, target, 6.0, segments=4, u_max=3.0, safety_distance=0.05)
+    assert res.station.lag == target.lag
+
+
+def test_string_labels_name_int_agents():
+    s = cb_system(*FIG2B)
+    by_int, by_str = branch_station(s, 4, alpha=PI / 6), branch_station(s, "4", alpha=PI / 6)
+    assert by_str.label == 4
+    assert (by_str.alpha, by_str.lag, by_str.margin) == (by_int.alpha, by_int.lag, by_int.margin)
+
+
 # ------------------------------------------------------------- feedback
 @pytest.fixture(scope="module")
 def held():

@@ -253,6 +253,7 @@ def hold_station(
     eq = st.equilibrium
     graph, n = eq.system.graph, eq.system.n
     b = graph.index(label)
+    label = graph.label(b)
     if design not in DESIGNS:
         raise ParameterError(f"design must be one of {', '.join(DESIGNS)}, got {design!r}")
     if not (math.isfinite(t_final) and t_final > 0 and samples >= 2 and tol > 0):

@@ -318,6 +318,7 @@ def steer_to_station(
     graph, n = system.graph, system.n
     st = station if isinstance(station, BranchStation) else branch_station(system, label, station)
     b = graph.index(label)
+    label = graph.label(b)
     x0 = np.asarray(initial_state, dtype=float).reshape(-1)
     if x0.shape != (3 * n,) or not np.all(np.isfinite(x0)):
         raise ParameterError(f"initial_state must be {3 * n} finite values")
@@ -346,7 +347,9 @@ def steer_to_station(
         GraphStructure.of(graph), b, big_n, m, how, tuple(sorted(options.items()))
     )
     pp = np.concatenate([system.p, [t_final, st.theta, st.rho_tilde, system.alpha[b], tol]])
-    w0, guess = _initial_guess(system, st, x0, t_final, big_n)
+    w0, guess, x_end = _initial_guess(system, st, x0, t_final, big_n)
+    if x_end is not None:
+        _check_station_clear(system, st, b, x_end, safety_distance * (1 + backoff))
     nw = 3 * n * (big_n + 1)
     lbw, ubw = np.full(nw + big_n, -np.inf), np.full(nw + big_n, np.inf)
     lbw[: 3 * n] = ubw[: 3 * n] = x0
@@ -409,10 +412,56 @@ def _initial_guess(system, st, x0, t_final, big_n):
         if traj.status == "success":
             break
     x = traj.states.reshape(len(traj.time), -1)
+    end = x[-1].copy() if traj.status == "success" else None
     x = np.vstack([x, np.repeat(x[-1:], big_n + 1 - len(x), axis=0)])
     alpha = np.full(big_n, a)
     alpha[-1] = st.alpha
-    return np.concatenate([x.ravel(), alpha]), guess
+    return np.concatenate([x.ravel(), alpha]), guess, end
+
+
+def _downstream(graph, b: int) -> set[int]:
+    """Agents whose chain of targets passes through b (b excluded)."""
+
+    def pursuers(i: int) -> list[int]:
+        return [graph.index(p) for p in graph.pursuers_of(graph.label(i))]
+
+    out, stack = set(), pursuers(b)
+    while stack:
+        i = stack.pop()
+        if i not in out:
+            out.add(i)
+            stack.extend(pursuers(i))
+    return out
+
+
+def _check_station_clear(system, st: BranchStation, b: int, x_end: np.ndarray, d: float) -> None:
+    """Raise if b's station at ``t_final`` is provably within `d` of an agent.
+
+    Agents that do not pursue b (directly or down a chain) move the same for
+    every schedule of alpha_b, so `x_end` (any simulation from the initial
+    state) gives their positions at ``t_final``; b's station position there
+    follows from its target's state and the station's (theta, rho_tilde).
+    """
+    g = system.graph
+    xs = x_end.reshape(-1, 3)
+    j, ref = g.targets[b], g.components[0].reference
+    rho_ref = float(np.hypot(*(xs[g.targets[ref], :2] - xs[ref, :2])))
+    rho_b = st.rho_tilde * rho_ref
+    los = st.theta + xs[j, 2] - np.pi  # theta = los + pi - phi_j
+    r_b = xs[j, :2] - rho_b * np.array([np.cos(los), np.sin(los)])
+    others = [k for k in range(g.n) if k != b and k not in _downstream(g, b)]
+    dist = np.linalg.norm(xs[others, :2] - r_b, axis=1)
+    k = int(np.argmin(dist))
+    lag = f"{math.degrees(st.lag):.4g} deg"
+    if rho_b < d:
+        raise ParameterError(f"the station of agent {st.label} at lag {lag} is {rho_b:.3g} from "
+                             f"its target at t_final, inside the safety distance {d:.3g}: no "
+                             "schedule can end there")  # fmt: skip
+    if dist[k] < d:
+        raise ParameterError(f"the station of agent {st.label} at lag {lag} lies {dist[k]:.3g} "
+                             f"from agent {g.label(others[k])} at t_final, inside the safety "
+                             f"distance {d:.3g} (with the backoff): no schedule can end there; "
+                             "choose another lag or a smaller safety_distance")  # fmt: skip
 
 
 def _verify(system, label, x0, alpha, seg_t, k, rtol, atol) -> tuple[Trajectory, ...]:

@@ -87,6 +87,7 @@ def branch_station(
             "(cbopt.equilibria.component_system)"
         )
     b = graph.index(label)
+    label = graph.label(b)  # "4" names the int label 4: key dicts by the real label
     if graph.tier[b] == 0:
         raise ParameterError(f"agent {label} is on the cycle: only branch agents have stations")
     if (lag is None) == (alpha is None):
