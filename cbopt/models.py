@@ -4,7 +4,10 @@ Every model is a `casadi.Function` with named inputs and outputs, built once per
 graph *structure* (alphas and gains are inputs, so one model serves every
 parameter value) and vectorised: each quantity is one MX array expression over
 all agents, never one symbolic expression per agent, so building and evaluating
-the models for 100,000 agents takes well under a second.
+the models for 100,000 agents takes well under a second. Their numpy twins for
+many samples at once (`shape_numeric`, `shape_controls_numeric`,
+`controls_numeric`, `similarity_shape_numeric`) live in the private
+`cbopt._shape_numeric` and are re-exported here.
 
 Conventions (paper, with ERRATA.md)
 -----------------------------------
@@ -39,6 +42,11 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
+from ._shape_numeric import _wrap_np as _wrap_np
+from ._shape_numeric import controls_numeric as controls_numeric
+from ._shape_numeric import shape_controls_numeric as shape_controls_numeric
+from ._shape_numeric import shape_numeric as shape_numeric
+from ._shape_numeric import similarity_shape_numeric as similarity_shape_numeric
 from .graph import PursuitGraph
 
 _EXPAND_LIMIT = 64  # expand MX to SX below this size (SX VM wins only for small n)
@@ -460,72 +468,6 @@ class CBModel:
             ["x", "closure"],
         )
         return _maybe_expand(f, n)
-
-
-def shape_numeric(states: np.ndarray, targets: np.ndarray):
-    """Numeric twin of `CBModel.shape` for many samples at once (numpy).
-
-    ``states`` has shape (..., n, 3); returns kappa, theta, rho of shape (..., n).
-    Used to post-process trajectories, where evaluating the CasADi Function
-    sample by sample would dominate the run time. Tests hold the two equal.
-    """
-    pos, phi = states[..., :2], states[..., 2]
-    d = pos[..., targets, :] - pos
-    los = np.arctan2(d[..., 1], d[..., 0])
-    kappa = _wrap_np(los - phi)
-    theta = _wrap_np(los + np.pi - phi[..., targets])
-    return kappa, theta, np.hypot(d[..., 0], d[..., 1])
-
-
-def shape_controls_numeric(states: np.ndarray, targets: np.ndarray, alpha, mu):
-    """`shape_numeric` and `controls_numeric` together, with 4 angles per arc.
-
-    Works with unit vectors (sines and cosines of kappa and theta from cross and
-    dot products), so it needs only cos/sin of the headings and two arctan2 per
-    arc: ~2.5x faster than the two functions, and equal to them to rounding.
-
-    Returns
-    -------
-    kappa, theta, rho, u : ndarray, shape (..., n)
-    """
-    px, py, phi = states[..., 0], states[..., 1], states[..., 2]
-    dx, dy = px[..., targets] - px, py[..., targets] - py
-    rho = np.hypot(dx, dy)
-    ex, ey = dx / rho, dy / rho
-    hx, hy = np.cos(phi), np.sin(phi)
-    hxt, hyt = hx[..., targets], hy[..., targets]
-    sk, ck = hx * ey - hy * ex, hx * ex + hy * ey
-    st, ct = hyt * ex - hxt * ey, -(hxt * ex + hyt * ey)
-    alpha, mu = np.asarray(alpha, dtype=float), np.asarray(mu, dtype=float)
-    u = mu * (sk * np.cos(alpha) - ck * np.sin(alpha)) + (sk + st) / rho
-    return np.arctan2(sk, ck), np.arctan2(st, ct), rho, u
-
-
-def controls_numeric(kappa, theta, rho, alpha, mu) -> np.ndarray:
-    """Numeric twin of `CBModel.controls` from shape variables (paper eq. 6)."""
-    return mu * np.sin(kappa - alpha) + (np.sin(kappa) + np.sin(theta)) / rho
-
-
-def similarity_shape_numeric(w: np.ndarray, structure: GraphStructure, alpha: np.ndarray):
-    """Numeric twin of `CBModel.similarity_shape` for many samples (numpy).
-
-    ``w`` has shape (K, 2 nfree) (each row a column-major vec of the 2 x nfree
-    array). Returns theta (K, n), rho_tilde (K, n) and the unit velocities as
-    complex numbers (K, n), all in the similarity frame.
-    """
-    st = structure
-    big = np.zeros((w.shape[0], st.n), dtype=complex)
-    big[:, [st.targets[r] for r in st.references]] = 1.0
-    big[:, st.free] = w[:, 0::2] + 1j * w[:, 1::2]
-    d = big[:, list(st.targets)] - big
-    r = np.abs(d)
-    v = np.exp(-1j * np.asarray(alpha)) * d / r
-    theta = np.angle(-d / v[:, list(st.targets)])
-    return theta, r, v
-
-
-def _wrap_np(a: np.ndarray) -> np.ndarray:
-    return np.arctan2(np.sin(a), np.cos(a))
 
 
 @functools.lru_cache(maxsize=64)

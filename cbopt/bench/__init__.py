@@ -6,7 +6,8 @@ the two alternately (ABBA order) over several repeats and reports medians, the
 min/max spread and the ratio ``baseline_s / cbopt_s`` (> 1: cbopt is faster).
 
 Modules: `cbopt.bench.core` (result rows, timing, table),
-`cbopt.bench.simulation` (RHS, single simulations, scaling),
+`cbopt.bench.rhs` (numpy baseline RHS, model build, RHS evaluation),
+`cbopt.bench.simulation` (single simulations, scaling),
 `cbopt.bench.stability` (stability maps), `cbopt.bench.batch` (many small
 simulations, workers) and `cbopt.bench.placement`.
 Run ``cbopt bench [--quick] [--json FILE]`` or ``python -m cbopt.bench``.
@@ -24,16 +25,14 @@ import numpy as np
 from . import batch, placement, simulation, stability
 from .core import BenchmarkError, BenchResult, format_table, log, time_alternating
 from .placement import bench_placement_rows
+from .rhs import bench_model_build, bench_rhs_eval, numpy_rhs
 from .simulation import (
     FIG2B_ALPHA,
     FIG2B_GRAPH,
-    bench_model_build,
-    bench_rhs_eval,
     bench_simulate,
     bench_simulate_cycle,
     bench_simulate_fig2b,
     circling_state,
-    numpy_rhs,
 )
 
 __all__ = [
