@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 import sympy as sp
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import assume, given
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 from scipy.optimize import linear_sum_assignment
@@ -23,33 +23,18 @@ from cbopt import cb_system, model_for, on_manifold, random_graph, simulate
 from cbopt.equilibria import circling, equilibria, pure_shape, rectilinear
 from cbopt.stability import stability
 
+from _helpers import DELTA, FIG2, FIG2_GRAPH, angle_diff, hypothesis_settings, pure_shape_systems
+
 PI = math.pi
 PROP41 = "1>2,2>1,3>1"
-FIG2_GRAPH = "1>2,2>3,3>1,4>1"
-FIG2 = {
-    "a": (PI / 3, 4 * PI / 3, PI / 3, PI / 6),
-    "b": (PI / 3, PI / 4, 5 * PI / 12, PI / 6),
-    "c": (2 * PI / 3, 2 * PI / 3, 2 * PI / 3, 2 * PI / 5),
-    "d": (PI / 3, 7 * PI / 12, PI / 12, PI / 2),
-}
 PITFALL = (-0.4631, 1.6642, -0.8383)  # ERRATA "numerical pitfalls"
-DELTA = 0.2
 JAC_TOL = 1e-9  # AD Jacobians vs closed forms: round-off only
 FD_STEP, FD_TOL = 1e-6, 1e-6  # central differences: O(h^2) truncation, O(eps/h) round-off
 MARGINAL = 0.02  # |max real| below this is near-marginal in the simulation acceptance
-HYPO = settings(
-    max_examples=40,
-    deadline=None,
-    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
-    database=None,  # tests write only to tmp_path
-)
+HYPO = hypothesis_settings(max_examples=40)
 
 
 # ----------------------------------------------------------- helpers
-def angle_diff(a, b):
-    return np.angle(np.exp(1j * (np.asarray(a, dtype=float) - np.asarray(b, dtype=float))))
-
-
 def same_spectrum(a, b, tol, cluster=1e-3):
     """Two eigenvalue lists agree to `tol` under the best one-to-one matching.
 
@@ -140,28 +125,6 @@ def independent_spectrum(eq, step=FD_STEP):
     rows = [2 * k + d for k in cycle for d in (0, 1)]
     cyc = np.linalg.eigvals(jac[np.ix_(rows, rows)]) if rows else np.zeros(0)
     return np.linalg.eigvals(jac), cyc
-
-
-@st.composite
-def pure_shape_systems(draw, circling_only=False, min_branches=0):
-    """Random graph (chains to tier 3) with alphas for which tau is an equilibrium.
-
-    alpha_i = tau + s u_i with u_i in (DELTA, pi - DELTA), the last cycle u chosen so
-    the cycle sum is m tau + s K pi (see tests/test_equilibria.py). Returns (system, tau).
-    """
-    m = draw(st.integers(2, 4))
-    n = m + draw(st.integers(min_branches, 4))
-    seed = draw(st.integers(0, 2**32 - 1))
-    graph = random_graph(n, m, np.random.default_rng(seed), max_tier=3)
-    u = draw(st.lists(st.floats(DELTA, PI - DELTA), min_size=n, max_size=n))
-    head = sum(u[: m - 1])
-    u[m - 1] = max(1, math.ceil(head / PI)) * PI - head
-    assume(DELTA <= u[m - 1] <= PI - DELTA)
-    sign = draw(st.sampled_from([1.0, -1.0]))
-    tau = 0.0 if circling_only else draw(st.floats(-PI / 2, PI / 2))
-    shifts = draw(st.lists(st.integers(-1, 1), min_size=n, max_size=n))
-    alpha = [tau + sign * ui + 2 * PI * k for ui, k in zip(u, shifts, strict=True)]
-    return cb_system(graph, alpha), tau
 
 
 def the_pure_shape(system, tau):
@@ -297,7 +260,7 @@ def test_prop41_branch_block_matches_sympy(alphas):
 @HYPO
 @given(pure_shape_systems(min_branches=1))
 def test_general_branch_block_on_random_graphs_with_chains(case):
-    system, tau = case
+    system, tau, _, _ = case
     eq = the_pure_shape(system, tau)
     rep = stability(eq)
     g = system.graph
@@ -321,7 +284,7 @@ def test_general_branch_block_on_random_graphs_with_chains(case):
 @HYPO
 @given(pure_shape_systems(circling_only=True, min_branches=1))
 def test_general_branch_block_at_tau_zero_is_prop41a(case):
-    system, _ = case
+    system, _, _, _ = case
     rep = stability(circling(system))
     g = system.graph
     for b in g.components[0].branch_order:
@@ -592,7 +555,7 @@ def test_cycle_eigenvalues_match_finite_differences(eq):
 @HYPO
 @given(st.one_of(pure_shape_systems(), pure_shape_systems(circling_only=True)))
 def test_random_spectra_match_independent_finite_differences(case):
-    system, tau = case
+    system, tau, _, _ = case
     eq = the_pure_shape(system, tau)
     rep = stability(eq)
     full_ind, cyc_ind = independent_spectrum(eq)
