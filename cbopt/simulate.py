@@ -22,6 +22,7 @@ safe steps cannot miss anything.)
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from collections.abc import Sequence
@@ -68,6 +69,11 @@ METHODS = ("cvodes", "rk")
 MULTISTEP = ("auto", "adams", "bdf")
 BDF_MIN_AGENTS = 200
 """``multistep="auto"`` uses BDF from this many agents on, Adams below (see `simulate`)."""
+SCREEN_STEPS = 500
+"""CVODES step budget per output sample of the oversampled first pass. Running
+into a collision costs at most this many steps; a pass that needs more (a close
+approach, or genuinely stiff) is redone by the careful path with the full
+``max_num_steps``."""
 
 
 # ----------------------------------------------------------------- integrators
@@ -290,15 +296,18 @@ class _Runner:
         self.system = system
         self.structure = GraphStructure.of(system.graph)
         self.how = how
+        # the screening pass may run into a collision, where CVODES would grind
+        # through its whole step budget at the singular 1/rho before failing
+        self.screen = dataclasses.replace(how, max_num_steps=min(how.max_num_steps, SCREEN_STEPS))
         self.d_c = d_c
         self.targets = np.asarray(system.graph.targets)
         self.p = hoisted_parameters(system.alpha, system.mu)
         self.refinements = 0
 
     def _call(
-        self, x: np.ndarray, duration: float, grid: tuple[float, ...], out=None
+        self, x: np.ndarray, duration: float, grid: tuple[float, ...], out=None, screen=False
     ) -> np.ndarray:
-        f = integrator_for(self.structure, "fast", self.how, grid)
+        f = integrator_for(self.structure, "fast", self.screen if screen else self.how, grid)
         return call_integrator(f, x, np.append(self.p, duration), len(grid), out)
 
     def _rho_min(self, x: np.ndarray) -> tuple[float, int]:
@@ -347,7 +356,7 @@ class _Runner:
         try:
             xs = np.empty((len(fine), x0.size))
             xs[0] = x0
-            self._call(x0, fine[-1] - fine[0], grid, xs[1:])
+            self._call(x0, fine[-1] - fine[0], grid, xs[1:], screen=True)
             # a NaN anywhere reaches the positions of a later row, so checking
             # the arcs of every row but the last, and the whole last row, suffices
             rho2 = arc_lengths_squared(xs[:-1], self.targets).min(axis=1)

@@ -382,3 +382,28 @@ def test_same_inputs_give_identical_trajectories(method):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
     assert a.stats == b.stats
     np.testing.assert_array_equal(random_state(system.graph, seed=5), x0)
+
+
+@pytest.mark.parametrize("seed", [14, 22, 45])
+def test_screening_budget_changes_speed_only(seed, monkeypatch):
+    """Random Fig 2 starts that collide (14, 22) or pass within 1.3 d_c (45).
+
+    The first pass stops after `SCREEN_STEPS` CVODES steps per sample instead of
+    grinding into the 1/rho singularity; whatever it gives up is redone by the
+    careful path, so the outcome must be the one of an unlimited first pass.
+    """
+    import sys
+
+    sim = sys.modules["cbopt.simulate"]
+    system = cb_system(FIG2, FIG2B)
+    x0, t = random_state(system.graph, seed=seed), np.linspace(0, 50, 501)
+    fast = simulate(system, x0, t)
+    monkeypatch.setattr(sim, "SCREEN_STEPS", 200_000)  # the full budget: no early stop
+    full = simulate(system, x0, t)
+    assert (fast.status, fast.collision) == (full.status, full.collision)
+    assert fast.time.shape == full.time.shape
+    np.testing.assert_allclose(fast.states, full.states, rtol=0, atol=1e-6)
+    if seed != 45:
+        assert fast.status == "collision"
+    else:
+        assert fast.status == "success" and fast.rho.min() < 1.5e-3
