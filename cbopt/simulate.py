@@ -433,7 +433,7 @@ class _Runner:
             arc = int(np.argmin(rho))
             if rho[arc] - self.d_c <= 1e-9 * max(1.0, self.d_c):
                 return x, t, arc, None
-            h = min(t1 - t, float(self._allowed_step(rho - self.d_c, rate).min()))
+            h = min(t1 - t, self._allowed_step(rho - self.d_c, rate))
             x_new = self._try(x, h)
             if x_new is None or self._rho_min(x_new)[0] <= self.d_c:
                 return self._bisect(x, t, h)
@@ -442,20 +442,33 @@ class _Runner:
                 return x, t1, None, None
         return x, t, None, f"collision refinement did not converge by t = {t:.6g}"
 
-    def _allowed_step(self, gap: np.ndarray, rate: np.ndarray) -> np.ndarray:
-        """Per arc, the longest step that cannot bring it to the collision distance.
+    def _allowed_step(self, gap: np.ndarray, rate: np.ndarray) -> float:
+        """The longest step that provably keeps every arc above the collision distance.
 
         With ``rho' = -cos kappa - cos theta``, ``rho'' = sin(kappa) kappa' +
         sin(theta) theta'`` where ``|kappa'| <= mu_i`` and ``|theta'| <= |w_i| +
-        |u_j| <= 2/rho_i + mu_j + 2/rho_j`` (paper eqs. 2, 6); while no arc is
-        below ``d_c``, ``|rho''| <= M = mu_i + mu_j + 4/d_c``, so ``rho(t + h) >=
-        rho + rho' h - M h^2 / 2``. The allowance is the larger of that root and
-        ``gap/2``.
+        |u_j| <= 2/rho_i + mu_j + 2/rho_j`` (paper eqs. 2, 6). While every arc k
+        stays above a floor ``f_k``, ``|rho_i''| <= M_i = mu_i + mu_j + 2/f_i +
+        2/f_j``, so ``rho_i(t + h) >= rho_i + rho_i' h - M_i h^2 / 2``; a step
+        for which each such bound stays above its floor keeps every arc there
+        (the first arc to reach its floor would contradict its own bound). Two
+        choices of floor are both rigorous and the longer step is taken:
+        ``f = d_c`` for every arc (room ``gap``), and ``f_k = d_c + gap_k / 2``
+        (room ``gap / 2``, much smaller ``M`` while the arcs are far from
+        ``d_c``). Each arc's allowance is the larger of the first-order step
+        (``|rho'| <= 2``) and the root of the quadratic bound.
         """
         mu = np.asarray(self.system.mu)
-        big_m = mu + mu[self.targets] + 4.0 / self.d_c
-        second = (rate + np.sqrt(rate**2 + 2.0 * big_m * gap)) / big_m
-        return np.maximum(0.5 * gap, second)
+        tgt = self.targets
+
+        def step(floor: np.ndarray, room: np.ndarray) -> float:
+            inv = 2.0 / floor
+            big_m = mu + mu[tgt] + inv + inv[tgt]
+            second = (rate + np.sqrt(rate**2 + 2.0 * big_m * room)) / big_m
+            return float(np.maximum(0.5 * room, second).min())
+
+        d_c = np.full_like(gap, self.d_c)
+        return max(step(d_c, gap), step(d_c + 0.5 * gap, 0.5 * gap))
 
     def _try(self, x: np.ndarray, h: float) -> np.ndarray | None:
         try:
