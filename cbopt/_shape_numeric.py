@@ -62,6 +62,35 @@ def controls_numeric(kappa, theta, rho, alpha, mu) -> np.ndarray:
     return mu * np.sin(kappa - alpha) + (np.sin(kappa) + np.sin(theta)) / rho
 
 
+def _similarity_arcs(w: np.ndarray, structure: GraphStructure) -> np.ndarray:
+    """Arc vectors ``z_target - z`` (K, n), complex, of similarity states w (K, 2 nfree)."""
+    st = structure
+    big = np.zeros((w.shape[0], st.n), dtype=complex)
+    big[:, [st.targets[r] for r in st.references]] = 1.0
+    big[:, st.free] = w[:, 0::2] + 1j * w[:, 1::2]
+    return big[:, list(st.targets)] - big
+
+
+def similarity_lengths(w: np.ndarray, structure: GraphStructure) -> np.ndarray:
+    """rho_tilde (K, n) of similarity states w (K, 2 nfree), without theta or velocities."""
+    return np.abs(_similarity_arcs(w, structure))
+
+
+def similarity_features(w: np.ndarray, structure: GraphStructure, alpha: np.ndarray):
+    """cos theta, sin theta, rho_tilde (each (K, n)) and the unit velocities (K, n).
+
+    The same quantities as `similarity_shape_numeric` with ``cos theta`` and
+    ``sin theta`` taken directly from the complex ratio whose angle is theta
+    (no arctan, cos or sin: equal to rounding).
+    """
+    d = _similarity_arcs(w, structure)
+    r = np.abs(d)
+    v = np.exp(-1j * np.asarray(alpha)) * d / r
+    z = -d / v[:, list(structure.targets)]
+    z /= np.abs(z)
+    return z.real, z.imag, r, v
+
+
 def similarity_shape_numeric(w: np.ndarray, structure: GraphStructure, alpha: np.ndarray):
     """Numeric twin of `CBModel.similarity_shape` for many samples (numpy).
 
@@ -70,10 +99,7 @@ def similarity_shape_numeric(w: np.ndarray, structure: GraphStructure, alpha: np
     complex numbers (K, n), all in the similarity frame.
     """
     st = structure
-    big = np.zeros((w.shape[0], st.n), dtype=complex)
-    big[:, [st.targets[r] for r in st.references]] = 1.0
-    big[:, st.free] = w[:, 0::2] + 1j * w[:, 1::2]
-    d = big[:, list(st.targets)] - big
+    d = _similarity_arcs(w, st)
     r = np.abs(d)
     v = np.exp(-1j * np.asarray(alpha)) * d / r
     theta = np.angle(-d / v[:, list(st.targets)])

@@ -17,9 +17,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._shape_numeric import similarity_features, similarity_lengths
 from .angles import wrap
 from .initial import state_from_similarity
-from .models import GraphStructure, model_for, similarity_shape_numeric
+from .models import GraphStructure, model_for
 from .simulate import IntegratorMethod, Trajectory, call_integrator, integrator_for, simulate
 
 KINDS = ("rectilinear", "circling", "pure_shape", "periodic", "collision", "undetermined")
@@ -263,17 +264,14 @@ class _Continuation:
 
     def _lengths(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """rho_tilde and ln(real arc length) of states ``y = [vec(w); lambda]``."""
-        _, rt, _ = self._shape(y[:, : 2 * self.nf])
+        rt = similarity_lengths(y[:, : 2 * self.nf], self.structure)
         comp = np.asarray(self.structure.component)
         return rt, np.log(np.maximum(rt, 1e-300)) + y[:, 2 * self.nf :][:, comp]
 
-    def _shape(self, w: np.ndarray):
-        return similarity_shape_numeric(w, self.structure, self.alpha)
-
     def _summarise(self, tau: np.ndarray, y: np.ndarray) -> _Run:
         w = y[:, : 2 * self.nf]
-        theta, rt, heading = self._shape(w)
-        features = np.hstack([np.cos(theta), np.sin(theta), rt])
+        cos_t, sin_t, rt, heading = similarity_features(w, self.structure, self.alpha)
+        features = np.hstack([cos_t, sin_t, rt])
         nf = self.structure.free.size
         _, lam, om = self.model.similarity_dynamics(w[-1].reshape(2, nf, order="F"), self.alpha)
         refs = list(self.structure.references)

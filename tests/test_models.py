@@ -535,3 +535,34 @@ def test_chain_model_structure_and_values():
     np.testing.assert_allclose(rt_dot, rt * c[0] - c, atol=1e-14)
     assert lam.item() == pytest.approx(-c[0], abs=1e-14)
     assert rt_dot[0] == pytest.approx(0.0, abs=1e-14)
+
+
+@pytest.mark.parametrize("spec", ["1>2,2>3,3>1,4>1", "1>2,2>3,3>1,4>1,5>4,6>2", "1>2,2>1,3>2,4>3"])
+def test_numeric_similarity_helpers_match_the_casadi_model(spec):
+    """The numpy twins used by the classifier against `CBModel.similarity_shape`."""
+    from cbopt._shape_numeric import (
+        similarity_features,
+        similarity_lengths,
+        similarity_shape_numeric,
+    )
+    from cbopt.models import GraphStructure, model_for
+
+    graph = PursuitGraph.from_string(spec)
+    structure, model = GraphStructure.of(graph), model_for(graph)
+    rng = np.random.default_rng(3)
+    alpha = rng.uniform(-math.pi, math.pi, graph.n)
+    nf = structure.free.size
+    w = rng.normal(size=(7, 2 * nf))
+    rows = [model.similarity_shape(row.reshape(2, nf, order="F"), alpha) for row in w]
+    theta_ref = np.array([np.asarray(r[0]).ravel() for r in rows])
+    rt_ref = np.array([np.asarray(r[1]).ravel() for r in rows])
+    theta, rt, v = similarity_shape_numeric(w, structure, alpha)
+    cos_t, sin_t, rt2, v2 = similarity_features(w, structure, alpha)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (theta - theta_ref))), 0.0, atol=1e-12)
+    np.testing.assert_allclose(rt, rt_ref, rtol=1e-12)
+    np.testing.assert_allclose(similarity_lengths(w, structure), rt_ref, rtol=1e-12)
+    np.testing.assert_allclose(rt2, rt_ref, rtol=1e-12)
+    np.testing.assert_allclose(cos_t, np.cos(theta_ref), atol=1e-12)
+    np.testing.assert_allclose(sin_t, np.sin(theta_ref), atol=1e-12)
+    np.testing.assert_allclose(v2, v, atol=1e-15)
+    np.testing.assert_allclose(np.abs(v), 1.0, atol=1e-12)
