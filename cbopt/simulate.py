@@ -69,6 +69,8 @@ METHODS = ("cvodes", "rk")
 MULTISTEP = ("auto", "adams", "bdf")
 BDF_MIN_AGENTS = 200
 """``multistep="auto"`` uses BDF from this many agents on, Adams below (see `simulate`)."""
+RESAMPLE_MAX = 4096
+"""Most samples an unsafe output sample is re-sampled into before the careful path."""
 SCREEN_STEPS = 500
 """CVODES step budget per output sample of the oversampled first pass. Running
 into a collision costs at most this many steps; a pass that needs more (a close
@@ -303,6 +305,7 @@ class _Runner:
         self.targets = np.asarray(system.graph.targets)
         self.p = hoisted_parameters(system.alpha, system.mu)
         self.refinements = 0
+        self.resampled = 0
 
     def _call(
         self, x: np.ndarray, duration: float, grid: tuple[float, ...], out=None, screen=False
@@ -370,11 +373,49 @@ class _Runner:
         # unsafe where min rho_k - 2 dt_k <= d_c (compared squared, no sqrt)
         unsafe = np.nonzero(~vouched(rho2, fine, self.d_c))[0]
         for k in unsafe:
+            if self._vouched_finer(xs[k], fine[k], fine[k + 1]):
+                continue
             x_end, t_end, hit, failure = self._advance(xs[k], fine[k], fine[k + 1])
             if hit is not None or failure:
                 keep = slice(sub, k + 1, sub)
                 return [*list(xs[keep]), x_end], [*fine[keep].tolist(), t_end], hit, failure
         return list(xs[sub::sub]), t[1:].tolist(), None, None
+
+    def _vouched_finer(self, x: np.ndarray, t0: float, t1: float) -> bool:
+        """Re-sample [t0, t1] from x finely enough that its samples may vouch for it.
+
+        Sub-steps of at most a third of the start's gap to ``d_c`` (rounded up to
+        a power of two, so few integrators are built) make the bound ``rho_k -
+        2 dt_k > d_c`` hold unless an arc closes in by more than a third of its
+        gap within the interval (not tried when the arcs' rates say one will).
+        One integrator call instead of the careful
+        path's step-by-step calls; False (the careful path decides) when the
+        samples do not vouch, the call fails or more samples than
+        `RESAMPLE_MAX` (or the output budget) would be needed.
+        """
+        rho, rate = self._rates(x)
+        gaps = rho - self.d_c
+        gap = float(gaps.min())
+        if np.min(gaps + np.minimum(rate, 0.0) * (t1 - t0)) < 2.0 * gap / 3.0:
+            return False  # closing in too fast: the samples would not vouch
+        need = 3.0 * (t1 - t0) / gap if gap > 0 else math.inf
+        cap = min(RESAMPLE_MAX, OUTPUT_BUDGET // x.size)
+        if not need <= cap:
+            return False
+        sub = 1 << max(4, math.ceil(math.log2(max(need, 1.0))))
+        if sub > cap:
+            return False
+        xs = np.empty((sub + 1, x.size))
+        xs[0] = x
+        try:
+            self._call(x, t1 - t0, tuple((np.arange(1, sub + 1) / sub).tolist()), xs[1:], True)
+        except RuntimeError:
+            return False
+        rho2 = arc_lengths_squared(xs[:-1], self.targets).min(axis=1)
+        ok = bool(np.all(vouched(rho2, np.linspace(t0, t1, sub + 1), self.d_c)))
+        ok = ok and bool(np.all(np.isfinite(xs[-1])))
+        self.resampled += ok
+        return ok
 
     def _fixed_steps(self, x0: np.ndarray, t: np.ndarray):
         """RK4: one call per output interval, so each gets exactly its steps.
@@ -520,6 +561,7 @@ def _make_trajectory(system, t_out, xs, arc, failure, runner: _Runner, how: Inte
         "rtol": how.rtol,
         "atol": how.atol,
         "refined_intervals": runner.refinements,
+        "resampled_intervals": runner.resampled,
         "multistep": how.multistep,
         "rhs": fast_dynamics(runner.structure)[1],
     }

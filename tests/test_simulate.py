@@ -407,3 +407,32 @@ def test_screening_budget_changes_speed_only(seed, monkeypatch):
         assert fast.status == "collision"
     else:
         assert fast.status == "success" and fast.rho.min() < 1.5e-3
+
+
+@pytest.mark.parametrize("seed", [3, 10, 44, 45])
+def test_resampling_unsafe_samples_changes_speed_only(seed, monkeypatch):
+    """Near misses (3, 10, 45: arcs down to 1.3-7 d_c) and a collision (44).
+
+    Unsafe samples are first re-sampled finely (one integrator call) and only
+    then handed to the careful step-by-step path; with re-sampling switched off
+    every unsafe sample takes the careful path. Both are rigorous, so the
+    outcome and the states must agree.
+    """
+    import sys
+
+    sim = sys.modules["cbopt.simulate"]
+    system = cb_system(FIG2, FIG2B)
+    x0, t = random_state(system.graph, seed=seed), np.linspace(0, 50, 501)
+    fast = simulate(system, x0, t)
+    monkeypatch.setattr(sim, "RESAMPLE_MAX", 0)
+    careful = simulate(system, x0, t)
+    assert careful.stats["resampled_intervals"] == 0
+    if seed != 44:  # the collision's approach is left to the careful path
+        assert fast.stats["resampled_intervals"] > 0
+        assert fast.stats["refined_intervals"] < careful.stats["refined_intervals"]
+    assert fast.status == careful.status == ("collision" if seed == 44 else "success")
+    assert fast.time.shape == careful.time.shape
+    if seed == 44:
+        assert fast.collision.agents == careful.collision.agents
+        assert fast.collision.time == pytest.approx(careful.collision.time, abs=1e-6)
+    np.testing.assert_allclose(fast.states, careful.states, rtol=0, atol=1e-6)
