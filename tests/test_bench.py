@@ -85,3 +85,41 @@ def test_format_table_one_row_per_result():
     assert len(lines) == 4 and lines[0].startswith("| benchmark | n |")
     assert lines[2].startswith("| a | 10 |") and "| 1.5x | yes |" in lines[2]
     assert lines[3].startswith("| b | 20 |") and lines[3].endswith("| - | - |")
+
+
+def test_matched_accuracy_loosens_the_baseline_until_it_is_no_more_accurate():
+    import re
+
+    from cbopt.bench.simulation import (
+        FIG2B_ALPHA,
+        FIG2B_GRAPH,
+        _final_error,
+        _matched_accuracy,
+        _solve_ivp_runner,
+    )
+    from cbopt.initial import manifold_state
+
+    s = cb_system(FIG2B_GRAPH, FIG2B_ALPHA)
+    x0, t = manifold_state(s, seed=0), np.linspace(0.0, 5.0, 6)
+    ref = _solve_ivp_runner(s, x0, t, "DOP853", 1e-12, 1e-12, numpy_rhs)().y[:, -1]
+    ref = ref.reshape(4, 3)[:, :2]
+    tols = (1e-8, 1e-10)
+    # a cbopt error 100x the baseline's: the baseline is loosened until it matches
+    secs, note = _matched_accuracy(s, x0, t, "DOP853", tols, (1e-10, 1e-8), ref, 1, numpy_rhs)
+    assert secs is not None and secs > 0
+    loose = float(re.search(r"needs rtol (\S+) \(error (\S+) >=", note).group(1))
+    err = float(re.search(r"\(error (\S+) >=", note).group(1))
+    assert loose > 1e-8 and err >= 1e-8
+    # independent: that tolerance really gives at least cbopt's error
+    sol = _solve_ivp_runner(s, x0, t, "DOP853", loose, 1e-10 * loose / 1e-8, numpy_rhs)()
+    assert _final_error(sol.y[:, -1].reshape(4, 3)[:, :2], ref) >= 1e-8
+    # a baseline already no more accurate than cbopt is the matched comparison
+    secs, note = _matched_accuracy(s, x0, t, "DOP853", tols, (1e-6, 1e-8), ref, 1, numpy_rhs)
+    assert secs is None and "matched already" in note
+
+
+def test_simulate_bench_reports_the_matched_ratio():
+    r = bench_simulate_fig2b(repeats=1, t_final=5.0)
+    assert "matched" in r.note or "stays more accurate" in r.note
+    assert r.matched_ratio is None or r.matched_ratio > 0
+    assert "matched_ratio" in r.as_dict()

@@ -23,7 +23,14 @@ import casadi as ca
 import numpy as np
 
 from . import batch, placement, simulation, stability
-from .core import BenchmarkError, BenchResult, format_table, log, time_alternating
+from .core import (
+    BenchmarkError,
+    BenchResult,
+    format_notes,
+    format_table,
+    log,
+    time_alternating,
+)
 from .placement import bench_placement_rows
 from .rhs import bench_model_build, bench_rhs_eval, numpy_rhs
 from .simulation import (
@@ -49,6 +56,7 @@ __all__ = [
     "bench_simulate_fig2b",
     "circling_state",
     "environment",
+    "format_notes",
     "format_table",
     "numpy_rhs",
     "run_benchmarks",

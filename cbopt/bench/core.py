@@ -50,6 +50,10 @@ class BenchResult:
     budget_s : float or None
         Absolute time cbopt must stay within (seconds), for targets stated as a
         time rather than a ratio (e.g. placement of 10,000 agents in < 0.2 s).
+    matched_ratio : float or None
+        Simulations only: the ratio at matched accuracy, i.e. the baseline's
+        median time at the loosest tolerance at which it is no more accurate
+        than cbopt, over cbopt's time (None when not measured).
     """
 
     name: str
@@ -64,6 +68,7 @@ class BenchResult:
     repeats: int = 0
     note: str = ""
     budget_s: float | None = None
+    matched_ratio: float | None = None
 
     def as_dict(self) -> dict:
         """JSON-ready dict of every field."""
@@ -167,3 +172,8 @@ def format_table(results: Sequence[BenchResult]) -> str:
             f"({r.baseline}) | {r.ratio:.3g} | {target} | {met} |"
         )
     return "\n".join(rows)
+
+
+def format_notes(results: Sequence[BenchResult]) -> str:
+    """A Markdown list of each benchmark's note (accuracy, rates, matched ratios)."""
+    return "\n".join(f"- **{r.name}**, n = {r.n}: {r.note}" for r in results if r.note)

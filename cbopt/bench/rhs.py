@@ -16,8 +16,9 @@ Benchmarks
     against one evaluation of `numpy_rhs` (whose "build" is nothing), on a
     cycle of n agents with random alphas.
 ``rhs_eval``
-    Steady-state cost of one RHS evaluation of the built model (numpy in,
-    numpy out, as a user calls it) against `numpy_rhs`; the note gives the rate
+    Steady-state cost of one RHS evaluation of `cbopt.rhs.fast_dynamics`,
+    called the way its integrator calls it (zero-copy buffers into numpy
+    memory), against `numpy_rhs`; the note gives the rate
     in agent-evaluations per second.
 
 Everything runs single-threaded: numpy's elementwise ufuncs do not use BLAS, so

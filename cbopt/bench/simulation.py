@@ -33,6 +33,7 @@ from __future__ import annotations
 import contextlib
 import time
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
 
 import numpy as np
 
@@ -226,8 +227,41 @@ def bench_simulate(
     )
     baseline = f"solve_ivp {m} + numpy RHS"
     res = summarise(name, baseline, n, t_cb, t_scipy[best], target, note)
+    if reference:
+        matched, text = _matched_accuracy(
+            system, x0, timepts, m, (rtol, atol), (errors[m], err_cb), ref, repeats, baseline_rhs
+        )
+        ratio = None if matched is None else matched / res.cbopt_s
+        text += "" if ratio is None else f": ratio {ratio:.3g}"
+        res = replace(res, note=f"{res.note}; {text}", matched_ratio=ratio)
     log_result(progress, res)
     return res
+
+
+def _matched_accuracy(system, x0, timepts, method, tols, errors, ref, repeats, rhs):
+    """Time of `method` at the loosest tolerance at which it is no more accurate than cbopt.
+
+    When the baseline at the common tolerance is already no more accurate than
+    cbopt (``errors = (baseline, cbopt)``), that is the matched comparison; else its
+    ``rtol`` and ``atol`` are loosened tenfold at a time (up to 1000x) until its
+    final-position error reaches cbopt's. Returns (median seconds or None, note).
+    """
+    (rtol, atol), (err_base, err_cb) = tols, errors
+    if err_base >= err_cb:
+        return None, f"cbopt is at least as accurate as {method} at rtol {rtol:g}: matched already"
+    n = system.n
+    for k in (1, 2, 3):
+        loose = (rtol * 10.0**k, atol * 10.0**k)
+        run = _solve_ivp_runner(system, x0, timepts, method, *loose, rhs)
+        err = _final_error(run().y[:, -1].reshape(n, 3)[:, :2], ref)
+        if err >= err_cb:
+            (t,) = time_alternating([run], repeats)
+            med = float(np.median(t))
+            return med, (
+                f"at matched accuracy {method} needs rtol {loose[0]:g} "
+                f"(error {err:.1e} >= cbopt's {err_cb:.1e}) and takes {fmt_s(med)}"
+            )
+    return None, f"{method} stays more accurate than cbopt up to rtol {rtol * 1e3:g}"
 
 
 def bench_simulate_cycle(

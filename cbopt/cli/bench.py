@@ -37,7 +37,7 @@ def add_parser(sub) -> None:
 def _run_bench(args: argparse.Namespace) -> int:
     if importlib.util.find_spec("scipy") is None:
         raise CBoptError("cbopt bench needs scipy for its baselines: pip install scipy")
-    from ..bench import TARGETS, environment, format_table, run_benchmarks
+    from ..bench import TARGETS, environment, format_notes, format_table, run_benchmarks
 
     results = run_benchmarks(quick=args.quick, targets=TARGETS)
     rows = [r.as_dict() for r in results]
@@ -45,7 +45,10 @@ def _run_bench(args: argparse.Namespace) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "bench.json").write_text(json.dumps(jsonable(rows), indent=2))
     env = ", ".join(f"{k} {v}" for k, v in environment().items())
-    (args.out / "bench.md").write_text(f"# cbopt bench\n\n{env}\n\n{table}\n")
+    notes = format_notes(results)
+    (args.out / "bench.md").write_text(
+        f"# cbopt bench\n\n{env}\n\n{table}\n\n## Notes\n\n{notes}\n"
+    )
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(jsonable(rows), indent=2))
