@@ -145,8 +145,9 @@ def bench_simulate(
     """`simulate` (CVODES) against `scipy.integrate.solve_ivp` with a numpy RHS.
 
     Both use the same `rtol`, `atol` and output times. Each scipy method must
-    agree with cbopt on the final positions to `agree_tol`; the fastest (by
-    median) is the baseline. With `reference`, a DOP853 run at rtol = atol =
+    agree with cbopt on the final positions to `agree_tol`; the fastest in that
+    checked run is the baseline, and only it is timed against cbopt (the
+    others, one run each, are in the note). With `reference`, a DOP853 run at rtol = atol =
     1e-12 (untimed) gives every side's actual error in the note, so equal
     accuracy can be read off. cbopt is timed warm (its integrator and compiled
     RHS are cached after the first call); the first call is in the note as the
@@ -198,20 +199,25 @@ def bench_simulate(
         if reference:
             ref_run = _solve_ivp_runner(system, x0, timepts, "DOP853", 1e-12, 1e-12, baseline_rhs)
             ref = ref_run().y[:, -1].reshape(n, 3)[:, :2]
-        runners, diffs, nfev, errors = [], {}, {}, {}
+        runners, first, nfev, errors = [], [], {}, {}
         for m in methods:
             run = _solve_ivp_runner(system, x0, timepts, m, rtol, atol, baseline_rhs)
+            t1 = time.perf_counter()
             sol = run()
-            diffs[m] = _check_final(f"{name} vs solve_ivp {m}", traj, sol, agree_tol)
+            first.append(time.perf_counter() - t1)
+            _check_final(f"{name} vs solve_ivp {m}", traj, sol, agree_tol)
             nfev[m] = sol.nfev
             errors[m] = _final_error(sol.y[:, -1].reshape(n, 3)[:, :2], ref)
             runners.append(run)
-        t_cb, *t_scipy = time_alternating([run_cbopt, *runners], repeats)
-    medians = [float(np.median(t)) for t in t_scipy]
-    best = int(np.argmin(medians))
+        # the fastest method's first (checked) run picks the baseline; only it is
+        # timed against cbopt, so the others (LSODA's N x N work array at 1e4
+        # agents) cannot disturb the timed runs
+        best = int(np.argmin(first))
+        t_cb, t_base = time_alternating([run_cbopt, runners[best]], repeats)
     m = methods[best]
-    pairs = zip(methods, medians, strict=True)
+    pairs = zip(methods, first, strict=True)
     others = "; ".join(f"{o} {fmt_s(t)}" for k, (o, t) in enumerate(pairs) if k != best)
+    others = f"{others} (one run each)" if others else ""
     err_cb = _final_error(traj.states[-1, :, :2], ref)
     accuracy = (
         f"final-position error vs DOP853 at 1e-12: cbopt {err_cb:.1e} "
@@ -226,7 +232,7 @@ def bench_simulate(
         f"{m} nfev {nfev[m]}" + (f"; also tried {others}" if others else "")
     )
     baseline = f"solve_ivp {m} + numpy RHS"
-    res = summarise(name, baseline, n, t_cb, t_scipy[best], target, note)
+    res = summarise(name, baseline, n, t_cb, t_base, target, note)
     if reference:
         matched, text = _matched_accuracy(
             system, x0, timepts, m, (rtol, atol), (errors[m], err_cb), ref, repeats, baseline_rhs
