@@ -25,6 +25,7 @@ between threads).
 
 from __future__ import annotations
 
+import functools
 import math
 import multiprocessing as mp
 from collections.abc import Sequence
@@ -100,6 +101,12 @@ def stacked_graph(graph: PursuitGraph, cases: int) -> PursuitGraph:
     offsets = (np.arange(cases)[:, None] * n).reshape(-1, 1)
     targets = (np.asarray(graph.targets)[None, :] + offsets).reshape(-1)
     return PursuitGraph(tuple(range(cases * n)), tuple(int(j) for j in targets))
+
+
+@functools.lru_cache(maxsize=32)
+def _stacked_structure(graph: PursuitGraph, cases: int) -> GraphStructure:
+    """`GraphStructure` of `stacked_graph` (built once per graph and stack size)."""
+    return GraphStructure.of(stacked_graph(graph, cases))
 
 
 def _as_cases(values, cases: int, n: int, what: str) -> np.ndarray:
@@ -226,7 +233,7 @@ def simulate_batch(
         ctx = mp.get_context("spawn")
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
             parts = [f.result() for f in [pool.submit(_run_group, *job) for job in jobs]]
-    states = np.concatenate([p[0] for p in parts])
+    states = parts[0][0] if len(parts) == 1 else np.concatenate([p[0] for p in parts])
     status = tuple(s for p in parts for s in p[1])
     end_time = np.concatenate([p[2] for p in parts])
     runs, stacked = {}, 0
@@ -319,7 +326,7 @@ def _run_stack(graph, alpha, mu, x0, t, idx, k0, acc: _Accumulator, settings) ->
     """
     rtol, atol, d_c, multistep, chunk, _ = settings
     cases, n = x0.shape[0], graph.n
-    structure = GraphStructure.of(stacked_graph(graph, cases))
+    structure = _stacked_structure(graph, cases)
     family = multistep_for(n, multistep)
     # CVODES bounds a weighted RMS norm over all cases: tighten by sqrt(cases) so
     # that every case keeps the local accuracy of its own run at (rtol, atol)
@@ -346,12 +353,11 @@ def _run_stack(graph, alpha, mu, x0, t, idx, k0, acc: _Accumulator, settings) ->
             return
         ok = np.zeros(cases, bool)
         if out is not None:
-            ok = _safe(out, graph, fine, d_c, guard, tc[-1] - tc[0])
+            ok = _safe(out, structure, cases, fine, d_c, guard, tc[-1] - tc[0])
             good = live & ok
-            acc.states[idx[good], k + 1 : k + len(tc)] = out[good, sub::sub].reshape(
-                good.sum(), len(tc) - 1, n, 3
-            )
-            x[good] = out[good, -1]
+            out4 = out.reshape(len(fine), cases, n, 3)  # a view: no copy of the samples
+            acc.states[idx[good], k + 1 : k + len(tc)] = out4[sub::sub, good].swapaxes(0, 1)
+            x[good] = out4[-1, good].reshape(-1, 3 * n)
         for j in np.nonzero(live & ~ok)[0]:
             acc.finish_alone(int(idx[j]), _system(graph, a[j], m[j]), x[j], t, k, opts)
             live[j] = False
@@ -359,8 +365,7 @@ def _run_stack(graph, alpha, mu, x0, t, idx, k0, acc: _Accumulator, settings) ->
 
 
 def _stacked_run(structure, how, alpha, mu, x0, t) -> np.ndarray | None:
-    """Flat states (cases, K, 3n) of the stacked system on `t`, or None if CVODES fails."""
-    cases = x0.shape[0]
+    """Stacked states (K, cases 3n) on `t` (case-major rows), or None if CVODES fails."""
     grid = tuple(((t[1:] - t[0]) / (t[-1] - t[0])).tolist())
     f = integrator_for(structure, "fast", how, grid)
     a, m = alpha.reshape(-1), mu.reshape(-1)
@@ -371,23 +376,23 @@ def _stacked_run(structure, how, alpha, mu, x0, t) -> np.ndarray | None:
         call_integrator(f, out[0], p, len(t) - 1, out[1:])
     except RuntimeError:
         return None
-    if not np.all(np.isfinite(out)):
-        return None
-    return out.reshape(len(t), cases, -1).transpose(1, 0, 2)
+    return out
 
 
-def _safe(states, graph: PursuitGraph, t: np.ndarray, d_c: float, guard: float, ahead: float):
-    """Per case (states (cases, K, 3n)) whether it may stay in the stack.
+def _safe(out, structure, cases: int, t: np.ndarray, d_c: float, guard: float, ahead: float):
+    """Per case (stacked states `out` (K, cases 3n)) whether it may stay in the stack.
 
     No arc below `guard`, none heading below it within `ahead` time units at
-    its final rate (linear extrapolation of the last sub-interval), and every
-    interval's start vouches for it (``min rho_k - 2 dt_k > d_c``).
+    its final rate (linear extrapolation of the last sub-interval), every
+    interval's start vouches for it (``min rho_k - 2 dt_k > d_c``) and its
+    states are finite (a NaN anywhere reaches a later row's arcs, so the arcs of
+    every row and the whole last row suffice).
     """
-    cases, k = states.shape[:2]
-    rho2 = arc_lengths_squared(states.reshape(cases * k, -1), graph.targets)
-    rho = np.sqrt(rho2).reshape(cases, k, -1)
-    rate = (rho[:, -1] - rho[:, -2]) / (t[-1] - t[-2])
-    heading = np.any(rho[:, -1] + np.minimum(rate, 0.0) * ahead < guard, axis=1)
-    low = rho.min(axis=2)
-    ok = np.all(vouched(low[:, :-1] ** 2, t, d_c), axis=1)
-    return ok & np.all(low > guard, axis=1) & ~heading
+    k = out.shape[0]
+    rho = np.sqrt(arc_lengths_squared(out, structure.targets)).reshape(k, cases, -1)
+    rate = (rho[-1] - rho[-2]) / (t[-1] - t[-2])
+    heading = np.any(rho[-1] + np.minimum(rate, 0.0) * ahead < guard, axis=1)
+    low = rho.min(axis=2)  # (K, cases); NaN propagates and fails every test below
+    ok = np.all(vouched(low[:-1].T ** 2, t, d_c), axis=1)
+    finite = np.all(np.isfinite(out[-1].reshape(cases, -1)), axis=1)
+    return ok & np.all(low > guard, axis=0) & ~heading & finite
