@@ -24,6 +24,7 @@ import numpy as np
 
 from .compiled import compiled
 from .models import GraphStructure, _take
+from .sampling import arc_lengths_squared
 
 COMPILE_MIN_AGENTS = 1
 """Systems with at least this many agents get a compiled right-hand side
@@ -85,3 +86,54 @@ def fast_dynamics(structure: GraphStructure) -> tuple[ca.Function, str]:
         return f.expand(), "sx"
     fast = compiled(f)
     return (fast, "compiled") if fast is not None else (f, "mx")
+
+
+ARC_BLOCK = 16
+"""Rows per call of `arc_minima`'s compiled kernel."""
+ARC_MIN_AGENTS = 5000
+"""From this many agents on, `min_arc_squared` uses the compiled kernel."""
+
+
+@functools.lru_cache(maxsize=16)
+def arc_minima(structure: GraphStructure) -> ca.Function | None:
+    """Compiled ``X[3n, ARC_BLOCK] -> [min_i rho_i^2; sum_i rho_i^2]`` per column.
+
+    A column is one flat state (layout of `cbopt.models`). The sum is there
+    for NaN: C's ``fmin`` (CasADi's ``mmin``) skips NaN, a sum keeps it. None
+    without a compiler.
+    """
+    n, tgt = structure.n, list(structure.targets)
+    x = ca.MX.sym("x", 3 * n)
+    xm = ca.reshape(x, 3, n)
+    px, py = xm[0, :].T, xm[1, :].T
+    dx, dy = _take(px, tgt) - px, _take(py, tgt) - py
+    r2 = dx * dx + dy * dy
+    row = ca.Function("cb_arc_min", [x], [ca.vertcat(ca.mmin(r2), ca.sum1(r2))])
+    return compiled(row.map(ARC_BLOCK, "serial"), derivatives=False)
+
+
+def min_arc_squared(xs: np.ndarray, structure: GraphStructure) -> np.ndarray:
+    """Squared length of the shortest arc of each flat state, (K, 3n) -> (K,).
+
+    Large formations (`ARC_MIN_AGENTS`) use the compiled `arc_minima` kernel on
+    blocks of rows (about 3x faster than numpy's gathers there); smaller ones,
+    the remainder rows and machines without a compiler use numpy
+    (`cbopt.sampling.arc_lengths_squared`). A row with a NaN position gives
+    NaN (compiled: also a row with an infinite one).
+    """
+    xs = np.ascontiguousarray(xs, dtype=float)
+    f = arc_minima(structure) if structure.n >= ARC_MIN_AGENTS else None
+    full = xs.shape[0] - xs.shape[0] % ARC_BLOCK if f is not None else 0
+    out = np.empty(xs.shape[0])
+    if full:
+        both = np.empty((full, 2))  # rows: (min, sum) = the kernel's 2 x ARC_BLOCK blocks
+        buf, trigger = f.buffer()
+        for start in range(0, full, ARC_BLOCK):
+            buf.set_arg(0, memoryview(xs[start : start + ARC_BLOCK]))
+            buf.set_res(0, memoryview(both[start : start + ARC_BLOCK]))
+            trigger()
+        out[:full] = np.where(np.isfinite(both[:, 1]), both[:, 0], np.nan)
+    if full < xs.shape[0]:
+        rest = arc_lengths_squared(xs[full:], np.asarray(structure.targets))
+        out[full:] = rest.min(axis=1)
+    return out

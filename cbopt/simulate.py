@@ -38,7 +38,7 @@ from .models import (
     model_for_structure,
     shape_numeric,
 )
-from .rhs import fast_dynamics, hoisted_parameters
+from .rhs import fast_dynamics, hoisted_parameters, min_arc_squared
 from .sampling import (
     CHEAP_SUB,
     CHEAP_VALUES,
@@ -362,7 +362,7 @@ class _Runner:
             self._call(x0, fine[-1] - fine[0], grid, xs[1:], screen=True)
             # a NaN anywhere reaches the positions of a later row, so checking
             # the arcs of every row but the last, and the whole last row, suffices
-            rho2 = arc_lengths_squared(xs[:-1], self.targets).min(axis=1)
+            rho2 = min_arc_squared(xs[:-1], self.structure)
             if np.isnan(rho2).any() or not np.all(np.isfinite(xs[-1])):
                 raise RuntimeError("non-finite state")
         except RuntimeError:
@@ -411,7 +411,7 @@ class _Runner:
             self._call(x, t1 - t0, tuple((np.arange(1, sub + 1) / sub).tolist()), xs[1:], True)
         except RuntimeError:
             return False
-        rho2 = arc_lengths_squared(xs[:-1], self.targets).min(axis=1)
+        rho2 = min_arc_squared(xs[:-1], self.structure)
         ok = bool(np.all(vouched(rho2, np.linspace(t0, t1, sub + 1), self.d_c)))
         ok = ok and bool(np.all(np.isfinite(xs[-1])))
         self.resampled += ok

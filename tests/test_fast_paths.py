@@ -441,3 +441,22 @@ def test_batch_rejects_a_case_starting_inside_the_collision_distance(cases30):
     states[1, 9:11] = states[1, 0:2] + [5e-4, 0.0]  # agent 4 within 1e-3 of agent 1
     with pytest.raises(SimulationError, match="case 1: agents 4 and 1 start within the collision"):
         simulate_batch(graph, alpha[:3], states, [0.0, 1.0])
+
+
+def test_compiled_arc_minima_match_numpy_and_keep_nan():
+    from cbopt.graph import random_graph
+    from cbopt.rhs import ARC_BLOCK, ARC_MIN_AGENTS, arc_minima, min_arc_squared
+    from cbopt.sampling import arc_lengths_squared
+
+    graph = random_graph(ARC_MIN_AGENTS + 37, 7, np.random.default_rng(5))
+    structure = GraphStructure.of(graph)
+    xs = np.random.default_rng(1).normal(size=(3 * ARC_BLOCK + 5, 3 * graph.n)) * 30
+    xs[ARC_BLOCK + 2, 7] = np.nan  # inside a compiled block
+    xs[-1, 4] = np.nan  # in the numpy remainder
+    expected = arc_lengths_squared(xs, np.asarray(graph.targets)).min(axis=1)
+    got = min_arc_squared(xs, structure)
+    if arc_minima(structure) is not None:  # compiled here; else numpy alone
+        assert np.isnan(got[ARC_BLOCK + 2]) and np.isnan(got[-1])
+    finite = ~np.isnan(expected)
+    np.testing.assert_allclose(got[finite], expected[finite], rtol=1e-12)
+    assert np.array_equal(np.isnan(got), np.isnan(expected))
