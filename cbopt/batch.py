@@ -28,6 +28,9 @@ from __future__ import annotations
 import functools
 import math
 import multiprocessing as mp
+import os
+import shutil
+import tempfile
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -169,7 +172,9 @@ def simulate_batch(
         a `concurrent.futures.ProcessPoolExecutor` or a Dask
         ``distributed.Client`` kept warm across calls (each worker process keeps
         its integrators cached). Never a thread pool: CasADi integrators must
-        not be shared between threads.
+        not be shared between threads. A process pool's workers write the
+        states into one shared file mapping (no pickling back, no copy);
+        other executors return them by value.
     max_stack : int
         Most cases in one stacked system (also kept small enough that the
         oversampled output fits `cbopt.sampling.OUTPUT_BUDGET`). 250 four-agent
@@ -225,15 +230,18 @@ def simulate_batch(
     )
     groups = np.array_split(np.arange(cases), min(cases, workers))
     jobs = [(graph, alpha_c[g], mu_c[g], x0[g], t, settings) for g in groups]
-    if executor is not None:
-        parts = [f.result() for f in [executor.submit(_run_group, *job) for job in jobs]]
-    elif workers == 1 or len(jobs) == 1:
+    if len(jobs) == 1 or (executor is None and workers == 1):
         parts = [_run_group(*job) for job in jobs]
+        states = parts[0][0] if len(parts) == 1 else np.concatenate([p[0] for p in parts])
     else:
-        ctx = mp.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            parts = [f.result() for f in [pool.submit(_run_group, *job) for job in jobs]]
-    states = parts[0][0] if len(parts) == 1 else np.concatenate([p[0] for p in parts])
+        shape = (cases, len(t), n, 3)
+        own = executor is None
+        pool = executor or ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"))
+        try:
+            states, parts = _run_groups(pool, jobs, groups, shape)
+        finally:
+            if own:
+                pool.shutdown()
     status = tuple(s for p in parts for s in p[1])
     end_time = np.concatenate([p[2] for p in parts])
     runs, stacked = {}, 0
@@ -281,22 +289,73 @@ def _system(graph: PursuitGraph, alpha: np.ndarray, mu: np.ndarray) -> CBSystem:
     return CBSystem(graph, tuple(float(a) for a in alpha), tuple(float(m) for m in mu))
 
 
-def _run_group(graph, alpha, mu, x0, t, settings):
-    """Simulate one group of cases (in this process), stack by stack."""
+def _run_groups(pool, jobs, groups, shape):
+    """Run the groups on `pool`; states (cases, K, n, 3) and each group's other results.
+
+    With a local process pool the workers write their states straight into one
+    shared file mapping (a file in /dev/shm when there is room, unlinked when the
+    run ends), so 10,000 cases' 100 MB of states are neither pickled back nor
+    concatenated; other executors (Dask) return them.
+    """
+    shared = _shared_file(shape) if isinstance(pool, ProcessPoolExecutor) else None
+    if shared is None:
+        parts = [f.result() for f in [pool.submit(_run_group, *job) for job in jobs]]
+        return np.concatenate([p[0] for p in parts]), parts
+    try:
+        starts = [int(g[0]) for g in groups]
+        out = [(shared, shape, start) for start in starts]
+        futures = [pool.submit(_run_group, *job, out=o) for job, o in zip(jobs, out, strict=True)]
+        parts = [f.result() for f in futures]
+        states = np.memmap(shared, dtype=float, mode="r", shape=shape).view(np.ndarray)
+    finally:
+        os.unlink(shared)  # the mapping stays valid; the memory goes with the array
+    return states, parts
+
+
+def _shared_file(shape) -> str | None:
+    """A file of ``prod(shape)`` doubles, space reserved, for workers to map; None if no room."""
+    size = int(np.prod(shape)) * 8
+    for folder in ("/dev/shm", tempfile.gettempdir()):
+        if not os.path.isdir(folder) or shutil.disk_usage(folder).free < 2 * size:
+            continue
+        fd, path = tempfile.mkstemp(prefix="cbopt-batch-", dir=folder)
+        try:
+            os.posix_fallocate(fd, 0, size)  # reserved now: a full disk cannot SIGBUS a worker
+            return path
+        except OSError:
+            os.unlink(path)
+        finally:
+            os.close(fd)
+    return None
+
+
+def _run_group(graph, alpha, mu, x0, t, settings, out=None):
+    """Simulate one group of cases (in this process), stack by stack.
+
+    `out` = (path, shape, first case): write the states into rows ``first..``
+    of the mapped file instead of returning them (the first result is then None).
+    """
     chunk, max_stack = settings[-2:]
     cases, n = x0.shape[0], graph.n
-    acc = _Accumulator(cases, len(t), n, t)
+    rows = None
+    if out is not None:
+        path, shape, first = out
+        rows = np.memmap(path, dtype=float, mode="r+", shape=shape)[first : first + cases]
+    acc = _Accumulator(cases, len(t), n, t, rows)
     cap = max(1, min(max_stack, OUTPUT_BUDGET // ((MAX_SUB * chunk + 1) * 3 * n)))
     for idx in np.array_split(np.arange(cases), math.ceil(cases / cap)):
         _run_stack(graph, alpha[idx], mu[idx], x0[idx], t, idx, 0, acc, settings)
-    return acc.states, acc.status, acc.end_time, acc.runs, acc.stacked_calls
+    if rows is not None:
+        rows.flush()
+    states = None if rows is not None else acc.states
+    return states, acc.status, acc.end_time, acc.runs, acc.stacked_calls
 
 
 class _Accumulator:
     """Results of a group of cases as they arrive."""
 
-    def __init__(self, cases: int, k: int, n: int, t: np.ndarray) -> None:
-        self.states = np.empty((cases, k, n, 3))
+    def __init__(self, cases: int, k: int, n: int, t: np.ndarray, states=None) -> None:
+        self.states = np.empty((cases, k, n, 3)) if states is None else states
         self.status = ["success"] * cases
         self.end_time = np.full(cases, t[-1])
         self.runs: dict[int, Trajectory] = {}

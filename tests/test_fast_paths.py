@@ -396,6 +396,28 @@ def test_two_workers_give_the_same_results_as_one():
     assert two.stats["workers"] == 2
     assert np.max(np.abs(one.states - two.states)) <= 1e-12
     np.testing.assert_array_equal(one.end_time, two.end_time)
+    # a local pool's workers wrote into a shared file: gone now, the result is a
+    # read-only array that pickles like any other
+    import glob
+    import pickle
+
+    assert not glob.glob("/dev/shm/cbopt-batch-*")
+    assert not two.states.flags.writeable
+    np.testing.assert_array_equal(pickle.loads(pickle.dumps(two.states)), two.states)
+    # any other executor (e.g. Dask's Client) gets the states back by value
+    three = simulate_batch(graph, alpha, x0, t, workers=2, executor=_InlineExecutor(), max_stack=10)
+    np.testing.assert_array_equal(three.states, two.states)
+
+
+class _InlineExecutor:
+    """An executor that is not a process pool: runs each task at once, in this process."""
+
+    def submit(self, fn, *args, **kwargs):
+        from concurrent.futures import Future
+
+        future = Future()
+        future.set_result(fn(*args, **kwargs))
+        return future
 
 
 def test_batch_result_arrays_are_read_only(cases30):
