@@ -145,13 +145,15 @@ def bench_simulate(
     """`simulate` (CVODES) against `scipy.integrate.solve_ivp` with a numpy RHS.
 
     Both use the same `rtol`, `atol` and output times. Each scipy method must
-    agree with cbopt on the final positions to `agree_tol`; the fastest in that
-    checked run is the baseline, and only it is timed against cbopt (the
-    others, one run each, are in the note). With `reference`, a DOP853 run at rtol = atol =
-    1e-12 (untimed) gives every side's actual error in the note, so equal
-    accuracy can be read off. cbopt is timed warm (its integrator and compiled
-    RHS are cached after the first call); the first call is in the note as the
-    cold time. BLAS thread pools are limited to one thread for both sides.
+    agree with cbopt on the final positions to `agree_tol`; the fastest over
+    that checked run and one more is the baseline, and only it is timed
+    against cbopt (the others' best times are in the note). With
+    `reference`, a DOP853 run at rtol = atol = 1e-12 (untimed) gives every
+    side's actual error in the note, so equal accuracy can be read off, and
+    `_matched_accuracy` times the baseline loosened to cbopt's accuracy. cbopt
+    is timed warm (its integrator and compiled RHS are cached after the first
+    call); the first call is in the note as the cold time. BLAS thread pools
+    are limited to one thread for both sides.
 
     Parameters
     ----------
@@ -204,20 +206,22 @@ def bench_simulate(
             run = _solve_ivp_runner(system, x0, timepts, m, rtol, atol, baseline_rhs)
             t1 = time.perf_counter()
             sol = run()
-            first.append(time.perf_counter() - t1)
+            t2 = time.perf_counter()
+            run()  # a second run, so one slow first run cannot pick the baseline
+            first.append(min(t2 - t1, time.perf_counter() - t2))
             _check_final(f"{name} vs solve_ivp {m}", traj, sol, agree_tol)
             nfev[m] = sol.nfev
             errors[m] = _final_error(sol.y[:, -1].reshape(n, 3)[:, :2], ref)
             runners.append(run)
-        # the fastest method's first (checked) run picks the baseline; only it is
-        # timed against cbopt, so the others (LSODA's N x N work array at 1e4
-        # agents) cannot disturb the timed runs
+        # the method fastest over its checked run and one more is the baseline;
+        # only it is timed against cbopt, so the others (LSODA's N x N work array
+        # at 1e4 agents) cannot disturb the timed runs
         best = int(np.argmin(first))
         t_cb, t_base = time_alternating([run_cbopt, runners[best]], repeats)
     m = methods[best]
     pairs = zip(methods, first, strict=True)
     others = "; ".join(f"{o} {fmt_s(t)}" for k, (o, t) in enumerate(pairs) if k != best)
-    others = f"{others} (one run each)" if others else ""
+    others = f"{others} (best of two runs each)" if others else ""
     err_cb = _final_error(traj.states[-1, :, :2], ref)
     accuracy = (
         f"final-position error vs DOP853 at 1e-12: cbopt {err_cb:.1e} "
