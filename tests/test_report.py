@@ -243,6 +243,7 @@ def test_fig2a_rectilinear_eigenvalues(fig2a):
 # --- graphs of several components ---------------------------------------------------------
 
 
+@pytest.mark.filterwarnings("error")  # its eigenvalue planes are empty: no legend warning
 def test_disconnected_graph_of_two_2_cycles(tmp_path):
     # both pairs circle (alphas sum to pi); a lone 2-cycle has no shape modes
     path, markdown, answer = report(tmp_path, "1>2,2>1,3>4,4>3", "pi/3,2*pi/3,pi/4,3*pi/4")

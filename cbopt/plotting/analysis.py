@@ -70,7 +70,8 @@ def plot_eigenvalue_plane(report: StabilityReport, ax: Axes) -> Axes:
     ax.set_xlabel(r"Re $\lambda$ (rescaled time $\tau$)")
     ax.set_ylabel(r"Im $\lambda$")
     _pad(ax)
-    ax.legend(fontsize=8, loc="best")
+    if ax.get_legend_handles_labels()[1]:  # a report with no eigenvalues draws none
+        ax.legend(fontsize=8, loc="best")
     ax.grid(alpha=0.25)
     return ax
 
