@@ -9,15 +9,18 @@ Collisions
 An arc's length changes no faster than 2 (``|rho'| = |cos kappa + cos theta| <=
 2``). Between two output samples ``t_k, t_k+1`` an arc therefore stays above
 ``rho_k - 2 (t_k+1 - t_k)`` (only the interval's start is trusted: a state
-computed past an undetected collision is no solution); wherever that bound does
-not clear the collision distance, cbopt re-integrates the interval in steps that are the
-longer of the safe step ``(min rho - d_c)/2`` (cannot overshoot) and half an
-approaching arc's linear time to reach ``d_c``; a step that ends below ``d_c``
-brackets the crossing, which is bisected. The run stops at the
-first time an arc's length reaches ``d_c`` (to 1e-9, or 1e-12 in time) and
-reports status ``collision`` with the time and the two agents; no NaN is ever
-returned. (A predicted step assumes the closing speed does not double within it; the
-safe steps cannot miss anything.)
+computed past an undetected collision is no solution; see `cbopt.sampling`).
+The output is oversampled so that this bound usually clears the collision
+distance ``d_c`` on the first pass, which has a budget of `SCREEN_STEPS` CVODES
+steps per sample (a run into a collision fails fast instead of grinding at the
+1/rho singularity). A sample the bound does not vouch for is re-sampled finely
+in one call; if that does not vouch for it either, it is re-integrated in steps
+that provably keep every arc above ``d_c`` (first-order ``gap/2``, or the
+second-order bound on ``rho''``, see `_Runner._allowed_step`), with the full
+``max_num_steps``. A step that ends below ``d_c`` brackets the crossing, which
+is bisected. The run stops at the first time an arc's length reaches ``d_c``
+(to 1e-9, or 1e-12 in time) and reports status ``collision`` with the time and
+the two agents; no NaN is ever returned.
 """
 
 from __future__ import annotations
