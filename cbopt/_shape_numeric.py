@@ -83,10 +83,7 @@ def similarity_features(w: np.ndarray, structure: GraphStructure, alpha: np.ndar
     ``sin theta`` taken directly from the complex ratio whose angle is theta
     (no arctan, cos or sin: equal to rounding).
     """
-    d = _similarity_arcs(w, structure)
-    r = np.abs(d)
-    v = np.exp(-1j * np.asarray(alpha)) * d / r
-    z = -d / v[:, list(structure.targets)]
+    z, r, v = _theta_ratio(w, structure, alpha)
     z /= np.abs(z)
     return z.real, z.imag, r, v
 
@@ -98,12 +95,16 @@ def similarity_shape_numeric(w: np.ndarray, structure: GraphStructure, alpha: np
     array). Returns theta (K, n), rho_tilde (K, n) and the unit velocities as
     complex numbers (K, n), all in the similarity frame.
     """
-    st = structure
-    d = _similarity_arcs(w, st)
+    z, r, v = _theta_ratio(w, structure, alpha)
+    return np.angle(z), r, v
+
+
+def _theta_ratio(w: np.ndarray, structure: GraphStructure, alpha: np.ndarray):
+    """The complex ratio whose angle is theta, rho_tilde and the unit velocities (K, n)."""
+    d = _similarity_arcs(w, structure)
     r = np.abs(d)
     v = np.exp(-1j * np.asarray(alpha)) * d / r
-    theta = np.angle(-d / v[:, list(st.targets)])
-    return theta, r, v
+    return -d / v[:, list(structure.targets)], r, v
 
 
 def _wrap_np(a: np.ndarray) -> np.ndarray:

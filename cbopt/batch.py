@@ -230,9 +230,9 @@ def simulate_batch(
     )
     groups = np.array_split(np.arange(cases), min(cases, workers))
     jobs = [(graph, alpha_c[g], mu_c[g], x0[g], t, settings) for g in groups]
-    if len(jobs) == 1 or (executor is None and workers == 1):
-        parts = [_run_group(*job) for job in jobs]
-        states = parts[0][0] if len(parts) == 1 else np.concatenate([p[0] for p in parts])
+    if executor is None and len(jobs) == 1:
+        parts = [_run_group(*jobs[0])]
+        states = parts[0][0]
     else:
         shape = (cases, len(t), n, 3)
         own = executor is None
@@ -345,8 +345,8 @@ def _run_group(graph, alpha, mu, x0, t, settings, out=None):
     cap = max(1, min(max_stack, OUTPUT_BUDGET // ((MAX_SUB * chunk + 1) * 3 * n)))
     for idx in np.array_split(np.arange(cases), math.ceil(cases / cap)):
         _run_stack(graph, alpha[idx], mu[idx], x0[idx], t, idx, 0, acc, settings)
-    if rows is not None:
-        rows.flush()
+    # MAP_SHARED: the parent sees the rows without an msync (which would write a
+    # disk-backed fallback file out)
     states = None if rows is not None else acc.states
     return states, acc.status, acc.end_time, acc.runs, acc.stacked_calls
 

@@ -363,3 +363,13 @@ def test_feedback_demo_writes_its_outputs(tmp_path):
     assert (tmp_path / "feedback" / "feedback.png").exists()
     data = json.loads((tmp_path / "feedback" / "feedback_heading.json").read_text())
     assert data["design"] == "heading" and data["final_error"] < 1e-3
+
+
+def test_downstream_agents_are_those_whose_chain_passes_through_the_agent():
+    from cbopt.graph import PursuitGraph
+    from cbopt.steering.shooting import _downstream
+
+    g = PursuitGraph.from_string("1>2,2>3,3>1,4>1,5>4,6>5,7>2,8>4")
+    # by hand: 5 and 8 pursue 4, 6 pursues 5; 7 hangs off 2, the cycle off nothing
+    assert {g.label(i) for i in _downstream(g, g.index(4))} == {5, 6, 8}
+    assert {g.label(i) for i in _downstream(g, g.index(7))} == set()

@@ -421,16 +421,13 @@ def _initial_guess(system, st, x0, t_final, big_n):
 
 def _downstream(graph, b: int) -> set[int]:
     """Agents whose chain of targets passes through b (b excluded)."""
-
-    def pursuers(i: int) -> list[int]:
-        return [graph.index(p) for p in graph.pursuers_of(graph.label(i))]
-
-    out, stack = set(), pursuers(b)
-    while stack:
-        i = stack.pop()
-        if i not in out:
-            out.add(i)
-            stack.extend(pursuers(i))
+    out = set()
+    for k in range(graph.n):
+        j = k
+        while j != b and graph.tier[j] > 0:
+            j = graph.targets[j]
+        if j == b and k != b:
+            out.add(k)
     return out
 
 
