@@ -1,13 +1,15 @@
 """Where chunks of cases run: in this process, a process pool, or on Dask.
 
-Every executor takes jobs ``(task, [(id, params), ...])`` and yields each
-job's results as it completes. Only worker processes run tasks (the serial
-executor excepted); CasADi objects are never shipped (see `cbopt.study.worker`).
+Every executor takes jobs ``(task, [(id, params), ...])`` one at a time
+(`submit`) and hands back the results of the jobs that finished (`wait`), so
+the runner claims cases just before they run (`cbopt.study.claims`). Only
+worker processes run tasks (the serial executor excepted); CasADi objects are
+never shipped (see `cbopt.study.worker`).
 
 - ``serial``: one chunk after another in this process.
-- ``process``: `concurrent.futures.ProcessPoolExecutor` with the forkserver
-  start method where available (spawn otherwise; never fork, which would copy
-  CasADi state), one worker per core by default.
+- ``process``: a `cbopt.pools.process_pool` (workers end with this process)
+  with the forkserver start method where available (spawn otherwise; never
+  fork, which would copy CasADi state), one worker per core by default.
 - ``dask``: a Dask ``LocalCluster(processes=True, threads_per_worker=1)``, or an
   existing cluster when a scheduler address is given. This module is the only
   one in cbopt that imports Dask.
@@ -16,11 +18,11 @@ executor excepted); CasADi objects are never shipped (see `cbopt.study.worker`).
 from __future__ import annotations
 
 import logging
-import multiprocessing as mp
 import os
-from collections.abc import Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections import deque
+from concurrent.futures import FIRST_COMPLETED, wait
 
+from ..pools import process_pool
 from .errors import StudyError
 from .registry import Task
 from .store import CaseResult
@@ -37,20 +39,33 @@ class SerialExecutor:
 
     def __init__(self, workers: int | None = None) -> None:
         self.workers = 1
+        self._queue: deque[Job] = deque()
 
     def __enter__(self) -> SerialExecutor:
         return self
 
     def __exit__(self, *exc) -> None:
-        return None
+        self._queue.clear()
 
-    def run(self, jobs: Sequence[Job]) -> Iterator[list[CaseResult]]:
-        """Yield each job's results."""
-        for task, cases in jobs:
-            yield run_chunk(task, cases)
+    @property
+    def in_flight(self) -> int:
+        """Jobs submitted and not handed back yet."""
+        return len(self._queue)
+
+    def submit(self, job: Job) -> None:
+        """Queue one job (it runs in `wait`)."""
+        self._queue.append(job)
+
+    def wait(self, timeout: float | None = None) -> list[list[CaseResult]]:
+        """Run the oldest queued job; its results (none if nothing is queued)."""
+        if not self._queue:
+            return []
+        task, cases = self._queue.popleft()
+        return [run_chunk(task, cases)]
 
     def stop(self) -> None:
-        """Nothing is pending."""
+        """Drop what is queued."""
+        self._queue.clear()
 
 
 class ProcessExecutor:
@@ -60,25 +75,33 @@ class ProcessExecutor:
 
     def __init__(self, workers: int | None = None) -> None:
         self.workers = workers or os.cpu_count() or 1
-        self._pool: ProcessPoolExecutor | None = None
-        self._futures: list = []
+        self._pool = None
+        self._futures: set = set()
 
     def __enter__(self) -> ProcessExecutor:
-        method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
-        ctx = mp.get_context(method)
-        if method == "forkserver":
-            ctx.set_forkserver_preload([f"{__package__}.worker", f"{__package__}.tasks"])
-        self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=init_worker)
+        preload = [f"{__package__}.worker", f"{__package__}.tasks"]
+        self._pool = process_pool(
+            self.workers, method="forkserver", preload=preload, initializer=init_worker
+        )
         return self
 
-    def run(self, jobs: Sequence[Job]) -> Iterator[list[CaseResult]]:
-        """Submit every job, yield results as they complete."""
-        pool = self._pool
-        if pool is None:
+    @property
+    def in_flight(self) -> int:
+        """Jobs submitted and not handed back yet."""
+        return len(self._futures)
+
+    def submit(self, job: Job) -> None:
+        """Send one job to the pool."""
+        if self._pool is None:
             raise RuntimeError("use the executor as a context manager")
-        self._futures = [pool.submit(run_chunk, task, cases) for task, cases in jobs]
-        for future in as_completed(self._futures):
-            yield future.result()
+        self._futures.add(self._pool.submit(run_chunk, *job))
+
+    def wait(self, timeout: float | None = None) -> list[list[CaseResult]]:
+        """Results of the jobs that finish within `timeout` seconds (at least one if any)."""
+        if not self._futures:
+            return []
+        done, self._futures = wait(self._futures, timeout, FIRST_COMPLETED)
+        return [f.result() for f in done]
 
     def stop(self) -> None:
         """Cancel pending chunks and end the workers now (running chunks are lost)."""
@@ -112,7 +135,7 @@ class DaskExecutor:
         self.scheduler = scheduler
         self._client = None
         self._cluster = None
-        self._futures: list = []
+        self._futures: set = set()
 
     def __enter__(self) -> DaskExecutor:
         try:
@@ -138,20 +161,35 @@ class DaskExecutor:
             self._client = Client(self._cluster)
         return self
 
-    def run(self, jobs: Sequence[Job]) -> Iterator[list[CaseResult]]:
-        """Submit every job, yield results as they complete."""
-        from dask.distributed import as_completed as dask_completed
+    @property
+    def in_flight(self) -> int:
+        """Jobs submitted and not handed back yet."""
+        return len(self._futures)
 
-        client = self._client
-        self._futures = [client.submit(run_chunk, t, c, pure=False) for t, c in jobs]
-        for future in dask_completed(self._futures):
-            yield future.result()
+    def submit(self, job: Job) -> None:
+        """Send one job to the cluster."""
+        self._futures.add(self._client.submit(run_chunk, *job, pure=False))
+
+    def wait(self, timeout: float | None = None) -> list[list[CaseResult]]:
+        """Results of the jobs that finish within `timeout` seconds (at least one if any)."""
+        from dask.distributed import wait as dask_wait
+
+        if not self._futures:
+            return []
+        try:
+            done, self._futures = dask_wait(
+                list(self._futures), timeout=timeout, return_when="FIRST_COMPLETED"
+            )
+        except TimeoutError:
+            return []
+        self._futures = set(self._futures)
+        return [f.result() for f in done]
 
     def stop(self) -> None:
         """Cancel pending chunks."""
         if self._client is not None and self._futures:
-            self._client.cancel(self._futures)
-            self._futures = []
+            self._client.cancel(list(self._futures))
+            self._futures = set()
 
     def __exit__(self, exc_type, *exc) -> None:
         if exc_type is not None:

@@ -1,9 +1,14 @@
 """Run a study: plan, skip what is stored, run the rest in chunks, record each case.
 
 The parent process is the only writer of the store: workers send back chunks
-of finished cases and each case is committed in its own transaction. Ctrl-C
-(KeyboardInterrupt) cancels what is pending, keeps everything finished and
-returns a summary marked ``interrupted``; a rerun continues where it stopped.
+of finished cases and each case is committed in its own transaction. Each
+chunk is claimed in the store just before it is submitted, and only a couple
+of chunks per worker are in flight, so several runs of one study at once
+(`cbopt.study.claims`) split the cases and none is computed twice; a run with
+nothing left to claim waits for the cases other runs hold, and takes over
+those of a run that died. Ctrl-C (KeyboardInterrupt) cancels what is pending,
+keeps everything finished and returns a summary marked ``interrupted``; a
+rerun continues where it stopped.
 """
 
 from __future__ import annotations
@@ -12,10 +17,12 @@ import math
 import sys
 import time
 import uuid
+from collections import deque
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from . import manifest
+from .claims import Heartbeat
 from .errors import StudyError
 from .executors import make_executor
 from .plan import Case, Plan, plan_study
@@ -24,6 +31,8 @@ from .spec import StudySpec
 from .store import Store
 
 DEFAULT_RESULTS = "results"
+WAIT_POLL = 0.5
+"""Seconds between looks at the cases other runs hold, when this run has nothing to do."""
 
 
 def study_folder(spec: StudySpec, results: str | Path = DEFAULT_RESULTS) -> Path:
@@ -49,7 +58,7 @@ class RunSummary:
     ran, ran_failed : int
         Cases finished by this run, and how many of them failed.
     skipped : int
-        Cases already stored that this run did not repeat.
+        Cases already stored when this run started (not repeated).
     elapsed : float
         Wall time of the run (seconds).
     interrupted : bool
@@ -57,6 +66,8 @@ class RunSummary:
     executor : str
     workers : int
     chunk_size : int
+    others : int
+        Cases another run of the same study finished while this one ran.
     """
 
     study: str
@@ -73,6 +84,7 @@ class RunSummary:
     executor: str
     workers: int
     chunk_size: int
+    others: int = 0
 
     @property
     def rate(self) -> float:
@@ -150,12 +162,7 @@ def run_study(
     unique = plan.unique()
     folder = study_folder(spec, results)
     with Store(folder / "store.sqlite") as store:
-        stored = store.statuses()
-        todo = [
-            c
-            for cid, c in unique.items()
-            if cid not in stored or (retry_failed and stored[cid] == "failed")
-        ]
+        wanted = _wanted(unique, store.snapshot, retry_failed)
         ex = make_executor(executor, workers, scheduler)
         size = 1 if ex.name == "serial" else chunk_size or spec.chunk_size
         run = {
@@ -164,42 +171,34 @@ def run_study(
             "executor": ex.name,
             "scheduler": scheduler,
             "retry_failed": retry_failed,
-            "to_run": len(todo),
+            "to_run": len(wanted),
             "status": "running",
         }
-        manifest.write(folder / "manifest.json", plan, run)
-        ran = ran_failed = 0
-        interrupted = False
+        with store.exclusive():  # runs of one study at once take turns
+            manifest.write(folder / "manifest.json", plan, run)
+        tally = _Tally()
         bar = tqdm(
-            total=len(todo),
+            total=len(wanted),
             desc=spec.folder,
             unit="case",
-            disable=not progress or not todo,
+            disable=not progress or not wanted,
             file=sys.stderr,
             smoothing=0.05,
         )
         try:
-            with ex:
-                size = size or auto_chunk(len(todo), ex.workers)
+            with Heartbeat(store.path, store.owner), ex:
+                size = size or auto_chunk(len(wanted), ex.workers)
                 try:
-                    for chunk in ex.run(_jobs(plan, todo, size)):
-                        for r in chunk:
-                            case = unique[r.id]
-                            store.record(r, case.task, dumps(case.params))
-                            ran += 1
-                            ran_failed += r.status == "failed"
-                        bar.update(len(chunk))
-                        if ran_failed:
-                            bar.set_postfix(failed=ran_failed, refresh=False)
+                    _drive(_Work(plan, unique, wanted, size), ex, store, bar, tally)
                 except KeyboardInterrupt:
-                    interrupted = True
+                    tally.interrupted = True
                     ex.stop()
                 except Exception as exc:
                     if type(exc).__name__ == "BrokenProcessPool":
                         raise StudyError(
-                            f"{spec.source}: a worker process died ({exc}); {ran} cases of this "
-                            "run are saved: rerun to continue, or use --executor serial to find "
-                            "the case that crashes"
+                            f"{spec.source}: a worker process died ({exc}); {tally.ran} cases "
+                            "of this run are saved: rerun to continue, or use --executor serial "
+                            "to find the case that crashes"
                         ) from None
                     raise
         finally:
@@ -211,15 +210,17 @@ def run_study(
             run.update(
                 {
                     "finished": manifest.now(),
-                    "ran": ran,
-                    "ran_failed": ran_failed,
+                    "ran": tally.ran,
+                    "ran_failed": tally.ran_failed,
+                    "by_other_runs": tally.others,
                     "workers": ex.workers,
                     "chunk_size": size,
                     "elapsed_s": elapsed,
-                    "status": "interrupted" if interrupted else "finished",
+                    "status": "interrupted" if tally.interrupted else "finished",
                 }
             )
-            manifest.write(folder / "manifest.json", plan, run)
+            with store.exclusive():
+                manifest.write(folder / "manifest.json", plan, run)
     return RunSummary(
         study=spec.name,
         folder=str(folder),
@@ -227,12 +228,102 @@ def run_study(
         done=done,
         failed=failed,
         pending=len(unique) - done - failed,
-        ran=ran,
-        ran_failed=ran_failed,
-        skipped=len(unique) - len(todo),
+        ran=tally.ran,
+        ran_failed=tally.ran_failed,
+        skipped=len(unique) - len(wanted),
         elapsed=elapsed,
-        interrupted=interrupted,
+        interrupted=tally.interrupted,
         executor=ex.name,
         workers=ex.workers,
         chunk_size=size or 0,
+        others=tally.others,
     )
+
+
+def _wanted(
+    unique: dict[str, Case], stored: dict[str, tuple[str, int]], retry_failed: bool
+) -> dict[str, int | None]:
+    """Case id -> None (not stored) or attempts of the stored failure to retry."""
+    out: dict[str, int | None] = {}
+    for cid in unique:
+        row = stored.get(cid)
+        if row is None:
+            out[cid] = None
+        elif retry_failed and row[0] == "failed":
+            out[cid] = row[1]
+    return out
+
+
+@dataclass
+class _Tally:
+    """What this run did so far (mutable: the runner's own counters)."""
+
+    ran: int = 0
+    ran_failed: int = 0
+    others: int = 0
+    interrupted: bool = False
+
+
+@dataclass(frozen=True)
+class _Work:
+    """The cases a run wants done and how they are chunked."""
+
+    plan: Plan
+    unique: dict[str, Case]
+    wanted: dict[str, int | None]
+    size: int
+
+    def jobs(self, ids) -> list:
+        """Chunks (task, [(id, params)]) of the cases `ids`, part by part."""
+        return _jobs(self.plan, [self.unique[cid] for cid in ids], self.size)
+
+
+def _drive(work: _Work, ex, store: Store, bar, tally: _Tally) -> None:
+    """Claim, submit and record chunks until no wanted case is left to this run.
+
+    At most two chunks per worker are claimed ahead. Cases another live run
+    holds are looked at again once this run is idle: finished ones are counted
+    as the other run's, those of a run that died are claimed and run here.
+    """
+    queue = deque(work.jobs(work.wanted))
+    held: list[str] = []
+    window = 2 * max(1, ex.workers)
+    while True:
+        while queue and ex.in_flight < window:
+            task, cases = queue.popleft()
+            claimed, waiting = store.claim({cid: work.wanted[cid] for cid, _ in cases})
+            held += waiting
+            _by_others(len(cases) - len(claimed) - len(waiting), bar, tally)
+            mine = set(claimed)
+            if mine:
+                ex.submit((task, [(cid, p) for cid, p in cases if cid in mine]))
+        if ex.in_flight:
+            for chunk in ex.wait():
+                _record(chunk, work.unique, store, bar, tally)
+            continue
+        if not held:
+            return
+        claimed, waiting = store.claim({cid: work.wanted[cid] for cid in held})
+        _by_others(len(held) - len(claimed) - len(waiting), bar, tally)
+        held = waiting
+        queue.extend(work.jobs(claimed))
+        if held and not claimed:
+            bar.set_postfix(waiting_for_other_runs=len(held), refresh=False)
+            time.sleep(WAIT_POLL)
+
+
+def _by_others(n: int, bar, tally: _Tally) -> None:
+    if n:
+        tally.others += n
+        bar.update(n)
+
+
+def _record(chunk, unique: dict[str, Case], store: Store, bar, tally: _Tally) -> None:
+    for r in chunk:
+        case = unique[r.id]
+        store.record(r, case.task, dumps(case.params))
+        tally.ran += 1
+        tally.ran_failed += r.status == "failed"
+    bar.update(len(chunk))
+    if tally.ran_failed:
+        bar.set_postfix(failed=tally.ran_failed, refresh=False)

@@ -1,20 +1,38 @@
-"""The results store of a study: one SQLite file, written by the runner alone.
+"""The results store of a study: one SQLite file, written by its runs alone.
 
 ``<results>/<study>/store.sqlite`` holds one row per case id in table
 ``cases`` (id, task, params JSON, status ``done`` | ``failed``, result JSON,
 error (one line), traceback, elapsed seconds, worker, finished_at (UTC ISO),
-attempts). The database runs in WAL mode so ``cbopt study status`` can read it
-while a run writes; every finished case is its own transaction, so a killed
-run loses at most the cases still in flight. A ``done`` row is never
-replaced; a ``failed`` one only by a new attempt.
+attempts), and the live runs and their claims on cases (`cbopt.study.claims`).
+The database runs in WAL mode so ``cbopt study status`` can read it while a
+run writes; every finished case is its own transaction, so a killed run loses
+at most the cases still in flight. A ``done`` row is never replaced; a
+``failed`` one only by a new attempt.
+
+The store is checked whenever it is opened: a file that is not an SQLite
+database of this layout (empty, truncated, random bytes, another schema, a
+folder in its place) raises `StoreError` saying it is damaged, and is never
+written, replaced or recreated. A new store is built under a temporary name
+and linked into place, so no reader ever sees a half-made one. Opening for
+writing also registers the run, which proves the store writable before any
+case is computed.
 """
 
 from __future__ import annotations
 
+import os
 import sqlite3
-from collections.abc import Iterable, Iterator
+import stat
+import uuid
+from collections.abc import Iterable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from urllib.parse import quote
+
+from . import claims
+from .claims import Owner
+from .errors import StudyError
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS cases (
@@ -76,6 +94,130 @@ class StoredCase:
     attempts: int
 
 
+_HEADER = b"SQLite format 3\x00"
+_DAMAGE = ("not a database", "malformed", "no such table", "no such column", "has no column")
+
+
+class StoreError(StudyError):
+    """A study's store is damaged, cannot be written, or stayed locked."""
+
+
+def damaged(path: Path, why: str) -> StoreError:
+    """The error for a store that is not a valid study store."""
+    return StoreError(
+        f"the store at {path} is damaged ({why}); it was left untouched: move it aside "
+        "(or restore a backup) to run the study again"
+    )
+
+
+def _unwritable(path: Path, why: str) -> StoreError:
+    return StoreError(
+        f"the store at {path} cannot be written ({why}); nothing was run: make it and its "
+        "folder writable, or choose another --results folder"
+    )
+
+
+def _translate(path: Path, exc: sqlite3.Error) -> StoreError:
+    """A `StoreError` saying what an SQLite error means for the user."""
+    text = str(exc) or type(exc).__name__
+    low = text.lower()
+    if any(s in low for s in _DAMAGE) or type(exc) is sqlite3.DatabaseError:
+        return damaged(path, text)
+    if "readonly" in low or "read-only" in low or "unable to open" in low:
+        return _unwritable(path, text)
+    if "locked" in low or "busy" in low:
+        return StoreError(
+            f"the store at {path} stayed locked by another process ({text}); try again"
+        )
+    return StoreError(f"the store at {path} failed ({text})")
+
+
+@contextmanager
+def _guard(path: Path) -> Iterator[None]:
+    try:
+        yield
+    except sqlite3.Error as exc:
+        raise _translate(path, exc) from None
+
+
+def inspect(path: Path) -> None:
+    """Raise `StoreError` unless `path` is missing or looks like an intact SQLite file.
+
+    Checks what can be checked without SQLite: a regular file, not empty, the
+    SQLite header, and (when no write-ahead log holds newer pages) a length of
+    at least the page count the header gives.
+    """
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise damaged(path, exc.strerror or str(exc)) from None
+    if stat.S_ISDIR(st.st_mode):
+        raise damaged(path, "a folder, not a file")
+    if not stat.S_ISREG(st.st_mode):
+        raise damaged(path, "not a regular file")
+    if st.st_size == 0:
+        raise damaged(path, "an empty file")
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(100)
+    except OSError as exc:
+        raise StoreError(f"cannot read the store at {path}: {exc.strerror or exc}") from None
+    if len(head) < 100 or not head.startswith(_HEADER):
+        raise damaged(path, "not an SQLite database")
+    page = int.from_bytes(head[16:18], "big")
+    page = 65536 if page == 1 else page
+    pages = int.from_bytes(head[28:32], "big")
+    wal = Path(f"{path}-wal")
+    header_valid = head[24:28] == head[92:96]
+    if header_valid and not (wal.exists() and wal.stat().st_size) and st.st_size < page * pages:
+        raise damaged(path, f"truncated: {st.st_size} of {page * pages} bytes")
+
+
+def _statements() -> list[str]:
+    return [s for s in (_SCHEMA + ";" + claims.SCHEMA).split(";") if s.strip()]
+
+
+def _check_schema(conn: sqlite3.Connection, path: Path) -> None:
+    columns = [row[1] for row in conn.execute("PRAGMA table_info(cases)")]
+    if not columns:
+        raise damaged(path, "it has no table 'cases'")
+    missing = [c for c in COLUMNS if c not in columns]
+    if missing:
+        more = ", ..." if len(missing) > 3 else ""
+        raise damaged(path, f"table 'cases' lacks the columns {', '.join(missing[:3])}{more}")
+
+
+def _create(path: Path) -> None:
+    """Build an empty store beside `path` and link it into place (unless one appeared)."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise _unwritable(path, f"cannot create its folder: {exc.strerror or exc}") from None
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.new")
+    try:
+        conn = sqlite3.connect(tmp, isolation_level=None)
+        try:
+            conn.execute("PRAGMA journal_mode=WAL")
+            for statement in _statements():
+                conn.execute(statement)
+        finally:
+            conn.close()
+        try:
+            os.link(tmp, path)
+        except FileExistsError:
+            pass  # another run created it first: use that one
+        except OSError:  # no hard links on this file system
+            if not path.exists():
+                os.replace(tmp, path)
+    except (OSError, sqlite3.Error) as exc:
+        raise _unwritable(path, f"cannot create it: {exc}") from None
+    finally:
+        for suffix in ("", "-wal", "-shm", "-journal"):
+            Path(f"{tmp}{suffix}").unlink(missing_ok=True)
+
+
 class Store:
     """A study's SQLite store (use as a context manager).
 
@@ -85,22 +227,78 @@ class Store:
         The database file; created (with its folder) unless `readonly`.
     readonly : bool
         Open for reading only; a missing file reads as empty.
+
+    Raises
+    ------
+    StoreError
+        The file is damaged (see `inspect`), or, for writing, cannot be
+        written: opening for writing registers this run in the store
+        (`cbopt.study.claims`), which is a real write.
+
+    Attributes
+    ----------
+    owner : Owner or None
+        This run (None when read-only); it leaves the store on `close`.
+    snapshot : dict
+        For writing: `stored` as it was when the store was opened (reading every
+        row first is what proves the table intact before anything is written).
     """
 
     def __init__(self, path: str | Path, readonly: bool = False) -> None:
         self.path = Path(path)
         self.readonly = readonly
+        self.owner: Owner | None = None
+        self.snapshot: dict[str, tuple[str, int]] = {}
         self._conn: sqlite3.Connection | None = None
-        if readonly:
-            if self.path.exists():
-                self._conn = sqlite3.connect(f"file:{self.path}?mode=ro", uri=True, timeout=30)
+        inspect(self.path)
+        if readonly and not self.path.exists():
             return
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._conn = sqlite3.connect(self.path, timeout=30)
-        self._conn.execute("PRAGMA journal_mode=WAL")
-        self._conn.execute("PRAGMA synchronous=NORMAL")
-        self._conn.execute(_SCHEMA)
-        self._conn.commit()
+        if not readonly and not self.path.exists():
+            _create(self.path)
+            inspect(self.path)
+        with _guard(self.path):
+            if readonly:
+                uri = f"file:{quote(str(self.path.absolute()))}?mode=ro"
+                self._conn = sqlite3.connect(uri, uri=True, timeout=30, isolation_level=None)
+            else:
+                self._conn = sqlite3.connect(self.path, timeout=30, isolation_level=None)
+        try:
+            with _guard(self.path):
+                _check_schema(self._conn, self.path)
+                if not readonly:
+                    self._open_for_writing()
+        except BaseException:
+            self._conn.close()
+            self._conn = None
+            raise
+
+    def _open_for_writing(self) -> None:
+        conn = self._conn
+        # read every row before the first write: a damaged table fails here, untouched
+        self.snapshot = self.stored()
+        conn.execute("PRAGMA journal_mode=WAL")
+        conn.execute("PRAGMA synchronous=NORMAL")
+        owner = Owner.this_process()
+        with self._write():
+            for statement in _statements():
+                conn.execute(statement)
+            claims.join(conn, owner)
+        self.owner = owner
+
+    @contextmanager
+    def _write(self) -> Iterator[sqlite3.Connection]:
+        """One ``BEGIN IMMEDIATE`` transaction (SQLite errors become `StoreError`)."""
+        if self._conn is None or self.readonly:
+            raise RuntimeError("the store is not open for writing")
+        conn = self._conn
+        with _guard(self.path):
+            conn.execute("BEGIN IMMEDIATE")
+            try:
+                yield conn
+            except BaseException:
+                conn.execute("ROLLBACK")
+                raise
+            conn.execute("COMMIT")
 
     def __enter__(self) -> Store:
         return self
@@ -109,56 +307,78 @@ class Store:
         self.close()
 
     def close(self) -> None:
-        """Commit and close."""
-        if self._conn is not None:
+        """Drop this run's claims and registration, and close."""
+        if self._conn is None:
+            return
+        try:
+            if self.owner is not None:
+                with self._write() as conn:
+                    claims.leave(conn, self.owner)
+        except StoreError:
+            pass  # its claims are reaped once this process is gone
+        finally:
             self._conn.close()
             self._conn = None
 
     def statuses(self) -> dict[str, str]:
         """Case id -> ``done`` or ``failed`` for every stored case."""
+        return {cid: status for cid, (status, _) in self.stored().items()}
+
+    def stored(self) -> dict[str, tuple[str, int]]:
+        """Case id -> (status, attempts) for every stored case."""
         if self._conn is None:
             return {}
-        return dict(self._conn.execute("SELECT id, status FROM cases"))
+        with _guard(self.path):
+            query = "SELECT id, status, attempts FROM cases"
+            return {cid: (status, n) for cid, status, n in self._conn.execute(query)}
+
+    def claim(self, wanted: Mapping[str, int | None]) -> tuple[list[str], list[str]]:
+        """Claim the free cases of `wanted` for this run (see `claims.claim`)."""
+        if not wanted:
+            return [], []
+        with self._write() as conn:
+            return claims.claim(conn, wanted, self.owner)
+
+    @contextmanager
+    def exclusive(self) -> Iterator[None]:
+        """Hold the store's write lock (other runs wait), e.g. to update the manifest."""
+        with self._write():
+            yield
 
     def record(self, result: CaseResult, task: str, params_json: str) -> None:
-        """Store one finished case in its own transaction (a done row is kept)."""
-        if self._conn is None or self.readonly:
-            raise RuntimeError("the store is not open for writing")
+        """Store one finished case and drop this run's claim on it (one transaction).
+
+        A done row is kept as it is.
+        """
         r = result
-        with self._conn:
-            self._conn.execute(
-                _UPSERT,
-                (
-                    r.id,
-                    task,
-                    params_json,
-                    r.status,
-                    r.result,
-                    r.error,
-                    r.traceback,
-                    r.elapsed,
-                    r.worker,
-                    r.finished_at,
-                ),
-            )
+        values = (r.id, task, params_json, r.status, r.result, r.error, r.traceback)
+        values += (r.elapsed, r.worker, r.finished_at)
+        with self._write() as conn:
+            conn.execute(_UPSERT, values)
+            if self.owner is not None:
+                conn.execute(
+                    "DELETE FROM claims WHERE id = ? AND owner = ?", (r.id, self.owner.token)
+                )
 
     def rows(self, ids: Iterable[str] | None = None) -> Iterator[StoredCase]:
         """Stored rows (all, or those of `ids` that exist)."""
         if self._conn is None:
             return
         query = f"SELECT {', '.join(COLUMNS)} FROM cases"
-        if ids is None:
-            yield from (StoredCase(*row) for row in self._conn.execute(query))
-            return
-        ids = list(ids)
-        for start in range(0, len(ids), 500):
-            chunk = ids[start : start + 500]
-            marks = ",".join("?" * len(chunk))
-            for row in self._conn.execute(f"{query} WHERE id IN ({marks})", chunk):
-                yield StoredCase(*row)
+        with _guard(self.path):
+            if ids is None:
+                yield from (StoredCase(*row) for row in self._conn.execute(query))
+                return
+            ids = list(ids)
+            for start in range(0, len(ids), 500):
+                chunk = ids[start : start + 500]
+                marks = ",".join("?" * len(chunk))
+                for row in self._conn.execute(f"{query} WHERE id IN ({marks})", chunk):
+                    yield StoredCase(*row)
 
     def count(self) -> int:
         """Number of stored cases."""
         if self._conn is None:
             return 0
-        return int(self._conn.execute("SELECT COUNT(*) FROM cases").fetchone()[0])
+        with _guard(self.path):
+            return int(self._conn.execute("SELECT COUNT(*) FROM cases").fetchone()[0])

@@ -12,7 +12,6 @@ the parent process only writes them.
 from __future__ import annotations
 
 import datetime
-import multiprocessing
 import os
 import signal
 import socket
@@ -21,6 +20,7 @@ import time
 import traceback
 from collections.abc import Mapping, Sequence
 
+from ..pools import end_with_parent
 from .records import dumps
 from .registry import Task
 from .store import CaseResult
@@ -58,17 +58,8 @@ def init_worker() -> None:
     """Pool initializer: leave Ctrl-C to the parent, exit when the parent dies.
 
     The parent cancels and terminates workers itself on Ctrl-C. A parent that
-    is killed outright (SIGKILL) cannot, so a daemon thread waits on the
-    parent's sentinel (`multiprocessing.parent_process`, which closes when the
-    parent process dies, also under forkserver) and ends this process then.
+    is killed outright (SIGKILL) cannot: `cbopt.pools.end_with_parent` ends
+    this process then.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    parent = multiprocessing.parent_process()
-    if parent is None:
-        return
-
-    def watch() -> None:
-        parent.join()
-        os._exit(1)
-
-    threading.Thread(target=watch, name="cbopt-parent-watch", daemon=True).start()
+    end_with_parent()

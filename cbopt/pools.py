@@ -1,0 +1,97 @@
+"""Process pools whose workers end with the process that started them.
+
+A `concurrent.futures.ProcessPoolExecutor` worker whose parent is killed
+outright (SIGKILL, the out-of-memory killer) is not told: it waits on its task
+queue, or finishes a long task, for ever. Every pool cbopt starts comes from
+`process_pool`, whose workers first run `end_with_parent`: a daemon thread
+waits on the parent's sentinel (`multiprocessing.parent_process`, a pipe the
+operating system closes when the parent dies, under spawn and forkserver
+alike) and ends the worker at once. Where no sentinel exists (a process not
+started by `multiprocessing`) the thread polls the parent pid instead. The
+worker's exit takes effect as soon as the Python interpreter gets control
+back (CasADi calls return within their output step).
+
+Workers never fork: the start method is ``spawn`` or ``forkserver`` (copying a
+process that has loaded CasADi is unsafe).
+"""
+
+from __future__ import annotations
+
+import functools
+import multiprocessing as mp
+import os
+import threading
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+
+POLL = 0.5
+"""Seconds between parent-pid checks where the parent has no sentinel."""
+
+
+def end_with_parent() -> None:
+    """Exit this process (status 1) as soon as its parent process is gone.
+
+    Idempotent: a second call in the same process does nothing.
+    """
+    if any(t.name == "cbopt-parent-watch" for t in threading.enumerate()):
+        return
+    parent = mp.parent_process()
+    if parent is not None:
+
+        def watch() -> None:
+            parent.join()
+            os._exit(1)
+
+    else:
+        ppid = os.getppid()
+
+        def watch() -> None:
+            while os.getppid() == ppid:
+                time.sleep(POLL)
+            os._exit(1)
+
+    threading.Thread(target=watch, name="cbopt-parent-watch", daemon=True).start()
+
+
+def _initialise(initializer: Callable[[], None] | None) -> None:
+    end_with_parent()
+    if initializer is not None:
+        initializer()
+
+
+def process_pool(
+    workers: int,
+    *,
+    method: str = "spawn",
+    preload: Sequence[str] = (),
+    initializer: Callable[[], None] | None = None,
+) -> ProcessPoolExecutor:
+    """A process pool of `workers` processes that end when this process ends.
+
+    Parameters
+    ----------
+    workers : int
+        Worker processes.
+    method : {"spawn", "forkserver"}
+        Start method; ``forkserver`` falls back to ``spawn`` where it is missing.
+    preload : sequence of str
+        Modules the fork server imports once (``forkserver`` only).
+    initializer : callable, optional
+        A module-level function each worker runs after `end_with_parent`.
+
+    Examples
+    --------
+    >>> with process_pool(1) as pool:
+    ...     pool.submit(pow, 2, 10).result()
+    1024
+    """
+    if method not in ("spawn", "forkserver"):
+        raise ValueError(f"start method must be spawn or forkserver, got {method!r}")
+    if method not in mp.get_all_start_methods():
+        method = "spawn"
+    ctx = mp.get_context(method)
+    if method == "forkserver" and preload:
+        ctx.set_forkserver_preload(list(preload))
+    init = functools.partial(_initialise, initializer)
+    return ProcessPoolExecutor(workers, mp_context=ctx, initializer=init)
