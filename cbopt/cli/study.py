@@ -100,7 +100,9 @@ def _run(args: argparse.Namespace) -> int:
     else:
         print(
             f"{spec.name}: {summary.ran} cases run ({summary.ran_failed} failed), "
-            f"{summary.skipped} already stored; {summary.done}/{summary.planned} done, "
+            f"{summary.skipped} already stored"
+            + (f", {summary.others} run by another run at once" if summary.others else "")
+            + f"; {summary.done}/{summary.planned} done, "
             f"{summary.failed} failed, {summary.pending} pending "
             f"({summary.elapsed:.1f} s, {summary.rate:.1f} cases/s, {summary.executor} "
             f"x{summary.workers})"

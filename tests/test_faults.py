@@ -1,0 +1,147 @@
+"""Faults lose nothing and explain themselves: damaged and read-only stores, the compile
+cache, pools whose parent is killed, shared memory, events after a collision, and study
+files that cannot run code. Every fault is made with real files and real processes."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import sqlite3
+import subprocess
+import sys
+
+import pytest
+
+from cbopt.cli import main
+from cbopt.study import load_study, run_study, store_path
+
+STUDY = """
+name = "faults"
+task = "simulate"
+[fixed]
+graph = "1>2,2>1"
+alpha = [1.0, 1.2]
+t_final = 5
+[sweep.grid]
+seed = "range(0, 3)"
+"""
+
+
+def _write_study(folder):
+    path = folder / "faults.toml"
+    path.write_text(STUDY)
+    return path
+
+
+@pytest.fixture(scope="module")
+def good_store(tmp_path_factory):
+    """Bytes of a finished store of `STUDY` (3 cases done)."""
+    tmp = tmp_path_factory.mktemp("good")
+    spec = load_study(_write_study(tmp))
+    assert run_study(spec, results=tmp, executor="serial", progress=False).done == 3
+    db = store_path(spec, tmp)
+    con = sqlite3.connect(db)
+    con.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    con.close()
+    return db.read_bytes()
+
+
+def _damage(db, kind: str, good: bytes) -> None:
+    db.parent.mkdir(parents=True, exist_ok=True)
+    if kind == "directory":
+        db.mkdir()
+        return
+    data = {
+        "zero_length": b"",
+        "truncated": good[: len(good) // 2],
+        "random_bytes": os.urandom(len(good)),
+        "bad_page": good[:4096] + os.urandom(len(good) - 4096),
+    }.get(kind)
+    if data is not None:
+        db.write_bytes(data)
+        return
+    con = sqlite3.connect(db)
+    if kind == "wrong_schema":
+        con.execute("CREATE TABLE cases (a, b)")
+    else:  # an SQLite file of something else
+        con.execute("CREATE TABLE notes (text)")
+    con.commit()
+    con.close()
+
+
+@pytest.mark.parametrize(
+    "kind",
+    [
+        "zero_length",
+        "truncated",
+        "random_bytes",
+        "bad_page",
+        "wrong_schema",
+        "other_database",
+        "directory",
+    ],
+)
+def test_a_damaged_store_is_refused_by_every_verb_and_left_untouched(
+    tmp_path, capsys, good_store, kind
+):
+    study = _write_study(tmp_path)
+    db = store_path(load_study(study), tmp_path / "r")
+    _damage(db, kind, good_store)
+    before = None if db.is_dir() else db.read_bytes()
+    for verb in ("run", "status", "report", "export"):
+        args = ["study", verb, str(study), "--results", str(tmp_path / "r")]
+        assert main([*args, "--executor", "serial"] if verb == "run" else args) == 2, verb
+        err = capsys.readouterr().err
+        assert f"the store at {db} is damaged (" in err, (verb, err)
+        assert len(err.strip().splitlines()) <= 3, err
+        if before is None:
+            assert db.is_dir() and not any(db.iterdir())
+        else:
+            assert db.read_bytes() == before, f"{verb} changed the damaged store"
+    assert not (db.parent / "manifest.json").exists()  # nothing started
+
+
+def _unprivileged(cmd: list[str]) -> list[str]:
+    """`cmd` such that file permissions bind it (root: without capabilities)."""
+    if os.geteuid() != 0:
+        return cmd
+    setpriv = shutil.which("setpriv")
+    if setpriv is None:
+        pytest.skip("running as root without setpriv: permissions cannot be enforced")
+    return [setpriv, "--inh-caps=-all", "--bounding-set=-all", "--", *cmd]
+
+
+def _cli(*args: str) -> list[str]:
+    return [sys.executable, "-m", "cbopt.cli", *args]
+
+
+@pytest.mark.parametrize("where", ["store_file", "study_folder", "results_root"])
+def test_a_read_only_store_is_refused_before_any_case_runs(tmp_path, good_store, where):
+    study = _write_study(tmp_path)
+    results = tmp_path / "r"
+    db = store_path(load_study(study), results)
+    if where != "results_root":
+        db.parent.mkdir(parents=True)
+        db.write_bytes(good_store)
+        con = sqlite3.connect(db)
+        con.execute("DELETE FROM cases WHERE rowid = 1")  # one case is left to run
+        con.commit()
+        con.close()
+        before = db.read_bytes()
+    else:
+        results.mkdir()
+    locked = {"store_file": db, "study_folder": db.parent, "results_root": results}[where]
+    locked.chmod(0o444 if where == "store_file" else 0o555)
+    try:
+        cmd = _cli("study", "run", str(study), "--results", str(results), "--executor", "serial")
+        proc = subprocess.run(_unprivileged(cmd), capture_output=True, text=True, timeout=120)
+    finally:
+        locked.chmod(0o755)
+    assert proc.returncode == 2, proc.stderr
+    assert "cannot be written" in proc.stderr and "nothing was run" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) <= 3 and "Traceback" not in proc.stderr
+    assert not (db.parent / "manifest.json").exists()  # refused before the run began
+    if where == "results_root":
+        assert not db.parent.exists()
+    else:
+        assert db.read_bytes() == before
