@@ -145,3 +145,87 @@ def test_a_read_only_store_is_refused_before_any_case_runs(tmp_path, good_store,
         assert not db.parent.exists()
     else:
         assert db.read_bytes() == before
+
+
+# ------------------------------------------------------ study files cannot run code
+FAKE_MODULE = """
+from pathlib import Path
+
+from cbopt.study import Param, register_task
+
+Path(__file__).with_name("imported.marker").write_text("{module}")
+
+
+def shifted_square(params):
+    return {{"value": params["x"] ** 2 + 1.0}}
+
+
+TASK = register_task("{task}", shifted_square, 1, {{"x": Param("number", 0.0)}}, system=False)
+NOT_A_TASK = 42
+"""
+
+
+def _fake_distribution(root, monkeypatch, entry: str = "TASK") -> tuple[str, object]:
+    """An installed distribution (dist-info on sys.path) whose module marks its import."""
+    tag = root.name.replace("-", "_").replace(".", "_")[-24:]
+    module, task = f"fake_cbopt_tasks_{tag}", f"shifted_square_{tag}"
+    site = root / "site"
+    info = site / f"{module}-1.0.dist-info"
+    info.mkdir(parents=True)
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {module}\nVersion: 1.0\n")
+    (info / "entry_points.txt").write_text(f"[cbopt.tasks]\n{task} = {module}:{entry}\n")
+    (site / f"{module}.py").write_text(FAKE_MODULE.format(module=module, task=task))
+    monkeypatch.syspath_prepend(str(site))
+    return task, site / "imported.marker"
+
+
+def test_tasks_of_other_packages_come_from_entry_points_only_when_named(tmp_path, monkeypatch):
+    task, marker = _fake_distribution(tmp_path, monkeypatch)
+    study = _write_study(tmp_path)
+    load_study(study)  # a built-in task: no entry point is loaded
+    assert main(["study", "status", str(study), "--results", str(tmp_path / "r")]) == 0
+    assert not marker.exists()
+    path = tmp_path / "ep.toml"
+    path.write_text(f'name = "ep"\ntask = "{task}"\n[sweep.grid]\nx = [0.5, 2.0]\n')
+    spec = load_study(path)
+    assert marker.exists() and spec.parts[0].task.name == task
+    summary = run_study(spec, results=tmp_path / "r", executor="serial", progress=False)
+    assert (summary.done, summary.failed) == (2, 0)
+    con = sqlite3.connect(store_path(spec, tmp_path / "r"))
+    values = sorted(v for (v,) in con.execute("SELECT json_extract(result, '$.value') FROM cases"))
+    con.close()
+    assert values == [0.5**2 + 1.0, 2.0**2 + 1.0]
+
+
+def test_an_entry_point_that_is_not_a_task_is_refused(tmp_path, monkeypatch):
+    from cbopt.study import StudyError
+
+    task, _ = _fake_distribution(tmp_path, monkeypatch, entry="NOT_A_TASK")
+    path = tmp_path / "ep.toml"
+    path.write_text(f'name = "ep"\ntask = "{task}"\n')
+    with pytest.raises(StudyError, match=r"must name the Task .* got 42"):
+        load_study(path)
+
+
+@pytest.mark.parametrize("tiny", [False, True])
+def test_a_study_file_with_imports_is_refused_without_importing(
+    tmp_path, monkeypatch, capsys, tiny
+):
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "marks_its_import.py").write_text(
+        "from pathlib import Path\nPath(__file__).with_name('imported.marker').write_text('x')\n"
+    )
+    monkeypatch.syspath_prepend(str(site))
+    text = STUDY + ("[tiny]\n" if tiny else "") + 'imports = ["marks_its_import"]\n'
+    if not tiny:  # top-level keys come before the tables
+        text = 'imports = ["marks_its_import"]\n' + STUDY
+    path = tmp_path / "imports.toml"
+    path.write_text(text)
+    args = ["study", "status", str(path), "--results", str(tmp_path / "r"), "--json"]
+    assert main([*args, "--tiny"] if tiny else args) == 2
+    captured = capsys.readouterr()
+    prefix = "tiny.imports" if tiny else "imports"
+    assert f"{path}: {prefix}: study files cannot import code" in captured.err
+    assert "'cbopt.tasks'" in captured.err and captured.out == ""
+    assert not (site / "imported.marker").exists()

@@ -88,7 +88,7 @@ def test_top_level_errors(tmp_path):
         'name = "x"\ntask = "simulate"\n[fixed]\ngraph = "1>2,2>1"\n': ("no alpha for agent 1"),
         'name = "x"\ntask = "simulate"\n[fixed]\ngraph = "1>1"\nalpha = 1\n': "fixed.graph:",
         'name = "x"\nimports = ["no_such_module_xyz"]\ntask = "simulate"\n': (
-            "imports[0]: cannot import"
+            "imports: study files cannot import code"
         ),
         'name = "x"\n[parts.a]\ntask = "simulate"\nspeed = 1\n': "parts.a.speed: unknown key",
         'name = "x"\ntask = "simulate"\n[fixed]\ngraph = "1>2,2>1"\nalpha = "q"\n': (
@@ -263,10 +263,9 @@ def test_flatten_and_select():
     assert select(flat, ()) == flat
 
 
-def test_imports_run_before_the_task_lookup_and_labels_resolve(tmp_path):
+def test_loss_agent_labels_resolve(tmp_path):
     text = """
         name = "i"
-        imports = ["cbopt.study.loss"]
         task = "loss"
         [fixed]
         graph = "1>2,2>1,b>1"
@@ -275,7 +274,6 @@ def test_imports_run_before_the_task_lookup_and_labels_resolve(tmp_path):
         agent = ["b", 2]
     """
     spec = load_study(_write(tmp_path, text))
-    assert spec.imports == ("cbopt.study.loss",)
     assert [c.params["agent"] for c in plan_study(spec).cases] == ["b", 2]
     with pytest.raises(StudyError, match=r"sweep.grid.agent\[0\]: no agent c in the graph"):
         plan_study(load_study(_write(tmp_path, text.replace('"b", 2', '"c"'), "c.toml")))

@@ -7,15 +7,25 @@ parameters, ``var.<name>``, ``tag``) returning a JSON-ready dictionary. Its
 task instead of mixing old and new results.
 
 The built-in tasks (``simulate``, ``equilibria``, ``stability``, ``loss``) are
-registered on first lookup; `register_task` adds more (a study file lists the
-modules that register them under ``imports``). The registry is the runner's
-one module-level table; workers never consult it: the `Task` object itself is
-shipped with each chunk, its function pickled by reference.
+registered on first lookup; `register_task` adds more, from Python. Another
+package provides tasks through entry points in the group ``cbopt.tasks``
+(`ENTRY_POINT_GROUP`), each named after its task and pointing at the `Task`
+that `register_task` returned, e.g. in its ``pyproject.toml``::
+
+    [project.entry-points."cbopt.tasks"]
+    my_task = "my_package.tasks:MY_TASK"
+
+An entry point is loaded (its module imported) only when a study names a task
+that is not registered yet, never because of anything else in a study file.
+The registry is the runner's one module-level table; workers never consult
+it: the `Task` object itself is shipped with each chunk, its function pickled
+by reference.
 """
 
 from __future__ import annotations
 
 import importlib
+import importlib.metadata
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
@@ -87,6 +97,8 @@ class Task:
 
 
 _REGISTRY: dict[str, Task] = {}
+ENTRY_POINT_GROUP = "cbopt.tasks"
+"""Entry point group through which installed packages provide study tasks."""
 
 
 def register_task(
@@ -145,11 +157,57 @@ def _builtins() -> None:
 
 
 def get_task(name: str) -> Task:
-    """The registered task `name` (`StudyError` listing the known ones if absent)."""
+    """The task `name`: registered, or loaded from its ``cbopt.tasks`` entry point.
+
+    Raises
+    ------
+    StudyError
+        Listing the known tasks if there is none of that name, or saying which
+        entry point failed to load.
+    """
     _builtins()
     if name not in _REGISTRY:
-        raise StudyError(f"unknown task {name!r}; registered tasks: {', '.join(task_names())}")
+        _from_entry_point(name)
+    if name not in _REGISTRY:
+        known = ", ".join(dict.fromkeys([*task_names(), *_entry_point_names()]))
+        raise StudyError(f"unknown task {name!r}; known tasks: {known}")
     return _REGISTRY[name]
+
+
+def _entry_points(name: str | None = None) -> list[importlib.metadata.EntryPoint]:
+    found = importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)
+    return [ep for ep in found if name is None or ep.name == name]
+
+
+def _entry_point_names() -> list[str]:
+    return [ep.name for ep in _entry_points()]
+
+
+def _from_entry_point(name: str) -> None:
+    """Load the entry point of task `name`, if one is installed, and register its Task."""
+    found = {ep.value: ep for ep in _entry_points(name)}
+    if not found:
+        return
+    if len(found) > 1:
+        raise StudyError(
+            f"task {name!r} is provided by several entry points ({', '.join(found)}); "
+            "uninstall all but one"
+        )
+    ep = next(iter(found.values()))
+    where = f"entry point {name} = {ep.value!r} ({ENTRY_POINT_GROUP})"
+    try:
+        task = ep.load()
+    except Exception as exc:
+        raise StudyError(f"{where} failed to load: {type(exc).__name__}: {exc}") from None
+    if not isinstance(task, Task) or task.name != name:
+        got = repr(task) if len(repr(task)) <= 80 else repr(task)[:77] + "..."
+        raise StudyError(
+            f"{where} must name the Task {name!r} that register_task returned, got {got}"
+        )
+    if name not in _REGISTRY:
+        register_task(
+            name, task.fn, task.version, dict(task.params), system=task.system, doc=task.doc
+        )
 
 
 def task_names() -> tuple[str, ...]:

@@ -2,9 +2,10 @@
 
 Extra sections come from *report generators* named in the study's
 ``[report] generators = [...]``: functions ``fn(context) -> list of Markdown
-lines`` registered with `register_report_generator` (a study's ``imports``
-may register more). An unknown generator name is skipped with a
-`StudyWarning` and a note in the report; it never fails the report.
+lines`` registered with `register_report_generator` (from Python, or by the
+module of a task's entry point, see `cbopt.study.registry`). An unknown
+generator name is skipped with a `StudyWarning` and a note in the report; it
+never fails the report.
 """
 
 from __future__ import annotations

@@ -8,12 +8,15 @@ exported and reported, ``plots`` the figures; ``[tiny]`` holds overrides (same
 shape as the file) used by ``--tiny`` and the tests; ``[report]`` lists extra
 report generators. Every unknown key or malformed value is a `StudyError`
 naming the file and the key path (``studies/x.toml: sweep.grid.alpha.4: ...``).
+
+A study file is data only: loading it never imports or runs code. Tasks of
+other packages come from the ``cbopt.tasks`` entry point group, loaded when a
+study names a task that is not built in (`cbopt.study.registry.get_task`).
 """
 
 from __future__ import annotations
 
 import hashlib
-import importlib
 import re
 import tomllib
 from collections.abc import Iterator
@@ -26,8 +29,12 @@ from .registry import Param, Task, get_task
 from .sweeps import Sweep, Value, build_sweep, flatten_table
 from .values import check_form, check_var_name, show
 
-TOP_KEYS = ("name", "description", "task", "imports", "chunk_size", "fixed", "sweep")
+TOP_KEYS = ("name", "description", "task", "chunk_size", "fixed", "sweep")
 TOP_KEYS += ("metrics", "plots", "parts", "report", "tiny")
+IMPORTS_REFUSED = (
+    "imports: study files cannot import code; a package provides tasks through an entry "
+    "point in the group 'cbopt.tasks' (or call cbopt.study.register_task from Python first)"
+)
 PART_KEYS = ("task", "description", "fixed", "sweep", "metrics", "plots")
 _AXES = {"x": True, "y": True, "xlabel": False, "ylabel": False, "boundary": False}
 PLOT_OPTIONS = {
@@ -88,8 +95,6 @@ class StudySpec:
         Whether the ``[tiny]`` overrides are applied.
     parts : tuple of PartSpec
     report : ReportSpec
-    imports : tuple of str
-        Modules imported first (they may register tasks and report generators).
     chunk_size : int or None
         Cases per worker task (None: automatic).
     document : dict
@@ -104,7 +109,6 @@ class StudySpec:
     tiny: bool
     parts: tuple[PartSpec, ...]
     report: ReportSpec = ReportSpec()
-    imports: tuple[str, ...] = ()
     chunk_size: int | None = None
     document: dict = field(default_factory=dict, compare=False, repr=False)
     sha256: str = ""
@@ -210,16 +214,12 @@ def _merge(base: dict, over: dict, prefix: str, origins: set[str]) -> dict:
 def _build(source: str, doc: dict, tiny: bool, digest: str, origins: frozenset[str]) -> StudySpec:
     shell = StudySpec(name="", source=source, description="", tiny=tiny, parts=(), origins=origins)
     with shell.located():
+        if "imports" in doc:
+            raise StudyError(IMPORTS_REFUSED)
         _known(doc, TOP_KEYS, "")
         name = doc.get("name")
         if not isinstance(name, str) or not _NAME.fullmatch(name):
             raise StudyError(f"name: expected a folder-safe name like 'basin', got {show(name)}")
-        imports = _strings(doc.get("imports", []), "imports")
-        for i, module in enumerate(imports):
-            try:
-                importlib.import_module(module)
-            except ImportError as exc:
-                raise StudyError(f"imports[{i}]: cannot import {module!r}: {exc}") from None
         chunk = doc.get("chunk_size")
         if chunk is not None and not (
             isinstance(chunk, int) and not isinstance(chunk, bool) and chunk >= 1
@@ -233,7 +233,6 @@ def _build(source: str, doc: dict, tiny: bool, digest: str, origins: frozenset[s
             tiny=tiny,
             parts=parts,
             report=_report(doc.get("report", {})),
-            imports=tuple(imports),
             chunk_size=chunk,
             document=doc,
             sha256=digest,
