@@ -6,8 +6,16 @@ derivative, so solvers that differentiate it still work, exactly: the
 derivative code is CasADi's AD, compiled). The shared library is cached on disk
 under a SHA-256 of everything that determines it (the generated source, the
 compiler's version, its flags, the CPU's instruction set and CasADi's version),
-so each Function is compiled once per machine, and concurrent processes
-share the result safely (written to a temporary name, then renamed).
+so each Function is compiled once per machine. Concurrent processes share
+the result safely: one compiles while the others wait on a lock file, and the
+library is written to a temporary name, then renamed.
+
+A library is only loaded after it matched the SHA-256 stored beside it
+(``<name>.so.sha256``, in ``sha256sum`` format); a truncated, corrupted or
+foreign file is rebuilt, and if that fails too the caller gets None and uses
+CasADi's virtual machine. The cache folder is created readable and writable
+by its user only (mode 0700), and a folder that other users can write is not
+used at all (loading a library runs its code).
 
 Environment
 -----------
@@ -25,15 +33,19 @@ callers use the interpreted Function instead.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
+import hmac
 import os
 import platform
 import shutil
+import stat
 import subprocess
 import tempfile
 import threading
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
 
 import casadi as ca
@@ -53,7 +65,7 @@ _WARNED: set[str] = set()
 
 
 def cache_dir() -> Path:
-    """Folder holding compiled libraries (created on demand)."""
+    """Folder holding compiled libraries (created on demand, mode 0700)."""
     env = os.environ.get("CBOPT_CACHE_DIR")
     if env:
         return Path(env)
@@ -119,14 +131,76 @@ def _warn_once(key: str, text: str) -> None:
         warnings.warn(text, RuntimeWarning, stacklevel=3)
 
 
+def _private_folder(folder: Path) -> bool:
+    """Create `folder` for this user only, or check an existing one; False if unsafe."""
+    try:
+        if not folder.exists():
+            folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+            folder.chmod(0o700)
+        st = folder.stat()
+    except OSError as exc:
+        problem = f"cannot be created: {exc.strerror or exc}"
+    else:
+        problem = ""
+        if not stat.S_ISDIR(st.st_mode):
+            problem = "is not a folder"
+        elif hasattr(os, "getuid") and st.st_uid != os.getuid():
+            problem = "belongs to another user"
+        elif st.st_mode & 0o022:
+            problem = "is writable by other users (chmod 700 it)"
+    if problem:
+        _warn_once(
+            f"cache:{folder}",
+            f"the compile cache {folder} {problem}; using CasADi's interpreted virtual "
+            "machine instead (same results, slower)",
+        )
+    return not problem
+
+
+def _digest(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _sidecar(target: Path) -> Path:
+    return target.with_name(target.name + ".sha256")
+
+
+def verified(target: Path) -> bool:
+    """Whether the library `target` exists and matches the SHA-256 stored beside it."""
+    try:
+        expected = _sidecar(target).read_text().split()[0]
+        return hmac.compare_digest(expected, _digest(target))
+    except (OSError, IndexError, ValueError):
+        return False
+
+
+@contextlib.contextmanager
+def _exclusive(target: Path) -> Iterator[None]:
+    """Hold a lock file beside `target` (other processes building it wait)."""
+    try:
+        import fcntl
+    except ImportError:  # no POSIX locks: the atomic renames alone keep the cache sound
+        yield
+        return
+    fd = os.open(target.with_name(target.name + ".lock"), os.O_RDWR | os.O_CREAT, 0o600)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)
+
+
 def _build(sources: list[str], target: Path, cc: str) -> None:
-    """Compile `sources` into the shared library `target` (atomically).
+    """Compile `sources` into the shared library `target` and its checksum (atomically).
 
     The first unit (the Function itself) is optimised fully; derivative units,
     which simulation only needs to exist (functional iteration never evaluates
     them), at ``-O1``, which halves their compile time. Units compile in parallel.
     """
-    target.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
         objects, procs = [], []
         for k, source in enumerate(sources):
@@ -152,7 +226,18 @@ def _build(sources: list[str], target: Path, cc: str) -> None:
         if not so_file.exists():
             text = " ".join(e.strip() for e in errors if e and e.strip())
             raise OSError(text[-2000:] or f"{cc} failed")
+        sum_file = Path(tmp) / "f.sha256"
+        sum_file.write_text(f"{_digest(so_file)}  {target.name}\n")
         os.replace(so_file, target)
+        os.replace(sum_file, _sidecar(target))
+
+
+def _load(name: str, target: Path) -> ca.Function | None:
+    """The external Function `name` from `target`, or None if it does not load."""
+    try:
+        return ca.external(name, str(target))
+    except RuntimeError:
+        return None
 
 
 def compiled(f: ca.Function, *, derivatives: bool = True) -> ca.Function | None:
@@ -171,8 +256,9 @@ def compiled(f: ca.Function, *, derivatives: bool = True) -> ca.Function | None:
     -------
     casadi.Function or None
         The compiled Function (same name, inputs and outputs), or None when no
-        compiler is available, compiling is disabled (``CBOPT_NO_COMPILE=1``)
-        or compilation failed (a RuntimeWarning says why, once).
+        compiler is available, compiling is disabled (``CBOPT_NO_COMPILE=1``),
+        the cache folder is not private, or compilation or loading failed (a
+        RuntimeWarning says why, once).
 
     Examples
     --------
@@ -183,20 +269,34 @@ def compiled(f: ca.Function, *, derivatives: bool = True) -> ca.Function | None:
     True
     """
     cc = compiler()
-    if cc is None:
+    if cc is None or not _private_folder(cache_dir()):
         return None
     sources = _sources(f, derivatives)
     key = hashlib.sha256(("".join(sources) + _toolchain_id(cc)).encode()).hexdigest()[:24]
     target = cache_dir() / f"{f.name()}_{key}.so"
     with _LOCK:
-        if not target.exists():
-            try:
-                _build(sources, target, cc)
-            except (OSError, subprocess.SubprocessError) as exc:
-                _warn_once(
-                    f.name(),
-                    f"cbopt could not compile {f.name()!r} ({exc}); using CasADi's "
-                    "interpreted virtual machine instead (same results, slower)",
-                )
-                return None
-    return ca.external(f.name(), str(target))
+        unloadable = False
+        if verified(target):
+            fast = _load(f.name(), target)
+            if fast is not None:
+                return fast
+            unloadable = True  # it matches its checksum, yet does not load: rebuild it
+        try:
+            with _exclusive(target):
+                if unloadable or not verified(target):  # else another process just built it
+                    _build(sources, target, cc)
+        except (OSError, subprocess.SubprocessError) as exc:
+            _warn_once(
+                f.name(),
+                f"cbopt could not compile {f.name()!r} ({exc}); using CasADi's "
+                "interpreted virtual machine instead (same results, slower)",
+            )
+            return None
+        fast = _load(f.name(), target) if verified(target) else None
+    if fast is None:
+        _warn_once(
+            f.name(),
+            f"cbopt could not load the compiled {f.name()!r} from {target}; using CasADi's "
+            "interpreted virtual machine instead (same results, slower)",
+        )
+    return fast

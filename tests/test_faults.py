@@ -229,3 +229,147 @@ def test_a_study_file_with_imports_is_refused_without_importing(
     assert f"{path}: {prefix}: study files cannot import code" in captured.err
     assert "'cbopt.tasks'" in captured.err and captured.out == ""
     assert not (site / "imported.marker").exists()
+
+
+# ------------------------------------------------------------------ compile cache
+def _functions(tag: str):
+    import casadi as ca
+
+    x = ca.SX.sym("x", 3)
+    f = ca.Function(f"cbf_{tag}", [x], [ca.sin(x) * x + x**2], ["x"], ["y"])
+    other = ca.Function(f"cbo_{tag}", [x], [ca.cos(x)], ["x"], ["y"])
+    return f, other
+
+
+def _compile(f):
+    from cbopt.compiled import compiled
+
+    return compiled(f, derivatives=False)  # the same cache, half the compile time
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    """A fresh compile cache folder (not created yet) and the compiler settings cleared."""
+    from cbopt.compiled import compiler
+
+    for name in ("CBOPT_NO_COMPILE", "CBOPT_CC"):
+        monkeypatch.delenv(name, raising=False)
+    if compiler() is None:
+        pytest.skip("no C compiler")
+    folder = tmp_path / "cache"
+    monkeypatch.setenv("CBOPT_CACHE_DIR", str(folder))
+    return folder
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    """Two functions and their libraries, compiled once into a cache of their own."""
+    folder = tmp_path_factory.mktemp("built")
+    f, other = _functions(f"m{os.getpid()}")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("CBOPT_CACHE_DIR", str(folder))
+        for name in ("CBOPT_NO_COMPILE", "CBOPT_CC"):
+            mp.delenv(name, raising=False)
+        if _compile(f) is None or _compile(other) is None:
+            pytest.skip("no C compiler")
+    return f, _library(folder, f), _library(folder, other)
+
+
+def _library(folder, f):
+    (path,) = folder.glob(f"{f.name()}_*.so")
+    return path
+
+
+def _replace(path, data: bytes) -> None:
+    """New contents under the same name (a new file: a loaded library stays intact)."""
+    tmp = path.with_name(path.name + ".new")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+@pytest.mark.parametrize("kind", ["truncated", "random_bytes", "foreign", "foreign_with_sum"])
+def test_a_damaged_or_foreign_library_is_rebuilt(cache, built, kind):
+    import numpy as np
+
+    from cbopt.compiled import verified
+
+    f, good, foreign = built
+    cache.mkdir(mode=0o700)
+    target = cache / good.name  # a copy: this process never loaded a file of this path
+    shutil.copy(good, target)
+    shutil.copy(f"{good}.sha256", f"{target}.sha256")
+    data = good.read_bytes()
+    if kind == "truncated":
+        _replace(target, data[: len(data) // 3])
+    elif kind == "random_bytes":
+        _replace(target, os.urandom(len(data)))
+    else:  # another function's library under this one's name
+        _replace(target, foreign.read_bytes())
+        if kind == "foreign_with_sum":
+            shutil.copy(f"{foreign}.sha256", f"{target}.sha256")
+    assert not verified(target) or kind == "foreign_with_sum"
+    fast = _compile(f)
+    assert fast is not None and verified(target)
+    x = np.array([0.3, -1.2, 2.5])
+    np.testing.assert_allclose(np.asarray(fast(x)).ravel(), np.asarray(f(x)).ravel(), rtol=1e-13)
+
+
+def test_a_failed_rebuild_falls_back_to_the_virtual_machine(tmp_path, monkeypatch, cache, built):
+    f, good, _ = built
+    cache.mkdir(mode=0o700)
+    target = cache / good.name
+    bad = os.urandom(good.stat().st_size)
+    target.write_bytes(bad)
+    shutil.copy(f"{good}.sha256", f"{target}.sha256")
+    # a "compiler" with gcc's identity (same cache key) that cannot build anything
+    fake = tmp_path / "fakecc"
+    real = shutil.which("gcc") or shutil.which("cc")
+    fake.write_text(f'#!/bin/sh\n[ "$1" = --version ] && exec {real} --version\nexit 1\n')
+    fake.chmod(0o755)
+    monkeypatch.setenv("CBOPT_CC", str(fake))
+    with pytest.warns(RuntimeWarning, match="could not compile"):
+        assert _compile(f) is None
+    assert target.read_bytes() == bad  # never loaded, left for the next good build
+
+
+def test_the_cache_folder_is_private_and_a_shared_one_is_not_used(tmp_path, monkeypatch, cache):
+    f, other = _functions(f"private_{os.getpid()}")
+    assert _compile(f) is not None
+    assert cache.stat().st_mode & 0o777 == 0o700
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o777)
+    monkeypatch.setenv("CBOPT_CACHE_DIR", str(shared))
+    with pytest.warns(RuntimeWarning, match="writable by other users"):
+        assert _compile(other) is None
+    assert not any(shared.iterdir())
+
+
+COMPILE_ONE = """
+import sys
+import casadi as ca
+import numpy as np
+from cbopt.compiled import compiled
+x = ca.SX.sym("x", 3)
+f = ca.Function(sys.argv[1], [x], [ca.sin(x) * x + x**2], ["x"], ["y"])
+g = compiled(f, derivatives=False)
+v = np.array([0.3, -1.2, 2.5])
+ok = g is not None and np.allclose(np.asarray(g(v)).ravel(), np.asarray(f(v)).ravel(), 0, 1e-13)
+sys.exit(0 if ok else 1)
+"""
+
+
+def test_processes_compiling_the_same_function_at_once_share_one_library(cache):
+    from cbopt.compiled import verified
+
+    name = f"cbf_together_{os.getpid()}"
+    cmd = [sys.executable, "-c", COMPILE_ONE, name]
+    procs = [subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    errors = [p.communicate(timeout=120)[1] for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], errors
+    (target,) = cache.glob(f"{name}_*.so")
+    assert verified(target)
+    assert sorted(p.name for p in cache.iterdir() if not p.name.endswith(".lock")) == [
+        target.name,
+        f"{target.name}.sha256",
+    ]
