@@ -20,26 +20,33 @@ outright, its cases are all finished on their own.
 
 Work can be spread over processes (``workers``): each process stacks its own
 share of the cases and owns its integrators (CasADi objects are never shared
-between threads).
+between threads). A process pool's workers write their states straight into
+one `multiprocessing.shared_memory` block named ``cbopt-batch-<pid>-<random>``
+(pid of the calling process); the block is unlinked as soon as the workers
+are done, on errors too, and, should the calling process be killed, by
+`multiprocessing`'s resource tracker once the workers have ended with it
+(`cbopt.pools`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
-import multiprocessing as mp
 import os
 import shutil
-import tempfile
-from collections.abc import Sequence
+import uuid
+from collections.abc import Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
+from multiprocessing.shared_memory import SharedMemory
 
 import numpy as np
 
 from .errors import SimulationError
 from .graph import PursuitGraph
 from .models import GraphStructure
+from .pools import end_with_parent, process_pool
 from .sampling import OUTPUT_BUDGET, arc_lengths_squared, refine_grid, subdivision, vouched
 from .simulate import (
     MULTISTEP,
@@ -166,14 +173,15 @@ def simulate_batch(
     workers : int
         Share of the cases per process: the cases are split into `workers`
         groups. With ``executor=None`` and ``workers > 1`` a process pool is
-        started for the call (spawned processes: each loads CasADi, ~1 s).
+        started for the call (spawned processes: each loads CasADi, ~1 s;
+        they end with this process).
     executor : object, optional
         Anything with ``submit(fn, *args)`` returning futures with ``result()``:
         a `concurrent.futures.ProcessPoolExecutor` or a Dask
         ``distributed.Client`` kept warm across calls (each worker process keeps
         its integrators cached). Never a thread pool: CasADi integrators must
         not be shared between threads. A process pool's workers write the
-        states into one shared file mapping (no pickling back, no copy);
+        states into one shared memory block (no pickling back, no copy);
         other executors return them by value.
     max_stack : int
         Most cases in one stacked system (also kept small enough that the
@@ -236,7 +244,7 @@ def simulate_batch(
     else:
         shape = (cases, len(t), n, 3)
         own = executor is None
-        pool = executor or ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"))
+        pool = executor or process_pool(workers)
         try:
             states, parts = _run_groups(pool, jobs, groups, shape)
         finally:
@@ -293,62 +301,109 @@ def _run_groups(pool, jobs, groups, shape):
     """Run the groups on `pool`; states (cases, K, n, 3) and each group's other results.
 
     With a local process pool the workers write their states straight into one
-    shared file mapping (a file in /dev/shm when there is room, unlinked when the
-    run ends), so 10,000 cases' 100 MB of states are neither pickled back nor
-    concatenated; other executors (Dask) return them.
+    shared memory block (unlinked when the run ends; the result array maps it
+    until it is garbage), so 10,000 cases' 100 MB of states are neither
+    pickled back nor concatenated; other executors (Dask) return them.
     """
-    shared = _shared_file(shape) if isinstance(pool, ProcessPoolExecutor) else None
-    if shared is None:
+    shm = _shared_block(shape) if isinstance(pool, ProcessPoolExecutor) else None
+    if shm is None:
         parts = [f.result() for f in [pool.submit(_run_group, *job) for job in jobs]]
         return np.concatenate([p[0] for p in parts]), parts
     try:
         starts = [int(g[0]) for g in groups]
-        out = [(shared, shape, start) for start in starts]
+        out = [(shm.name, shape, start) for start in starts]
         futures = [pool.submit(_run_group, *job, out=o) for job, o in zip(jobs, out, strict=True)]
         parts = [f.result() for f in futures]
-        states = np.memmap(shared, dtype=float, mode="r", shape=shape).view(np.ndarray)
+    except BaseException:
+        shm.close()
+        raise
     finally:
-        os.unlink(shared)  # the mapping stays valid; the memory goes with the array
-    return states, parts
+        with contextlib.suppress(FileNotFoundError):
+            shm.unlink()  # the name goes now; the memory goes with the last view of it
+    return np.asarray(_Mapped(shm, shape)), parts
 
 
-def _shared_file(shape) -> str | None:
-    """A file of ``prod(shape)`` doubles, space reserved, for workers to map; None if no room."""
+def _shared_block(shape) -> SharedMemory | None:
+    """A shared block of ``prod(shape)`` doubles, space reserved; None if there is no room."""
     size = int(np.prod(shape)) * 8
-    for folder in ("/dev/shm", tempfile.gettempdir()):
-        if not os.path.isdir(folder) or shutil.disk_usage(folder).free < 2 * size:
-            continue
-        fd, path = tempfile.mkstemp(prefix="cbopt-batch-", dir=folder)
+    if os.path.isdir("/dev/shm") and shutil.disk_usage("/dev/shm").free < 2 * size:
+        return None
+    name = f"cbopt-batch-{os.getpid()}-{uuid.uuid4().hex[:12]}"
+    try:
+        shm = SharedMemory(name=name, create=True, size=size)
+    except OSError:
+        return None
+    fd = getattr(shm, "_fd", -1)  # POSIX: reserve the pages, so a full /dev/shm cannot
+    if fd >= 0 and hasattr(os, "posix_fallocate"):  # SIGBUS a worker mid-run
         try:
-            os.posix_fallocate(fd, 0, size)  # reserved now: a full disk cannot SIGBUS a worker
-            return path
+            os.posix_fallocate(fd, 0, size)
         except OSError:
-            os.unlink(path)
-        finally:
-            os.close(fd)
-    return None
+            shm.close()
+            shm.unlink()
+            return None
+    return shm
+
+
+class _Mapped:
+    """A read-only array interface onto a shared block that owns (and closes) the block.
+
+    Arrays made from it keep it as their base, so the block stays mapped
+    exactly as long as some array still views it.
+    """
+
+    def __init__(self, shm: SharedMemory, shape: tuple[int, ...]) -> None:
+        self._shm = shm
+        view = np.ndarray(shape, dtype=float, buffer=shm.buf)
+        face = dict(view.__array_interface__)
+        del view  # no export of the buffer may outlive this call (close() needs none)
+        face["data"] = (face["data"][0], True)
+        self.__array_interface__ = face
+
+    def __del__(self) -> None:
+        with contextlib.suppress(BufferError, OSError):
+            self._shm.close()
+
+
+@contextlib.contextmanager
+def _attached(name: str) -> Iterator[SharedMemory]:
+    """The shared block `name`, closed afterwards (in a pool worker)."""
+    shm = SharedMemory(name=name)
+    try:
+        yield shm
+    finally:
+        try:
+            shm.close()
+        except BufferError:  # a traceback still holds a view: the OS unmaps it at exit
+            pass
 
 
 def _run_group(graph, alpha, mu, x0, t, settings, out=None):
     """Simulate one group of cases (in this process), stack by stack.
 
-    `out` = (path, shape, first case): write the states into rows ``first..``
-    of the mapped file instead of returning them (the first result is then None).
+    `out` = (block name, shape, first case): write the states into rows
+    ``first..`` of the shared block instead of returning them (the first result
+    is then None); the worker then also ends with its parent process.
     """
+    if out is None:
+        acc = _simulate_group(graph, alpha, mu, x0, t, settings, None)
+        return acc.states, acc.status, acc.end_time, acc.runs, acc.stacked_calls
+    end_with_parent()
+    name, shape, first = out
+    with _attached(name) as shm:
+        rows = np.ndarray(shape, dtype=float, buffer=shm.buf)[first : first + x0.shape[0]]
+        acc = _simulate_group(graph, alpha, mu, x0, t, settings, rows)
+        acc.states = rows = None  # drop the views before the block is closed
+    return None, acc.status, acc.end_time, acc.runs, acc.stacked_calls
+
+
+def _simulate_group(graph, alpha, mu, x0, t, settings, rows) -> _Accumulator:
     chunk, max_stack = settings[-2:]
     cases, n = x0.shape[0], graph.n
-    rows = None
-    if out is not None:
-        path, shape, first = out
-        rows = np.memmap(path, dtype=float, mode="r+", shape=shape)[first : first + cases]
     acc = _Accumulator(cases, len(t), n, t, rows)
     cap = max(1, min(max_stack, OUTPUT_BUDGET // ((MAX_SUB * chunk + 1) * 3 * n)))
     for idx in np.array_split(np.arange(cases), math.ceil(cases / cap)):
         _run_stack(graph, alpha[idx], mu[idx], x0[idx], t, idx, 0, acc, settings)
-    # MAP_SHARED: the parent sees the rows without an msync (which would write a
-    # disk-backed fallback file out)
-    states = None if rows is not None else acc.states
-    return states, acc.status, acc.end_time, acc.runs, acc.stacked_calls
+    return acc
 
 
 class _Accumulator:

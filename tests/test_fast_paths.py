@@ -396,12 +396,14 @@ def test_two_workers_give_the_same_results_as_one():
     assert two.stats["workers"] == 2
     assert np.max(np.abs(one.states - two.states)) <= 1e-12
     np.testing.assert_array_equal(one.end_time, two.end_time)
-    # a local pool's workers wrote into a shared file: gone now, the result is a
-    # read-only array that pickles like any other
+    # a local pool's workers wrote into a shared memory block: gone now (this
+    # process's blocks are named after its pid), the result is a read-only array
+    # that pickles like any other
     import glob
+    import os
     import pickle
 
-    assert not glob.glob("/dev/shm/cbopt-batch-*")
+    assert not glob.glob(f"/dev/shm/cbopt-batch-{os.getpid()}-*")
     assert not two.states.flags.writeable
     np.testing.assert_array_equal(pickle.loads(pickle.dumps(two.states)), two.states)
     # any other executor (e.g. Dask's Client) gets the states back by value

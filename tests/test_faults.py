@@ -4,11 +4,13 @@ files that cannot run code. Every fault is made with real files and real process
 
 from __future__ import annotations
 
+import glob
 import os
 import shutil
 import sqlite3
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -373,3 +375,114 @@ def test_processes_compiling_the_same_function_at_once_share_one_library(cache):
         target.name,
         f"{target.name}.sha256",
     ]
+
+
+# ------------------------------------------- pools and shared memory end with the parent
+def _children(pid: int) -> set[int]:
+    """Pids whose parent is `pid` (Linux /proc)."""
+    out = set()
+    for stat in glob.glob("/proc/[0-9]*/stat"):
+        try:
+            fields = open(stat).read().rpartition(")")[2].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.add(int(stat.split("/")[2]))
+    return out
+
+
+def _wait_until(condition, timeout: float, what: str):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = condition()
+        if value:
+            return value
+        time.sleep(0.05)
+    pytest.fail(f"timed out waiting for {what}")
+
+
+def _alive(pids: set[int]) -> set[int]:
+    alive = set()
+    for pid in pids:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            continue
+        alive.add(pid)
+    return alive
+
+
+def _at_least(n: int, pids: set[int]) -> set[int] | None:
+    return pids if len(pids) >= n else None
+
+
+def _threads(pid: int) -> int:
+    try:
+        return len(os.listdir(f"/proc/{pid}/task"))
+    except OSError:
+        return 0
+
+
+def _maps(pid: int, needle: str) -> bool:
+    try:
+        return needle in open(f"/proc/{pid}/maps").read()
+    except OSError:
+        return False
+
+
+POOL_PARENT = """
+import time
+from cbopt.pools import process_pool
+with process_pool(2) as pool:
+    futures = [pool.submit(time.sleep, 120) for _ in range(2)]
+    time.sleep(120)
+"""
+
+BATCH_PARENT = """
+import numpy as np
+from cbopt.batch import simulate_batch
+from cbopt.bench.batch import fig2b_cases
+graph, alpha, x0 = fig2b_cases(200, seed=1)
+simulate_batch(graph, alpha, x0, np.linspace(0.0, 4000.0, 4001), workers=2, max_stack=50)
+"""
+
+linux_only = pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="reads /proc")
+
+
+@linux_only
+def test_pool_workers_end_when_their_parent_is_killed():
+    parent = subprocess.Popen([sys.executable, "-c", POOL_PARENT])
+    try:
+        # both workers are up and watching their parent (a second thread runs)
+        workers = _wait_until(
+            lambda: _at_least(2, {p for p in _children(parent.pid) if _threads(p) >= 2}),
+            60,
+            "workers",
+        )
+    finally:
+        parent.kill()
+        parent.wait()
+    assert workers
+    _wait_until(lambda: not _alive(workers), 15, f"workers {sorted(workers)} to end")
+
+
+@linux_only
+@pytest.mark.skipif(not os.path.isdir("/dev/shm"), reason="needs /dev/shm")
+def test_a_killed_batch_leaves_no_workers_and_no_shared_memory():
+    parent = subprocess.Popen([sys.executable, "-c", BATCH_PARENT])
+    prefix = f"/dev/shm/cbopt-batch-{parent.pid}-"
+    try:
+        (block,) = _wait_until(lambda: glob.glob(prefix + "*"), 60, "the shared block")
+        # every pool worker has the block mapped: they are computing into it
+        kids = _wait_until(
+            lambda: _at_least(2, {p for p in _children(parent.pid) if _maps(p, block)}),
+            60,
+            "workers mapping the block",
+        )
+        helpers = _children(parent.pid)  # the workers and multiprocessing's resource tracker
+    finally:
+        parent.kill()
+        parent.wait()
+    assert kids <= helpers
+    _wait_until(lambda: not _alive(helpers), 15, f"processes {sorted(helpers)} to end")
+    _wait_until(lambda: not os.path.exists(block), 15, f"{block} to be removed")

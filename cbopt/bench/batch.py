@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import time
 from collections.abc import Mapping
-from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
 from ..batch import simulate_batch, stacked_graph
 from ..graph import PursuitGraph
 from ..initial import manifold_state, on_manifold
+from ..pools import process_pool
 from ..simulate import simulate
 from ..system import CBSystem, cb_system
 from .core import BenchmarkError, BenchResult, fmt_s, log_result, summarise, time_alternating
@@ -135,14 +134,14 @@ def bench_batch_workers(
 ) -> BenchResult:
     """`simulate_batch` on `workers` warm processes against the same in one process.
 
-    The pool (spawned processes) is started and warmed up (one untimed call,
-    which compiles or loads the right-hand side and builds each worker's
-    integrators) before timing, as a study runner keeps its workers.
+    The pool (spawned processes that end with this one, `cbopt.pools`) is
+    started and warmed up (one untimed call, which compiles or loads the
+    right-hand side and builds each worker's integrators) before timing, as a
+    study runner keeps its workers.
     """
     graph, alpha, x0 = fig2b_cases(cases)
     t = np.linspace(0.0, 100.0, 101)
-    ctx = mp.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+    with process_pool(workers) as pool:
 
         def run_pool():
             return simulate_batch(graph, alpha, x0, t, workers=workers, executor=pool)
