@@ -81,10 +81,13 @@ class ScheduledRun:
     segments : tuple of Trajectory
         Consecutive runs; segment k ends where segment k+1 starts.
     events : tuple of Event
-        The events, sorted by time, that separate the segments.
+        The events applied, sorted by time (they separate the segments).
     status, message : str
         As for `Trajectory` (the last segment's, or the first collision).
     collision : Collision or None
+    not_applied : tuple of Event
+        Events scheduled after the run ended early (a collision or a failed
+        segment), sorted by time; empty when the run reached the final time.
     """
 
     segments: tuple[Trajectory, ...]
@@ -92,6 +95,7 @@ class ScheduledRun:
     status: str
     message: str
     collision: Collision | None
+    not_applied: tuple[Event, ...] = ()
 
     @property
     def final(self) -> Trajectory:
@@ -164,7 +168,12 @@ def simulate_schedule(
             segments.append(traj)
             if traj.status != "success":
                 return ScheduledRun(
-                    tuple(segments), ordered, traj.status, traj.message, traj.collision
+                    tuple(segments),
+                    ordered[:k],
+                    traj.status,
+                    traj.message,
+                    traj.collision,
+                    not_applied=ordered[k:],
                 )
             state = traj.final_state
         while k < len(ordered) and ordered[k].time == t1 and seg_index < len(bounds) - 2:

@@ -486,3 +486,30 @@ def test_a_killed_batch_leaves_no_workers_and_no_shared_memory():
     assert kids <= helpers
     _wait_until(lambda: not _alive(helpers), 15, f"processes {sorted(helpers)} to end")
     _wait_until(lambda: not os.path.exists(block), 15, f"{block} to be removed")
+
+
+# ----------------------------------------------------------- events after a collision
+def test_events_after_a_collision_are_listed_as_not_applied(capsys):
+    import json
+
+    import numpy as np
+
+    from cbopt import cb_system
+    from cbopt.initial import random_state
+    from cbopt.simulate import simulate
+
+    # the pair 1, 2 collides on its own; agent 3 joins pursuing 1 and cannot change that
+    pair = cb_system("1>2,2>1", [0.3, 0.3])
+    alone = simulate(pair, random_state(pair.graph, seed=1), np.linspace(0.0, 10.0, 101))
+    assert alone.status == "collision"
+    hit = alone.collision.time
+    before, after = f"{hit / 2:.6g}:join 3>1 alpha=0.2", f"{hit + 1:.6g}:join 4>1 alpha=0.2"
+    args = ["simulate", "--graph", "1>2,2>1", "--alpha", "0.3,0.3", "--seed", "1"]
+    args += ["--t-final", "10", "--event", after, "--event", before, "--json"]
+    assert main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["status"] == "collision" and out["collision"]["agents"] == [1, 2]
+    assert abs(out["collision"]["time"] - hit) < 1e-6
+    assert len(out["events"]) == 1 and "agent=3" in out["events"][0]
+    assert len(out["not_applied"]) == 1 and "agent=4" in out["not_applied"][0]
+    assert set(out["final_state"]) == {"1", "2", "3"}

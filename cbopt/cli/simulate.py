@@ -110,6 +110,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
         "t_final": traj.t_final,
         "collision": None if run.collision is None else run.collision.as_dict(),
         "events": [repr(e) for e in run.events],
+        "not_applied": [repr(e) for e in run.not_applied],
         "final_state": {lab: traj.states[-1, i].tolist() for i, lab in enumerate(g.labels)},
         "shape": {
             lab: {
