@@ -96,13 +96,21 @@ def _dead_pid() -> int:
 
 
 def test_the_claims_of_a_dead_run_are_taken_over(tmp_path):
-    n = 4
+    n = 6
     _, spec = _spec(tmp_path, n)
     db = store_path(spec, tmp_path)
     ids = list(plan_study(spec).unique())
     Store(db).close()  # an empty store
     _hold(db, ids[:2], _dead_pid())  # killed on this host: its pid is gone
-    _hold(db, ids[2:], 1, host="elsewhere", age=2 * claims.STALE_AFTER)  # silent too long
+    _hold(db, ids[2:4], 1, host="elsewhere", age=2 * claims.STALE_AFTER)  # silent too long
+    if claims.birth(os.getpid()) is not None:  # its pid now belongs to another process
+        reused = _hold(db, ids[4:], os.getpid())
+        con = sqlite3.connect(db)
+        con.execute("UPDATE runs SET birth = birth - 1 WHERE owner = ?", (reused.token,))
+        con.commit()
+        con.close()
+    else:
+        _hold(db, ids[4:], _dead_pid())
     summary = run_study(spec, results=tmp_path, executor="serial", progress=False)
     assert (summary.ran, summary.others, summary.done) == (n, 0, n)
     assert all(attempts == 1 for _, attempts, _ in _rows(db).values())

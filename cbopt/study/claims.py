@@ -10,10 +10,12 @@ and no case is computed twice. A finished case is stored and its claim dropped
 in one transaction.
 
 A run that died without cleaning up (SIGKILL, power loss) leaves claims
-behind. They are reclaimed by the next run that looks: a run is *stale* when
-it is on this host and its process no longer exists (or is a zombie), or when
-its heartbeat is older than `STALE_AFTER` seconds (the only test for runs on
-other hosts sharing the store, and the fallback if a pid was reused).
+behind. They are reclaimed by the next run that looks: a run on this host is
+*stale* when its process no longer exists, is a zombie, or (Linux) is not the
+process that registered (its pid was reused: another start time); a run on
+another host sharing
+the store, or on this host where process start times are unknown, when its
+heartbeat is older than `STALE_AFTER` seconds.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ CREATE TABLE IF NOT EXISTS runs (
     owner TEXT PRIMARY KEY,
     host TEXT NOT NULL,
     pid INTEGER NOT NULL,
+    birth INTEGER,
     started REAL NOT NULL,
     heartbeat REAL NOT NULL
 );
@@ -82,17 +85,31 @@ def pid_alive(pid: int) -> bool:
     return True
 
 
-def _stale(host: str, pid: int, heartbeat: float, now: float) -> bool:
-    if now - heartbeat > STALE_AFTER:
-        return True
-    return host == socket.gethostname() and not pid_alive(pid)
+def birth(pid: int) -> int | None:
+    """Start time of process `pid` in clock ticks since boot (Linux), else None.
+
+    With the pid it names one process for good: a reused pid has another birth.
+    """
+    try:
+        return int(Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[19])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _stale(host: str, pid: int, born: int | None, heartbeat: float, now: float) -> bool:
+    if host == socket.gethostname():
+        if not pid_alive(pid):
+            return True
+        if born is not None:
+            return birth(pid) != born
+    return now - heartbeat > STALE_AFTER
 
 
 def reap(conn: sqlite3.Connection) -> int:
     """Drop stale runs and their claims (inside a write transaction); how many runs."""
     now = time.time()
-    rows = conn.execute("SELECT owner, host, pid, heartbeat FROM runs").fetchall()
-    dead = [owner for owner, host, pid, beat in rows if _stale(host, pid, beat, now)]
+    rows = conn.execute("SELECT owner, host, pid, birth, heartbeat FROM runs").fetchall()
+    dead = [row[0] for row in rows if _stale(*row[1:], now)]
     for owner in dead:
         conn.execute("DELETE FROM claims WHERE owner = ?", (owner,))
         conn.execute("DELETE FROM runs WHERE owner = ?", (owner,))
@@ -105,8 +122,9 @@ def join(conn: sqlite3.Connection, owner: Owner) -> None:
     """Register `owner` as a live run (inside a write transaction)."""
     now = time.time()
     conn.execute(
-        "INSERT OR REPLACE INTO runs (owner, host, pid, started, heartbeat) VALUES (?, ?, ?, ?, ?)",
-        (owner.token, owner.host, owner.pid, now, now),
+        "INSERT OR REPLACE INTO runs (owner, host, pid, birth, started, heartbeat) "
+        "VALUES (?, ?, ?, ?, ?, ?)",
+        (owner.token, owner.host, owner.pid, birth(owner.pid), now, now),
     )
 
 
@@ -183,10 +201,10 @@ class Heartbeat:
                 conn = sqlite3.connect(self._path, timeout=30, isolation_level=None)
                 try:
                     conn.execute(
-                        "INSERT INTO runs (owner, host, pid, started, heartbeat) "
-                        "VALUES (?, ?, ?, ?, ?) "
+                        "INSERT INTO runs (owner, host, pid, birth, started, heartbeat) "
+                        "VALUES (?, ?, ?, ?, ?, ?) "
                         "ON CONFLICT (owner) DO UPDATE SET heartbeat = excluded.heartbeat",
-                        (o.token, o.host, o.pid, time.time(), time.time()),
+                        (o.token, o.host, o.pid, birth(o.pid), time.time(), time.time()),
                     )
                 finally:
                     conn.close()
