@@ -21,11 +21,10 @@ outright, its cases are all finished on their own.
 Work can be spread over processes (``workers``): each process stacks its own
 share of the cases and owns its integrators (CasADi objects are never shared
 between threads). A process pool's workers write their states straight into
-one `multiprocessing.shared_memory` block named ``cbopt-batch-<pid>-<random>``
-(pid of the calling process); the block is unlinked as soon as the workers
-are done, on errors too, and, should the calling process be killed, by
-`multiprocessing`'s resource tracker once the workers have ended with it
-(`cbopt.pools`).
+one shared memory block named ``cbopt-batch-<pid>-<random>`` (pid of the
+calling process; see `cbopt.shared`), unlinked as soon as the workers are
+done, on errors too, and by `multiprocessing`'s resource tracker should the
+calling process be killed.
 """
 
 from __future__ import annotations
@@ -33,13 +32,9 @@ from __future__ import annotations
 import contextlib
 import functools
 import math
-import os
-import shutil
-import uuid
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
-from multiprocessing.shared_memory import SharedMemory
 
 import numpy as np
 
@@ -48,6 +43,7 @@ from .graph import PursuitGraph
 from .models import GraphStructure
 from .pools import end_with_parent, process_pool
 from .sampling import OUTPUT_BUDGET, arc_lengths_squared, refine_grid, subdivision, vouched
+from .shared import attached, create_block, owned_view
 from .simulate import (
     MULTISTEP,
     IntegratorMethod,
@@ -305,7 +301,8 @@ def _run_groups(pool, jobs, groups, shape):
     until it is garbage), so 10,000 cases' 100 MB of states are neither
     pickled back nor concatenated; other executors (Dask) return them.
     """
-    shm = _shared_block(shape) if isinstance(pool, ProcessPoolExecutor) else None
+    size = int(np.prod(shape)) * 8
+    shm = create_block(size, "cbopt-batch") if isinstance(pool, ProcessPoolExecutor) else None
     if shm is None:
         parts = [f.result() for f in [pool.submit(_run_group, *job) for job in jobs]]
         return np.concatenate([p[0] for p in parts]), parts
@@ -320,61 +317,7 @@ def _run_groups(pool, jobs, groups, shape):
     finally:
         with contextlib.suppress(FileNotFoundError):
             shm.unlink()  # the name goes now; the memory goes with the last view of it
-    return np.asarray(_Mapped(shm, shape)), parts
-
-
-def _shared_block(shape) -> SharedMemory | None:
-    """A shared block of ``prod(shape)`` doubles, space reserved; None if there is no room."""
-    size = int(np.prod(shape)) * 8
-    if os.path.isdir("/dev/shm") and shutil.disk_usage("/dev/shm").free < 2 * size:
-        return None
-    name = f"cbopt-batch-{os.getpid()}-{uuid.uuid4().hex[:12]}"
-    try:
-        shm = SharedMemory(name=name, create=True, size=size)
-    except OSError:
-        return None
-    fd = getattr(shm, "_fd", -1)  # POSIX: reserve the pages, so a full /dev/shm cannot
-    if fd >= 0 and hasattr(os, "posix_fallocate"):  # SIGBUS a worker mid-run
-        try:
-            os.posix_fallocate(fd, 0, size)
-        except OSError:
-            shm.close()
-            shm.unlink()
-            return None
-    return shm
-
-
-class _Mapped:
-    """A read-only array interface onto a shared block that owns (and closes) the block.
-
-    Arrays made from it keep it as their base, so the block stays mapped
-    exactly as long as some array still views it.
-    """
-
-    def __init__(self, shm: SharedMemory, shape: tuple[int, ...]) -> None:
-        self._shm = shm
-        view = np.ndarray(shape, dtype=float, buffer=shm.buf)
-        face = dict(view.__array_interface__)
-        del view  # no export of the buffer may outlive this call (close() needs none)
-        face["data"] = (face["data"][0], True)
-        self.__array_interface__ = face
-
-    def __del__(self) -> None:
-        with contextlib.suppress(BufferError, OSError):
-            self._shm.close()
-
-
-@contextlib.contextmanager
-def _attached(name: str) -> Iterator[SharedMemory]:
-    """The shared block `name`, closed afterwards (in a pool worker)."""
-    shm = SharedMemory(name=name)
-    try:
-        yield shm
-    finally:
-        try:
-            shm.close()
-        except BufferError:  # a traceback still holds a view: the OS unmaps it at exit
-            pass
+    return owned_view(shm, shape), parts
 
 
 def _run_group(graph, alpha, mu, x0, t, settings, out=None):
@@ -389,7 +332,7 @@ def _run_group(graph, alpha, mu, x0, t, settings, out=None):
         return acc.states, acc.status, acc.end_time, acc.runs, acc.stacked_calls
     end_with_parent()
     name, shape, first = out
-    with _attached(name) as shm:
+    with attached(name) as shm:
         rows = np.ndarray(shape, dtype=float, buffer=shm.buf)[first : first + x0.shape[0]]
         acc = _simulate_group(graph, alpha, mu, x0, t, settings, rows)
         acc.states = rows = None  # drop the views before the block is closed

@@ -188,19 +188,7 @@ def run_study(
         try:
             with Heartbeat(store.path, store.owner), ex:
                 size = size or auto_chunk(len(wanted), ex.workers)
-                try:
-                    _drive(_Work(plan, unique, wanted, size), ex, store, bar, tally)
-                except KeyboardInterrupt:
-                    tally.interrupted = True
-                    ex.stop()
-                except Exception as exc:
-                    if type(exc).__name__ == "BrokenProcessPool":
-                        raise StudyError(
-                            f"{spec.source}: a worker process died ({exc}); {tally.ran} cases "
-                            "of this run are saved: rerun to continue, or use --executor serial "
-                            "to find the case that crashes"
-                        ) from None
-                    raise
+                _run_all(spec, _Work(plan, unique, wanted, size), ex, store, bar, tally)
         finally:
             bar.close()
             stored = store.statuses()
@@ -276,6 +264,23 @@ class _Work:
     def jobs(self, ids) -> list:
         """Chunks (task, [(id, params)]) of the cases `ids`, part by part."""
         return _jobs(self.plan, [self.unique[cid] for cid in ids], self.size)
+
+
+def _run_all(spec: StudySpec, work: _Work, ex, store: Store, bar, tally: _Tally) -> None:
+    """`_drive`, with Ctrl-C kept as an interruption and a dead worker explained."""
+    try:
+        _drive(work, ex, store, bar, tally)
+    except KeyboardInterrupt:
+        tally.interrupted = True
+        ex.stop()
+    except Exception as exc:
+        if type(exc).__name__ == "BrokenProcessPool":
+            raise StudyError(
+                f"{spec.source}: a worker process died ({exc}); {tally.ran} cases of this run "
+                "are saved: rerun to continue, or use --executor serial to find the case that "
+                "crashes"
+            ) from None
+        raise
 
 
 def _drive(work: _Work, ex, store: Store, bar, tally: _Tally) -> None:
