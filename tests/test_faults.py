@@ -149,6 +149,24 @@ def test_a_read_only_store_is_refused_before_any_case_runs(tmp_path, good_store,
         assert db.read_bytes() == before
 
 
+def test_status_reads_a_store_in_a_read_only_folder(tmp_path, good_store):
+    import json
+
+    study = _write_study(tmp_path)
+    db = store_path(load_study(study), tmp_path / "r")
+    db.parent.mkdir(parents=True)
+    db.write_bytes(good_store)  # no write-ahead log beside it: nothing is pending
+    db.parent.chmod(0o555)
+    try:
+        cmd = _cli("study", "status", str(study), "--results", str(tmp_path / "r"), "--json")
+        proc = subprocess.run(_unprivileged(cmd), capture_output=True, text=True, timeout=120)
+    finally:
+        db.parent.chmod(0o755)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["done"] == 3
+    assert sorted(p.name for p in db.parent.iterdir()) == ["store.sqlite"]
+
+
 # ------------------------------------------------------ study files cannot run code
 FAKE_MODULE = """
 from pathlib import Path

@@ -218,6 +218,39 @@ def _create(path: Path) -> None:
             Path(f"{tmp}{suffix}").unlink(missing_ok=True)
 
 
+def _open_readonly(path: Path) -> sqlite3.Connection:
+    """A read-only connection, its schema checked.
+
+    In a folder this process cannot write, SQLite cannot create the
+    shared-memory index of the write-ahead log; with no log pending, the file
+    is then read as immutable (exact: no process can be writing it).
+    """
+    base = f"file:{quote(str(path.absolute()))}?mode=ro"
+    wal = Path(f"{path}-wal")
+    with _guard(path):
+        try:
+            return _checked(base, path)
+        except sqlite3.OperationalError as exc:
+            if not any(s in str(exc).lower() for s in ("readonly", "unable to open")):
+                raise
+            if wal.exists() and wal.stat().st_size > 0:
+                raise StoreError(
+                    f"cannot read the store at {path} ({exc}): its write-ahead log holds "
+                    "recent results and its folder is not writable; make the folder writable"
+                ) from None
+        return _checked(base + "&immutable=1", path)
+
+
+def _checked(uri: str, path: Path) -> sqlite3.Connection:
+    conn = sqlite3.connect(uri, uri=True, timeout=30, isolation_level=None)
+    try:
+        _check_schema(conn, path)
+    except BaseException:
+        conn.close()
+        raise
+    return conn
+
+
 class Store:
     """A study's SQLite store (use as a context manager).
 
@@ -251,22 +284,19 @@ class Store:
         self.snapshot: dict[str, tuple[str, int]] = {}
         self._conn: sqlite3.Connection | None = None
         inspect(self.path)
-        if readonly and not self.path.exists():
+        if readonly:
+            if self.path.exists():
+                self._conn = _open_readonly(self.path)
             return
-        if not readonly and not self.path.exists():
+        if not self.path.exists():
             _create(self.path)
             inspect(self.path)
         with _guard(self.path):
-            if readonly:
-                uri = f"file:{quote(str(self.path.absolute()))}?mode=ro"
-                self._conn = sqlite3.connect(uri, uri=True, timeout=30, isolation_level=None)
-            else:
-                self._conn = sqlite3.connect(self.path, timeout=30, isolation_level=None)
+            self._conn = sqlite3.connect(self.path, timeout=30, isolation_level=None)
         try:
             with _guard(self.path):
                 _check_schema(self._conn, self.path)
-                if not readonly:
-                    self._open_for_writing()
+                self._open_for_writing()
         except BaseException:
             self._conn.close()
             self._conn = None
