@@ -20,6 +20,7 @@ from __future__ import annotations
 import logging
 import os
 from collections import deque
+from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, wait
 
 from ..pools import process_pool
@@ -56,12 +57,11 @@ class SerialExecutor:
         """Queue one job (it runs in `wait`)."""
         self._queue.append(job)
 
-    def wait(self, timeout: float | None = None) -> list[list[CaseResult]]:
+    def wait(self, timeout: float | None = None) -> Iterator[list[CaseResult]]:
         """Run the oldest queued job; its results (none if nothing is queued)."""
-        if not self._queue:
-            return []
-        task, cases = self._queue.popleft()
-        return [run_chunk(task, cases)]
+        if self._queue:
+            task, cases = self._queue.popleft()
+            yield run_chunk(task, cases)
 
     def stop(self) -> None:
         """Drop what is queued."""
@@ -96,12 +96,16 @@ class ProcessExecutor:
             raise RuntimeError("use the executor as a context manager")
         self._futures.add(self._pool.submit(run_chunk, *job))
 
-    def wait(self, timeout: float | None = None) -> list[list[CaseResult]]:
-        """Results of the jobs that finish within `timeout` seconds (at least one if any)."""
+    def wait(self, timeout: float | None = None) -> Iterator[list[CaseResult]]:
+        """Results of the jobs that finish within `timeout` seconds (at least one if any).
+
+        A job that raised is raised last, after every good result is handed back.
+        """
         if not self._futures:
-            return []
+            return
         done, self._futures = wait(self._futures, timeout, FIRST_COMPLETED)
-        return [f.result() for f in done]
+        for future in sorted(done, key=lambda f: f.exception() is not None):
+            yield future.result()
 
     def stop(self) -> None:
         """Cancel pending chunks and end the workers now (running chunks are lost)."""
@@ -170,20 +174,24 @@ class DaskExecutor:
         """Send one job to the cluster."""
         self._futures.add(self._client.submit(run_chunk, *job, pure=False))
 
-    def wait(self, timeout: float | None = None) -> list[list[CaseResult]]:
-        """Results of the jobs that finish within `timeout` seconds (at least one if any)."""
+    def wait(self, timeout: float | None = None) -> Iterator[list[CaseResult]]:
+        """Results of the jobs that finish within `timeout` seconds (at least one if any).
+
+        A job that raised is raised last, after every good result is handed back.
+        """
         from dask.distributed import wait as dask_wait
 
         if not self._futures:
-            return []
+            return
         try:
-            done, self._futures = dask_wait(
+            done, rest = dask_wait(
                 list(self._futures), timeout=timeout, return_when="FIRST_COMPLETED"
             )
         except TimeoutError:
-            return []
-        self._futures = set(self._futures)
-        return [f.result() for f in done]
+            return
+        self._futures = set(rest)
+        for future in sorted(done, key=lambda f: f.status == "error"):
+            yield future.result()
 
     def stop(self) -> None:
         """Cancel pending chunks."""
