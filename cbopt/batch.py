@@ -20,17 +20,18 @@ outright, its cases are all finished on their own.
 
 Work can be spread over processes (``workers``): each process stacks its own
 share of the cases and owns its integrators (CasADi objects are never shared
-between threads).
+between threads). A process pool's workers write their states straight into
+one shared memory block named ``cbopt-batch-<pid>-<random>`` (pid of the
+calling process; see `cbopt.shared`), unlinked as soon as the workers are
+done, on errors too, and by `multiprocessing`'s resource tracker should the
+calling process be killed.
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
-import multiprocessing as mp
-import os
-import shutil
-import tempfile
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -40,7 +41,9 @@ import numpy as np
 from .errors import SimulationError
 from .graph import PursuitGraph
 from .models import GraphStructure
+from .pools import end_with_parent, process_pool
 from .sampling import OUTPUT_BUDGET, arc_lengths_squared, refine_grid, subdivision, vouched
+from .shared import attached, create_block, owned_view
 from .simulate import (
     MULTISTEP,
     IntegratorMethod,
@@ -166,14 +169,15 @@ def simulate_batch(
     workers : int
         Share of the cases per process: the cases are split into `workers`
         groups. With ``executor=None`` and ``workers > 1`` a process pool is
-        started for the call (spawned processes: each loads CasADi, ~1 s).
+        started for the call (spawned processes: each loads CasADi, ~1 s;
+        they end with this process).
     executor : object, optional
         Anything with ``submit(fn, *args)`` returning futures with ``result()``:
         a `concurrent.futures.ProcessPoolExecutor` or a Dask
         ``distributed.Client`` kept warm across calls (each worker process keeps
         its integrators cached). Never a thread pool: CasADi integrators must
         not be shared between threads. A process pool's workers write the
-        states into one shared file mapping (no pickling back, no copy);
+        states into one shared memory block (no pickling back, no copy);
         other executors return them by value.
     max_stack : int
         Most cases in one stacked system (also kept small enough that the
@@ -236,7 +240,7 @@ def simulate_batch(
     else:
         shape = (cases, len(t), n, 3)
         own = executor is None
-        pool = executor or ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"))
+        pool = executor or process_pool(workers)
         try:
             states, parts = _run_groups(pool, jobs, groups, shape)
         finally:
@@ -293,62 +297,56 @@ def _run_groups(pool, jobs, groups, shape):
     """Run the groups on `pool`; states (cases, K, n, 3) and each group's other results.
 
     With a local process pool the workers write their states straight into one
-    shared file mapping (a file in /dev/shm when there is room, unlinked when the
-    run ends), so 10,000 cases' 100 MB of states are neither pickled back nor
-    concatenated; other executors (Dask) return them.
+    shared memory block (unlinked when the run ends; the result array maps it
+    until it is garbage), so 10,000 cases' 100 MB of states are neither
+    pickled back nor concatenated; other executors (Dask) return them.
     """
-    shared = _shared_file(shape) if isinstance(pool, ProcessPoolExecutor) else None
-    if shared is None:
+    size = int(np.prod(shape)) * 8
+    shm = create_block(size, "cbopt-batch") if isinstance(pool, ProcessPoolExecutor) else None
+    if shm is None:
         parts = [f.result() for f in [pool.submit(_run_group, *job) for job in jobs]]
         return np.concatenate([p[0] for p in parts]), parts
     try:
         starts = [int(g[0]) for g in groups]
-        out = [(shared, shape, start) for start in starts]
+        out = [(shm.name, shape, start) for start in starts]
         futures = [pool.submit(_run_group, *job, out=o) for job, o in zip(jobs, out, strict=True)]
         parts = [f.result() for f in futures]
-        states = np.memmap(shared, dtype=float, mode="r", shape=shape).view(np.ndarray)
+    except BaseException:
+        shm.close()
+        raise
     finally:
-        os.unlink(shared)  # the mapping stays valid; the memory goes with the array
-    return states, parts
-
-
-def _shared_file(shape) -> str | None:
-    """A file of ``prod(shape)`` doubles, space reserved, for workers to map; None if no room."""
-    size = int(np.prod(shape)) * 8
-    for folder in ("/dev/shm", tempfile.gettempdir()):
-        if not os.path.isdir(folder) or shutil.disk_usage(folder).free < 2 * size:
-            continue
-        fd, path = tempfile.mkstemp(prefix="cbopt-batch-", dir=folder)
-        try:
-            os.posix_fallocate(fd, 0, size)  # reserved now: a full disk cannot SIGBUS a worker
-            return path
-        except OSError:
-            os.unlink(path)
-        finally:
-            os.close(fd)
-    return None
+        with contextlib.suppress(FileNotFoundError):
+            shm.unlink()  # the name goes now; the memory goes with the last view of it
+    return owned_view(shm, shape), parts
 
 
 def _run_group(graph, alpha, mu, x0, t, settings, out=None):
     """Simulate one group of cases (in this process), stack by stack.
 
-    `out` = (path, shape, first case): write the states into rows ``first..``
-    of the mapped file instead of returning them (the first result is then None).
+    `out` = (block name, shape, first case): write the states into rows
+    ``first..`` of the shared block instead of returning them (the first result
+    is then None); the worker then also ends with its parent process.
     """
+    if out is None:
+        acc = _simulate_group(graph, alpha, mu, x0, t, settings, None)
+        return acc.states, acc.status, acc.end_time, acc.runs, acc.stacked_calls
+    end_with_parent()
+    name, shape, first = out
+    with attached(name) as shm:
+        rows = np.ndarray(shape, dtype=float, buffer=shm.buf)[first : first + x0.shape[0]]
+        acc = _simulate_group(graph, alpha, mu, x0, t, settings, rows)
+        acc.states = rows = None  # drop the views before the block is closed
+    return None, acc.status, acc.end_time, acc.runs, acc.stacked_calls
+
+
+def _simulate_group(graph, alpha, mu, x0, t, settings, rows) -> _Accumulator:
     chunk, max_stack = settings[-2:]
     cases, n = x0.shape[0], graph.n
-    rows = None
-    if out is not None:
-        path, shape, first = out
-        rows = np.memmap(path, dtype=float, mode="r+", shape=shape)[first : first + cases]
     acc = _Accumulator(cases, len(t), n, t, rows)
     cap = max(1, min(max_stack, OUTPUT_BUDGET // ((MAX_SUB * chunk + 1) * 3 * n)))
     for idx in np.array_split(np.arange(cases), math.ceil(cases / cap)):
         _run_stack(graph, alpha[idx], mu[idx], x0[idx], t, idx, 0, acc, settings)
-    # MAP_SHARED: the parent sees the rows without an msync (which would write a
-    # disk-backed fallback file out)
-    states = None if rows is not None else acc.states
-    return states, acc.status, acc.end_time, acc.runs, acc.stacked_calls
+    return acc
 
 
 class _Accumulator:
