@@ -196,7 +196,9 @@ def simulate_batch(
     >>> x0 = np.array([[0, 0, 0, 1, 0, 1.0], [0, 0, 0, 2, 0, 1.0]])
     >>> res = simulate_batch(g, [1.0, 2.0], x0, np.linspace(0, 5, 11))
     >>> res.status, res.states.shape
-    (('success', 'success'), (2, 11, 2, 3))
+    (('collision', 'success'), (2, 11, 2, 3))
+    >>> res.end_time.round(3).tolist()  # the closer start collides at t = 3.599
+    [3.599, 5.0]
     """
     n = graph.n
     x0 = np.asarray(initial_states, dtype=float)

@@ -137,7 +137,7 @@ def sweep_alpha(
     >>> from cbopt import cb_system
     >>> s = cb_system("1>2,2>3,3>1,4>1", [math.pi/3, math.pi/4, 5*math.pi/12, math.pi/6])
     >>> locus = sweep_alpha(s, 4, [0.2, 1.0, 2.0, 3.0])
-    >>> [round(e.alpha, 6) for e in locus.events if e.kind == "stability_change"]
+    >>> [round(float(e.alpha), 6) for e in locus.events if e.kind == "stability_change"]
     [1.570796]
     """
     if kind not in ("circling", "pure_shape", "rectilinear"):

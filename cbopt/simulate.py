@@ -239,8 +239,8 @@ def simulate(
     >>> from cbopt import cb_system, random_state
     >>> s = cb_system("1>2,2>1", alpha=[1.0, 2.0])
     >>> traj = simulate(s, random_state(s.graph, seed=0), np.linspace(0, 5, 11))
-    >>> traj.status
-    'success'
+    >>> traj.status, traj.collision.agents, round(traj.collision.time, 3)
+    ('collision', (1, 2), 1.218)
     """
     t, x0 = _check_inputs(system, initial_state, timepts, collision_distance)
     if method not in METHODS:

@@ -244,6 +244,7 @@ def hold_station(
     Examples
     --------
     >>> import math
+    >>> from cbopt import cb_system
     >>> s = cb_system("1>2,2>3,3>1,4>1", [math.pi/3, math.pi/4, 5*math.pi/12, math.pi/6])
     >>> res = hold_station(s, 4, math.radians(200), design="heading", t_final=30.0)
     >>> res.success, bool(res.closed_loop_poles.real.max() < 0)

@@ -308,10 +308,12 @@ def steer_to_station(
     Examples
     --------
     >>> import math
+    >>> from cbopt import cb_system
+    >>> from cbopt.steering import station_state
     >>> s = cb_system("1>2,2>3,3>1,4>1", [math.pi/3, math.pi/4, 5*math.pi/12, math.pi/6])
     >>> st = branch_station(s, 4, alpha=math.pi / 6)
     >>> res = steer_to_station(s, 4, station_state(st, (1.5, -0.3)), st, 3.0,
-    ...                        segments=10, u_max=2.5, safety_distance=0.2)
+    ...                        segments=6, u_max=2.5, safety_distance=0.2)
     >>> res.success, bool(res.alpha[-1] == st.alpha), bool(res.open_loop_error > 0.1)
     (True, True, True)
     """

@@ -75,6 +75,7 @@ def branch_station(
     Examples
     --------
     >>> import math
+    >>> from cbopt import cb_system
     >>> s = cb_system("1>2,2>3,3>1,4>1", [math.pi/3, math.pi/4, 5*math.pi/12, math.pi/6])
     >>> st = branch_station(s, 4, lag=math.radians(200))
     >>> round(math.degrees(st.alpha)), round(st.margin, 3)
