@@ -139,6 +139,25 @@ def entry(equilibria, kind, k=None):
     return found[0]
 
 
+@pytest.fixture
+def few_frames(monkeypatch):
+    """Make the CLI's GIFs 3 frames long; return the keywords of each animation call.
+
+    Drawing a frame costs ~0.1 s: the CLI tests check that a GIF is written, the
+    frames themselves are tested in test_plotting.py.
+    """
+    import cbopt.plotting
+
+    real, calls = cbopt.plotting.animate_trajectory, []
+
+    def animate(traj, path, **kw):
+        calls.append(kw)
+        return real(traj, path, **{**kw, "frames": 3})
+
+    monkeypatch.setattr(cbopt.plotting, "animate_trajectory", animate)
+    return calls
+
+
 def is_png(path):
     with Image.open(path) as im:
         return im.format == "PNG" and im.size[0] > 0
@@ -268,15 +287,16 @@ def test_simulate_same_seed_same_json(capsys):
     assert other["final_state"] != first["final_state"]
 
 
-def test_simulate_writes_png_and_gif(capsys, tmp_path):
+def test_simulate_writes_png_and_gif(capsys, tmp_path, few_frames):
     png, gif = tmp_path / "out.png", tmp_path / "out.gif"
     argv = ["simulate", "--graph", FIG2, "--alpha", FIG2B, "--t-final", "5"]
     code, _, err = run(capsys, *argv, "--plot", png, "--animate", gif)
     assert code == 0, err
     assert is_png(png)
+    assert len(few_frames) == 1
     with Image.open(gif) as im:
         assert im.format == "GIF"
-        assert im.n_frames > 1
+        assert im.n_frames == 3
 
 
 def test_simulate_join_and_loss_events(capsys):
@@ -701,7 +721,7 @@ def test_random_graphs_match_the_errata(capsys, case):
             assert e["verdict"] == ("stable" if worst < 0 else "unstable")
 
 
-@HYPO
+@settings(HYPO, max_examples=50)  # two CLI runs per example
 @given(cases(), st.integers(1, 3))
 def test_reference_choice_only_rescales_tau(capsys, case, shift):
     arcs, alpha = case
@@ -758,26 +778,48 @@ def test_demo_runs_the_four_fig2_scenarios(capsys, tmp_path):
     assert not (tmp_path / "fig2d.gif").exists()
 
 
-def test_demo_animates_fig2d(capsys, tmp_path):
+def test_demo_animates_fig2d(capsys, tmp_path, few_frames):
     argv = ["demo", "--out", tmp_path, "--json", "--t-final", "20", "--plot-time", "5"]
     out = run_json(capsys, *argv)
     gif = tmp_path / "fig2d.gif"
     assert str(gif) in out["files"]
+    assert len(few_frames) == 1
     with Image.open(gif) as im:
         assert im.format == "GIF"
-        assert im.n_frames > 1
+        assert im.n_frames == 3
 
 
 # --- bench -------------------------------------------------------------------------------
 
 
-def test_bench_quick_writes_its_json(capsys, tmp_path):
+def test_bench_quick_writes_its_json(capsys, tmp_path, monkeypatch):
+    # The command's plumbing, on two cheap real rows (one with a target, one without):
+    # the whole quick bench takes minutes, and its rows are tested in test_bench.py.
+    import cbopt.bench
+    from cbopt.bench import bench_model_build, bench_rhs_eval
+
+    seen = []
+
+    def section(quick, targets, progress):
+        seen.append((quick, dict(targets)))
+        return [
+            *bench_model_build((60,), repeats=1, target=1e-9, progress=progress),
+            *bench_rhs_eval((30,), repeats=1, calls=2, progress=progress),
+        ]
+
+    monkeypatch.setattr(cbopt.bench, "SUITES", (section,))
     results, folder = tmp_path / "sub" / "bench.json", tmp_path / "out"
     code, out, err = run(capsys, "bench", "--quick", "--json", results, "--out", folder)
     assert code == 0, err
+    assert seen == [(True, cbopt.bench.TARGETS)]
     assert "ratio" in out
     rows = json.loads(results.read_text())
-    assert isinstance(rows, list) and rows
+    assert [(row["name"], row["target"]) for row in rows] == [
+        ("model_build_rhs", 1e-9),
+        ("rhs_eval", None),
+    ]
+    for row in rows:  # the printed table lists every row
+        assert f"| {row['name']} | {row['n']} |" in out, out
     keys = {"name", "baseline", "n", "cbopt_s", "baseline_s", "ratio", "target", "met"}
     for row in rows:
         assert keys <= row.keys()

@@ -3,7 +3,7 @@
 import ast
 import dataclasses
 import re
-import time
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -389,27 +389,51 @@ def test_round_trips_with_relabelled_agents(targets, random):
         assert all(sub.target_of(p) == g.target_of(p) for p in sub.labels)
 
 
+def line_events(fn) -> int:
+    """Lines of Python that ``fn()`` executes: a deterministic operation count."""
+    count = 0
+
+    def tracer(frame, event, arg):
+        nonlocal count
+        count += event == "line"
+        return tracer
+
+    previous = sys.gettrace()
+    sys.settrace(tracer)
+    try:
+        fn()
+    finally:
+        sys.settrace(previous)
+    return count
+
+
 @pytest.mark.parametrize(
     "make",
     [
-        lambda: cycle(100_000),
-        lambda: chain(3, 99_997),
+        cycle,
+        lambda n: chain(3, n - 3),
         # deep chain given leaf first: the worst order for a naive recursive walk
-        lambda: PursuitGraph.from_string(
-            ",".join([*(f"{k}>{k - 1}" for k in range(100_000, 3, -1)), "1>2,2>3,3>1"])
+        lambda n: PursuitGraph.from_string(
+            ",".join([*(f"{k}>{k - 1}" for k in range(n, 3, -1)), "1>2,2>3,3>1"])
         ),
     ],
     ids=["cycle", "chain", "reversed-chain"],
 )
-def test_large_graphs_are_fast(make):
-    start = time.perf_counter()
-    g = make()
-    components, tier, attach = g.components, g.tier, g.attach
-    assert len(g.depth_order) == g.n == 100_000
-    elapsed = time.perf_counter() - start
-    assert elapsed < 2.0
+def test_graph_analysis_scales_linearly(make):
+    # building and decomposing is O(n log n): doubling n at most ~2.2x the lines run
+    # (O(n^2) would be 4x); measured: exactly 2x. 4000 agents is past the default
+    # recursion limit, so a recursive walk of the chains would fail here.
+    def analyse(n):
+        g = make(n)
+        return g, g.components, g.tier, g.attach, g.depth_order
+
+    n = 4000
+    assert n > sys.getrecursionlimit()
+    assert line_events(lambda: analyse(n)) <= 2.3 * line_events(lambda: analyse(n // 2))
+    g, components, tier, attach, depth_order = analyse(n)
+    assert len(depth_order) == g.n == n
     assert len(components) == 1
-    assert max(tier) in (0, 99_997)
+    assert max(tier) in (0, n - 3)
     assert set(attach) <= set(components[0].cycle)
 
 

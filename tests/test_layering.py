@@ -1,6 +1,7 @@
 """Layers only point down (STYLE.md): checked by parsing every module's imports."""
 
 import ast
+import functools
 from pathlib import Path
 
 import cbopt
@@ -18,6 +19,7 @@ def _imports(path: Path) -> set[str]:
     return names
 
 
+@functools.cache  # parsed once for all the tests (the package does not change meanwhile)
 def _modules():
     return {p.relative_to(ROOT).as_posix(): _imports(p) for p in ROOT.rglob("*.py")}
 

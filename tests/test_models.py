@@ -9,7 +9,6 @@ acceptance test); invariants (SE(2) symmetry, invariance of the CB manifold).
 """
 
 import math
-import time
 
 import casadi as ca
 import numpy as np
@@ -417,7 +416,6 @@ def test_cb_manifold_attracts_at_rate_mu():
 
 def test_vectorised_model_for_100000_agent_cycle():
     n = 100_000
-    start = time.perf_counter()
     graph = cycle(n)
     model = model_for(graph)
     rng = np.random.default_rng(0)
@@ -428,9 +426,11 @@ def test_vectorised_model_for_100000_agent_cycle():
     ).reshape(-1)
     alpha, mu = rng.uniform(-PI, PI, n), np.ones(n)
     xdot = as_np(model.dynamics(x, np.concatenate([alpha, mu])))
-    elapsed = time.perf_counter() - start
-    assert elapsed < 10.0, f"build + one evaluation took {elapsed:.1f} s"
     np.testing.assert_allclose(xdot, numpy_dynamics(x, graph.targets, alpha, mu), atol=1e-9)
+    # vectorised: the expression graph does not grow with n (an unrolled one grows like n)
+    small = model_for(cycle(1000)).dynamics
+    assert model.dynamics.n_instructions() == small.n_instructions()
+    assert model.dynamics.n_nodes() == small.n_nodes()
 
 
 # --- sympy: pure-shape branch dynamics of Prop 4.1's graph -------------------------------

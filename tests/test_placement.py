@@ -21,7 +21,6 @@ log-envelope fit is also checked on the paper's 200-deg example.
 import itertools
 import json
 import math
-import time
 
 import numpy as np
 import pytest
@@ -304,21 +303,21 @@ def _sub_collective(system, label):
     )
 
 
-def test_thousand_agent_placement_solves_in_seconds():
+def test_thousand_agent_placement_solves_in_few_iterations():
     s = fig2b()
     k = 1000
     step = 2 * PI / (k + 1)
     lags = np.arange(1, k + 1) * step
     for st in circling(s).stations.values():  # keep clear of the cycle's own stations
         lags = lags[np.abs(wrap(lags - st.lag_ref)) > 0.6 * step]
-    start = time.perf_counter()
     r = place_agents(
         s, [(10 + j, lag) for j, lag in enumerate(lags)], min_margin=0.1, min_separation=0.25 * step
     )
-    elapsed = time.perf_counter() - start
     assert r.success, r.message
-    assert elapsed < 30.0  # loose: about 1 s on a laptop
-    assert r.stats["build_time"] < 10.0
+    # the work does not grow with k: 2 solves of 27 to 30 IPOPT iterations in all for
+    # 250, 500 and 1000 agents (speed itself is `cbopt bench`'s placement rows)
+    assert r.stats["solves"] <= 3
+    assert r.stats["iterations"] <= 60
     margins = np.array([a.margin for a in r.agents.values()])
     assert margins.min() >= 0.1 - 1e-8
     eq = circling(r.system)

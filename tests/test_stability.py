@@ -230,8 +230,20 @@ SYMPY_JAC = sp.lambdify((A1, A2, A3), SYMPY_JAC_STAR.tolist(), "math")
 SYMPY_DET_GAP = sp.lambdify((A1, A2, A3), SYMPY_JAC_STAR.det() - 2 * sp.cos(A1 - BETA) ** 2, "math")
 
 
+Z1, Z2, Z3 = sp.symbols("z1 z2 z3", positive=True)
+
+
 def trig_zero(expr) -> bool:
-    return sp.simplify(sp.expand_trig(sp.expand(expr))) == 0
+    """Whether a trigonometric expression in a1, a2, a3 vanishes identically (exact).
+
+    With z_k = exp(i a_k / 2) every sine and cosine of a half-integer combination
+    of the angles is a Laurent polynomial in the z_k, so the expression is a
+    rational function of them: it is identically zero iff its cancelled form is 0.
+    Cheaper than sympy's trigonometric `simplify` and just as exact.
+    """
+    angles = {a: -2 * sp.I * sp.log(z) for a, z in ((A1, Z1), (A2, Z2), (A3, Z3))}
+    rational = sp.expand_power_exp(sp.expand(expr.rewrite(sp.exp).subs(angles)))
+    return sp.cancel(rational) == 0
 
 
 def test_prop41_identities_hold_symbolically():
@@ -243,6 +255,7 @@ def test_prop41_identities_hold_symbolically():
         2 * sp.cos(A1 + A2 - A3) + sp.cos(A3)
     )
     assert trig_zero(ratio_free)
+    assert not trig_zero(SYMPY_JAC_STAR.det() - 2 * sp.cos(A1 - BETA))  # the check can fail
 
 
 @HYPO

@@ -223,8 +223,20 @@ def test_steering_rejects_a_station_inside_the_safety_distance():
     with pytest.raises(ParameterError, match=rf"lies {gap[nearest]:.3g} from agent {nearest + 1}"):
         steer_to_station(s, 4, start, target, 6.0, segments=4, u_max=3.0, safety_distance=0.2)
     # below that gap the request is admitted: the check is the station's, not a blanket refusal
-    res = steer_to_station(s, 4, start, target, 6.0, segments=4, u_max=3.0, safety_distance=0.05)
+    # (a few IPOPT iterations show the NLP is built and run; solving it is not the point)
+    res = steer_to_station(
+        s,
+        4,
+        start,
+        target,
+        6.0,
+        segments=4,
+        u_max=3.0,
+        safety_distance=0.05,
+        ipopt_options={"ipopt.max_iter": 3},
+    )
     assert res.station.lag == target.lag
+    assert res.stats["ipopt_status"] == "Maximum_Iterations_Exceeded"
 
 
 def test_string_labels_name_int_agents():
@@ -342,6 +354,7 @@ def test_saturated_feedback_stays_within_its_limits():
 
 
 # --------------------------------------------------------------- figures
+@pytest.mark.parametrize("steered", ["u_bound_active"], indirect=True)  # one case is enough
 def test_figures_and_summaries_are_written(steered, held, tmp_path):
     res = steered[0]
     fig = plot_steering(res, Figure(figsize=(12, 7)))

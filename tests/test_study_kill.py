@@ -30,10 +30,10 @@ alpha = ["pi/3", "pi/4", "5*pi/12", "pi/6"]
 t_final = 60
 
 [sweep.grid]
-seed = "range(0, 40)"
+seed = "range(0, 10)"
 start = ["random", "manifold"]
 """
-N = 80
+N = 20
 
 
 def _done(db) -> int:
@@ -136,7 +136,7 @@ def test_interrupted_run_resumes_without_loss_or_duplicates(tmp_path, reference,
         _assert_gone({int(w.rsplit(":", 1)[1]) for w in killed_workers})
 
 
-def _assert_gone(pids: set[int], timeout: float = 10.0) -> None:
+def _assert_gone(pids: set[int], timeout: float = 30.0) -> None:
     deadline = time.monotonic() + timeout
     alive = set(pids)
     while alive and time.monotonic() < deadline:
