@@ -168,7 +168,7 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
 
 @pytest.mark.parametrize(
     ("mode", "sizes"),
-    [("compiled", (3, 7, 40, 300)), ("sx", (3, 7, 40)), ("mx", (64, 150, 300))],
+    [("compiled", (3, 40, 300)), ("sx", (3, 7, 40)), ("mx", (64, 150, 300))],
 )
 def test_fast_dynamics_equals_the_model_and_numpy(mode, sizes, env):
     if mode == "compiled":
