@@ -6,6 +6,8 @@ classification, equilibria, stability and station placement, each returning
 frozen result objects.
 """
 
+import importlib.metadata as _metadata
+
 from .classify import Outcome as Outcome
 from .classify import classify as classify
 from .errors import CBoptError as CBoptError
@@ -29,4 +31,7 @@ from .simulate import simulate as simulate
 from .system import CBSystem as CBSystem
 from .system import cb_system as cb_system
 
-__version__ = "0.4.0"
+try:
+    __version__ = _metadata.version("cbopt")
+except _metadata.PackageNotFoundError:  # a source tree that was never installed
+    __version__ = "0+unknown"

@@ -124,7 +124,7 @@ def test_export_round_trips(tiny_runs):
                     k: result["pure_shape_k1"][k.split(".")[1]]
                     for k in ("pure_shape_k1.verdict", "pure_shape_k1.max_real")
                 }
-                assert row["stable"] == json.dumps(result["stable"], separators=(",", ":"))
+                assert row["n_exist"] == result["n_exist"]
             for key, value in flat.items():
                 assert row[key] == value, key
                 assert text[key] == _csv(value), key

@@ -11,6 +11,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from .. import __version__
 from ..errors import CBoptError
 from . import analysis, bench, place, simulate, study
 from .common import EXIT_BAD_INPUT, Parser
@@ -22,6 +23,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="cbopt",
         description="Constant-bearing pursuit collectives: simulate, analyse, place agents.",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     simulate.add_parser(sub)
     simulate.add_demo_parser(sub)

@@ -18,8 +18,8 @@ def add_parser(sub) -> None:
         help="benchmarks side by side against plain numpy/scipy baselines",
         description="Run cbopt and the baseline a user would write (numpy RHS, "
         "scipy solve_ivp) in the same process, alternating, several repeats; check they "
-        "agree, report medians, spread and ratio = baseline time / cbopt time. Results go "
-        "to results/bench/.",
+        "agree, report medians, spread and ratio = baseline time / cbopt time. A full run "
+        "without --json writes results/bench/; --quick and --json write there only with --out.",
     )
     p.add_argument("--quick", action="store_true", help="fewer repeats, smaller sizes")
     p.add_argument(
@@ -28,8 +28,8 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--out",
         type=Path,
-        default=Path("results/bench"),
-        help="folder for bench.json and bench.md (default results/bench)",
+        help="folder for bench.json and bench.md (default: results/bench for a full run "
+        "without --json; otherwise none)",
     )
     p.set_defaults(run=_run_bench)
 
@@ -42,13 +42,15 @@ def _run_bench(args: argparse.Namespace) -> int:
     results = run_benchmarks(quick=args.quick, targets=TARGETS)
     rows = [r.as_dict() for r in results]
     table = format_table(results)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "bench.json").write_text(json.dumps(jsonable(rows), indent=2))
-    env = ", ".join(f"{k} {v}" for k, v in environment().items())
-    notes = format_notes(results)
-    (args.out / "bench.md").write_text(
-        f"# cbopt bench\n\n{env}\n\n{table}\n\n## Notes\n\n{notes}\n"
-    )
+    out = args.out
+    if out is None and not (args.quick or args.json):
+        out = Path("results/bench")  # the committed full-run results
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "bench.json").write_text(json.dumps(jsonable(rows), indent=2))
+        env = ", ".join(f"{k} {v}" for k, v in environment().items())
+        notes = format_notes(results)
+        (out / "bench.md").write_text(f"# cbopt bench\n\n{env}\n\n{table}\n\n## Notes\n\n{notes}\n")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(jsonable(rows), indent=2))

@@ -14,7 +14,7 @@ import math
 from collections.abc import Mapping
 from pathlib import Path
 
-from .registry import Param, register_task
+from .registry import Metric, Param, register_task
 from .report import ReportContext, register_report_generator
 from .tasks import system_from_params
 
@@ -22,6 +22,14 @@ COVERAGE_PARAMS = {
     "k": Param("int", required=True, doc="number of new agents"),
     "min_margin": Param("number", 0.1, doc="smallest admissible margin (tau)"),
     "min_separation": Param("angle", 0.0, doc="smallest phase gap between agents"),
+}
+
+COVERAGE_METRICS = {
+    "success": Metric("bool", "every agent placed with every constraint met"),
+    "message": Metric("str", "what was placed, or which constraint binds"),
+    "smallest_gap_deg": Metric("number", "smallest phase gap of the whole collective (deg)"),
+    "smallest_margin": Metric("number", "smallest margin of a new agent (1/tau)"),
+    "parents.<label>": Metric("label", "the agent each new agent pursues"),
 }
 
 
@@ -57,6 +65,18 @@ STEER_PARAMS = {
     "hessian": Param("str", "exact", choices=("exact", "limited-memory"), doc="IPOPT Hessian"),
 }
 
+TRANSIENT_METRICS = {
+    "success": Metric("bool", "IPOPT converged and an independent run meets every requirement"),
+    "message": Metric("str", "solver outcome, or the constraint that refused the station"),
+    "predicted_error": Metric("number", "station error at t_final of the NLP's last node"),
+    "simulated_error": Metric("number", "station error at t_final in an independent run"),
+    "final_lag": Metric("number", "lag behind the target reached at t_final (rad)"),
+    "max_abs_u": Metric("number", "largest |steering rate| along the run (1/time)"),
+    "min_rho": Metric("number", "shortest arc length over the simulated run (length units)"),
+    "min_clearance": Metric("number", "shortest distance from the agent to any other"),
+    "alpha": Metric("list", "the piecewise-constant alpha schedule (rad)"),
+}
+
 
 def transient_task(params: Mapping[str, object]) -> dict:
     """Steer ``agent`` from its ``start_alpha`` station to ``lag`` by ``t_final``."""
@@ -83,7 +103,8 @@ def transient_task(params: Mapping[str, object]) -> dict:
         "message",
         "predicted_error",
         "simulated_error",
-        "max_u",
+        "final_lag",
+        "max_abs_u",
         "min_rho",
         "min_clearance",
         "alpha",
@@ -96,6 +117,18 @@ FEEDBACK_PARAMS = {
     "lag": Param("angle", required=True, doc="station lag behind its target"),
     "design": Param("str", "heading", choices=("shape", "heading"), doc="LQR model"),
     "t_final": Param("number", 60.0, positive=True, doc="simulated time"),
+}
+
+FEEDBACK_METRICS = {
+    "success": Metric("bool", "the closed loop ends with station error <= tol"),
+    "message": Metric("str", "what the closed loop achieved"),
+    "initial_error": Metric("number", "station error at the start (theta, rho_tilde norm)"),
+    "final_error": Metric("number", "closed-loop station error at t_final"),
+    "open_final_error": Metric("number", "open-loop station error at t_final"),
+    "open_max_error": Metric("number", "largest open-loop station error"),
+    "settling_time": Metric("number", "last time the closed-loop error exceeds tol"),
+    "closed_loop_poles": Metric("list", "closed-loop poles in tau as [re, im] pairs"),
+    "gain": Metric("list", "the gain of alpha_b = alpha* + gain @ (x_b - x_b*)"),
 }
 
 
@@ -115,10 +148,12 @@ def feedback_task(params: Mapping[str, object]) -> dict:
     keep = (
         "success",
         "message",
+        "initial_error",
         "final_error",
-        "open_loop_final_error",
-        "margin_open_loop",
-        "poles",
+        "open_final_error",
+        "open_max_error",
+        "settling_time",
+        "closed_loop_poles",
         "gain",
     )
     return {k: d[k] for k in keep if k in d}
@@ -140,7 +175,28 @@ def steering_figures(context: ReportContext) -> list[str]:
     return lines
 
 
-register_task("coverage", coverage_task, 1, COVERAGE_PARAMS, doc="coverage placement")
-register_task("transient", transient_task, 1, STEER_PARAMS, doc="transient-aware placement")
-register_task("feedback", feedback_task, 1, FEEDBACK_PARAMS, doc="holding a station by LQR")
+register_task(
+    "coverage",
+    coverage_task,
+    1,
+    COVERAGE_PARAMS,
+    doc="coverage placement",
+    metrics=COVERAGE_METRICS,
+)
+register_task(
+    "transient",
+    transient_task,
+    2,
+    STEER_PARAMS,
+    doc="transient-aware placement",
+    metrics=TRANSIENT_METRICS,
+)
+register_task(
+    "feedback",
+    feedback_task,
+    2,
+    FEEDBACK_PARAMS,
+    doc="holding a station by LQR",
+    metrics=FEEDBACK_METRICS,
+)
 register_report_generator("steering_figures", steering_figures)

@@ -17,7 +17,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .registry import Param, register_task
+from .registry import Metric, Param, register_task
 from .tasks import SIMULATE_PARAMS, initial_state, sim_options, system_from_params, timepts
 
 LOSS_PARAMS: dict[str, Param] = {
@@ -27,6 +27,21 @@ LOSS_PARAMS: dict[str, Param] = {
     "loss_at": Param("number", 0.5, positive=True, doc="loss time as a fraction of t_final"),
     "retarget": Param("str", "target", choices=("target", "reject"), doc="re-targeting rule"),
     "threshold": Param("number", 1e-3, positive=True, doc="deviation that counts as changed"),
+}
+
+LOSS_METRICS: dict[str, Metric] = {
+    "lost": Metric("label", "the agent that is lost"),
+    "loss_time": Metric("number", "time of the loss (time units)"),
+    "applied": Metric("bool", "False when the run collided before the loss time"),
+    "status": Metric("str", "success, collision or failed (the run with the loss)"),
+    "message": Metric("str", "how the run with the loss ended"),
+    "collision.time": Metric("number", "collision time (time units)"),
+    "collision.agents": Metric("list", "the two colliding agents"),
+    "collision.distance": Metric("number", "arc length at the collision"),
+    "changed": Metric("list", "labels of the other agents whose paths changed"),
+    "unchanged": Metric("list", "labels of the other agents whose paths did not change"),
+    "deviation.<label>": Metric("number", "max position deviation from the intact run"),
+    "outcome_after": Metric("str", "classification of the reduced collective, or None"),
 }
 
 
@@ -87,4 +102,4 @@ def loss_task(params: Mapping[str, object]) -> dict:
     }
 
 
-register_task("loss", loss_task, 1, LOSS_PARAMS, doc="agent-loss robustness")
+register_task("loss", loss_task, 1, LOSS_PARAMS, doc="agent-loss robustness", metrics=LOSS_METRICS)

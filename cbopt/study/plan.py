@@ -11,6 +11,10 @@ fixed ``alpha.<label>`` entries, then the same from the sweep row.
 
 The case id (`cbopt.study.records.case_id`) hashes the task name, its version
 and these parameters; the study's name and the part are not part of it.
+
+Planning also checks every metric a part names (``metrics``, and the metric a
+plot reads) against its task's described result keys: an unknown name, or one
+that selects a list or table, is a `StudyError` listing the usable names.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from ..errors import CBoptError
 from ..graph import PursuitGraph
 from .errors import StudyError
 from .records import case_id
-from .registry import Param
+from .registry import Param, Task, metrics_selected, usable_metrics
 from .spec import PartSpec, StudySpec
 from .sweeps import Row, Value
 from .values import evaluate_scalar
@@ -80,6 +84,7 @@ def plan_study(spec: StudySpec) -> Plan:
     graphs: dict[str, PursuitGraph] = {}
     with spec.located():
         for part in spec.parts:
+            check_metrics(part)
             seen: set[str] = set()
             dropped = 0
             for row in part.sweep.rows:
@@ -92,6 +97,61 @@ def plan_study(spec: StudySpec) -> Plan:
                 cases.append(Case(cid, part.name, part.task.name, params))
             duplicates.append((part.name, dropped))
     return Plan(spec, tuple(cases), tuple(duplicates))
+
+
+_CATEGORICAL = ("str", "bool", "int", "label")
+# plot kind -> (option naming a metric, its default, metric kinds it can draw)
+_PLOT_METRICS = {
+    "histogram": ("metric", "outcome", _CATEGORICAL),
+    "outcome_map": ("metric", "outcome", _CATEGORICAL),
+    "line": ("y", None, ("number", "int")),
+}
+
+
+def check_metrics(part: PartSpec) -> None:
+    """Refuse metric names the part's task does not produce as scalars.
+
+    Covers ``metrics`` and the metric each plot reads (a histogram's or outcome
+    map's ``metric``, a line's ``y``, a stability map's ``<equilibrium>.verdict``).
+    Tasks registered without metric descriptions are not checked.
+
+    Examples
+    --------
+    >>> from cbopt.study.spec import load_study
+    >>> spec = load_study("studies/paper.toml", tiny=True)  # doctest: +SKIP
+    >>> check_metrics(spec.part("prop41"))  # doctest: +SKIP
+    """
+    task = part.task
+    if task.metrics is None:
+        return
+    where = "" if part.name == "main" else f"parts.{part.name}."
+    for i, name in enumerate(part.metrics):
+        _metric(task, name, f"{where}metrics[{i}]", None)
+    for i, plot in enumerate(part.plots):
+        path = f"{where}plots[{i}]"
+        if plot.kind == "stability_map":
+            eq = str(plot.get("equilibrium"))
+            _metric(task, f"{eq}.verdict", f"{path}.equilibrium", ("str",))
+        elif plot.kind in _PLOT_METRICS:
+            option, default, kinds = _PLOT_METRICS[plot.kind]
+            _metric(task, str(plot.get(option, default)), f"{path}.{option}", kinds)
+
+
+def _metric(task: Task, name: str, path: str, kinds: tuple[str, ...] | None) -> None:
+    usable = usable_metrics(task)
+    hint = f"usable metrics of task {task.name}: {', '.join(usable)}"
+    selected = metrics_selected(task, name)
+    if not selected:
+        raise StudyError(f"{path}: task {task.name} has no metric {name!r}; {hint}")
+    bad = [(m, d) for m, d in selected if not d.usable]
+    if bad:
+        m, d = bad[0]
+        what = f"{name!r} is" if m == name or len(selected) == 1 else f"{name!r} selects {m!r},"
+        raise StudyError(f"{path}: {what} a {d.kind} ({d.doc}), which cannot be a metric; {hint}")
+    if kinds is not None:
+        wrong = [m for m, d in selected if d.kind not in kinds]
+        if wrong or len(selected) > 1:
+            raise StudyError(f"{path}: {name!r} must name one {' or '.join(kinds)} metric; {hint}")
 
 
 def resolve(part: PartSpec, row: Row, graphs: dict[str, PursuitGraph] | None = None) -> dict:

@@ -16,6 +16,7 @@ shipped with each chunk, its function pickled by reference.
 from __future__ import annotations
 
 import importlib
+import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
@@ -55,6 +56,53 @@ class Param:
             raise StudyError(f"unknown parameter kind {self.kind!r}")
 
 
+METRIC_KINDS = ("str", "bool", "int", "number", "label", "list", "table")
+SCALAR_METRIC_KINDS = ("str", "bool", "int", "number", "label")
+
+
+@dataclass(frozen=True)
+class Metric:
+    """One result key of a task, as a study's ``metrics`` and plots name it.
+
+    Metric names are the dotted keys of the flattened result; ``<...>`` parts are
+    placeholders (see `PLACEHOLDERS`), e.g. ``<equilibrium>.verdict``.
+
+    Attributes
+    ----------
+    kind : str
+        ``str``, ``bool``, ``int``, ``number`` or ``label`` (scalars: usable as
+        metrics), or ``list`` / ``table`` (stored and exported as JSON text, not
+        usable as metrics). Any metric may be None in a given case.
+    doc : str
+        One line, with the unit.
+    """
+
+    kind: str
+    doc: str = ""
+
+    def __post_init__(self) -> None:
+        if self.kind not in METRIC_KINDS:
+            raise StudyError(f"unknown metric kind {self.kind!r}")
+
+    @property
+    def usable(self) -> bool:
+        """Whether a study may name it in ``metrics`` (a scalar)."""
+        return self.kind in SCALAR_METRIC_KINDS
+
+
+_EQ = r"(?:c[0-9]+\.)?"
+PLACEHOLDERS: dict[str, tuple[str, str]] = {
+    "equilibrium": (
+        _EQ + r"(?:rectilinear|circling|pure_shape_k[0-9]+)",
+        "an equilibrium name: rectilinear, circling or pure_shape_k<k> (k = 0..m-1 on an "
+        "m-agent cycle), prefixed c<c>. for component c > 0",
+    ),
+    "rectilinear": (_EQ + "rectilinear", "rectilinear, or c<c>.rectilinear"),
+    "circling": (_EQ + "circling", "circling, or c<c>.circling"),
+    "pure_shape": (_EQ + r"pure_shape_k[0-9]+", "pure_shape_k<k>, or c<c>.pure_shape_k<k>"),
+    "label": (r"[^.]+", "an agent label"),
+}
+
 SYSTEM_PARAMS: dict[str, Param] = {
     "graph": Param("graph", required=True, doc='pursuit graph, e.g. "1>2,2>3,3>1,4>1"'),
     "alpha": Param("angles", required=True, doc="CB bearing angles (radians or 'pi/3')"),
@@ -70,7 +118,8 @@ class Task:
     """A registered task: name, function, version and parameters.
 
     `params` are the task's own parameters; tasks with ``system=True`` also
-    take ``graph``, ``alpha`` and ``mu`` (see `SYSTEM_PARAMS`).
+    take ``graph``, ``alpha`` and ``mu`` (see `SYSTEM_PARAMS`). `metrics`
+    describes the result keys (None: not described, so not checked).
     """
 
     name: str
@@ -79,6 +128,7 @@ class Task:
     params: tuple[tuple[str, Param], ...] = ()
     system: bool = True
     doc: str = field(default="", compare=False)
+    metrics: tuple[tuple[str, Metric], ...] | None = field(default=None, compare=False)
 
     def all_params(self) -> dict[str, Param]:
         """Every parameter a study may set for this task, in canonical order."""
@@ -97,6 +147,7 @@ def register_task(
     *,
     system: bool = True,
     doc: str = "",
+    metrics: Mapping[str, Metric] | None = None,
 ) -> Task:
     """Register `fn` as the study task `name` and return its `Task`.
 
@@ -113,6 +164,11 @@ def register_task(
         The task's own parameters.
     system : bool
         Whether the task also takes ``graph``, ``alpha`` and ``mu``.
+    doc : str
+        One line for listings.
+    metrics : mapping of str to Metric, optional
+        The result keys `fn` produces (names may hold ``<placeholders>``); when
+        given, a study naming any other metric is refused at planning.
 
     Examples
     --------
@@ -123,7 +179,8 @@ def register_task(
     """
     if not (isinstance(name, str) and name.isidentifier()):
         raise StudyError(f"task name must be an identifier, got {name!r}")
-    task = Task(name, fn, str(version), tuple((params or {}).items()), system, doc)
+    described = None if metrics is None else tuple(metrics.items())
+    task = Task(name, fn, str(version), tuple((params or {}).items()), system, doc, described)
     old = _REGISTRY.get(name)
     if old is not None and _same(old, task):
         return old
@@ -156,3 +213,39 @@ def task_names() -> tuple[str, ...]:
     """Names of the registered tasks."""
     _builtins()
     return tuple(_REGISTRY)
+
+
+# -------------------------------------------------------------- metric names
+def _pattern(name: str) -> re.Pattern:
+    parts = re.split(r"<([a-z_]+)>", name)
+    regex = "".join(
+        PLACEHOLDERS[part][0] if i % 2 else re.escape(part) for i, part in enumerate(parts)
+    )
+    return re.compile(regex)
+
+
+def metrics_selected(task: Task, name: str) -> tuple[tuple[str, Metric], ...]:
+    """The described metrics a study's metric `name` selects (empty: unknown).
+
+    A name selects the metric it matches, or, as a prefix, every metric below
+    it (``numbers`` selects ``numbers.lambda_dot``, ``numbers.period_tau``, ...).
+
+    Examples
+    --------
+    >>> [m for m, _ in metrics_selected(get_task("stability"), "c1.circling.verdict")]
+    ['<equilibrium>.verdict']
+    >>> metrics_selected(get_task("stability"), "stable")[0][1].kind
+    'list'
+    """
+    out = []
+    for pattern, metric in task.metrics or ():
+        segments = pattern.split(".")
+        heads = [".".join(segments[: i + 1]) for i in range(len(segments))]
+        if any(_pattern(head).fullmatch(name) for head in heads):
+            out.append((pattern, metric))
+    return tuple(out)
+
+
+def usable_metrics(task: Task) -> tuple[str, ...]:
+    """Names of the task's described metrics a study may use (scalars)."""
+    return tuple(name for name, m in task.metrics or () if m.usable)

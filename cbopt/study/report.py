@@ -152,7 +152,6 @@ def write_report(spec: StudySpec, results: str | Path = DEFAULT_RESULTS) -> Path
     figures = folder / "figures"
     records = collect(plan, results)
     info = manifest.read(folder / "manifest.json")
-    git = info.get("git") or {}
     version = (info.get("versions") or manifest.versions()).get("cbopt")
     lines = [f"# Study `{spec.name}`{' (tiny)' if spec.tiny else ''}", ""]
     if spec.description:
@@ -160,9 +159,7 @@ def write_report(spec: StudySpec, results: str | Path = DEFAULT_RESULTS) -> Path
     lines += [
         f"- study file: `{spec.source}` (sha256 `{spec.sha256[:16]}`)",
         f"- results: `{folder}` (store `store.sqlite`, manifest `manifest.json`)",
-        f"- cbopt {version}, git commit `{git.get('commit', 'unknown')}`"
-        f"{' (dirty)' if git.get('dirty') else ''}",
-        f"- report written {manifest.now()}",
+        f"- cbopt {version} (git commit, package versions and run times: `manifest.json`)",
         "",
     ]
     summary = []

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..graph import PursuitGraph
 from ..system import CBSystem
-from .registry import Param, register_task
+from .registry import Metric, Param, register_task
 
 SIMULATE_PARAMS: dict[str, Param] = {
     "t_final": Param("number", 200.0, positive=True, doc="simulated time"),
@@ -31,6 +31,78 @@ SIMULATE_PARAMS: dict[str, Param] = {
 STABILITY_PARAMS: dict[str, Param] = {
     "tol": Param("number", 1e-8, positive=True, doc="real parts within tol of 0 are marginal"),
     "rho_ref": Param("number", 1.0, positive=True, doc="reference length of real-time spectra"),
+}
+
+_CLASSIFIER_NUMBERS: dict[str, Metric] = {
+    "numbers.manifold_error": Metric("number", "max |kappa - alpha| at the end of the run (rad)"),
+    "numbers.tau_horizon": Metric("number", "rescaled time the classifier continued for"),
+    "numbers.shape_drift": Metric("number", "max change of the shape over the last quarter"),
+    "numbers.lambda_dot": Metric("number", "d ln rho_ref / d tau = d rho_ref / dt (unit-free)"),
+    "numbers.heading_spread": Metric("number", "max |x_i - x_ref| of the unit velocities"),
+    "numbers.turn_rate_tau": Metric("number", "reference arc's turn rate (rad per unit tau)"),
+    "numbers.period_tau": Metric("number", "period of a periodic shape (rescaled time)"),
+    "numbers.period_spread": Metric("number", "relative spread of the measured periods"),
+    "numbers.return_spread": Metric("number", "relative spread of the return states"),
+    "numbers.amplitude": Metric("number", "largest shape-feature range over the last half"),
+    "numbers.returns": Metric("int", "number of returns the period was measured on"),
+    "numbers.time": Metric("number", "collision time (time units)"),
+    "numbers.tau": Metric("number", "rescaled time of a collision or closing-in ahead"),
+    "numbers.extra_time": Metric("number", "real time simulated past the run to confirm it"),
+    "numbers.distance": Metric("number", "arc length at the collision or closest approach"),
+    "numbers.rho_tilde": Metric("number", "smallest rho_tilde of a closing arc"),
+    "numbers.agents": Metric("list", "the two agents of a collision or closing arc"),
+}
+SIMULATE_METRICS: dict[str, Metric] = {
+    "outcome": Metric("str", "classification (cbopt.classify.KINDS), None if not classified"),
+    "outcome_message": Metric("str", "the classifier's sentence"),
+    "status": Metric("str", "success, collision or failed"),
+    "message": Metric("str", "how the run ended"),
+    "t_end": Metric("number", "time of the last sample (collision time if one occurred)"),
+    "collision.time": Metric("number", "collision time (time units)"),
+    "collision.agents": Metric("list", "the two colliding agents"),
+    "collision.distance": Metric("number", "arc length at the collision"),
+    "rho_min": Metric("number", "shortest arc length at the end of the run (length units)"),
+    "rho_max": Metric("number", "longest arc length at the end of the run (length units)"),
+    **_CLASSIFIER_NUMBERS,
+}
+_STATION = "<equilibrium>.agents.<label>"
+EQUILIBRIA_METRICS: dict[str, Metric] = {
+    "existing": Metric("list", "names of the equilibria that exist"),
+    "<equilibrium>.kind": Metric("str", "rectilinear, circling or pure_shape"),
+    "<equilibrium>.k": Metric("int", "winding number (circling) or index of tau_k"),
+    "<equilibrium>.exists": Metric("bool", "whether the equilibrium exists"),
+    "<equilibrium>.reason": Metric("str", "the failed condition, naming the agent"),
+    "<equilibrium>.component": Metric("int", "index of the graph component"),
+    "<equilibrium>.tau": Metric("number", "pure-shape parameter tau_k (rad; circling 0)"),
+    "<equilibrium>.lambda_dot": Metric("number", "d ln rho_ref / d tau at the equilibrium"),
+    "<equilibrium>.agents": Metric("table", "per-agent station (empty if absent)"),
+    f"{_STATION}.pursues": Metric("label", "the agent's target"),
+    f"{_STATION}.theta": Metric("number", "theta of the agent's arc (rad)"),
+    f"{_STATION}.rho_tilde": Metric("number", "rho of the agent's arc / rho_ref"),
+    f"{_STATION}.tier": Metric("int", "0 on the cycle, 1 for a branch off it, ..."),
+    f"{_STATION}.lag": Metric("number", "circling: lag behind its target, [0, 2 pi) rad"),
+    f"{_STATION}.lag_ref": Metric("number", "circling: lag behind the reference agent (rad)"),
+    "<rectilinear>.continuum_dim": Metric("int", "dimension of the family of side lengths"),
+    "<rectilinear>.cycle_continuum_dim": Metric("int", "the same, of the cycle alone"),
+    "<rectilinear>.collinear": Metric("bool", "the cycle's alphas are collinear"),
+    "<circling>.radius_tilde": Metric("number", "circle radius / rho_ref"),
+    "<circling>.turn_rate_tau": Metric("number", "turn rate in rescaled time (rad per tau)"),
+    "<circling>.sense": Metric("str", "ccw or cw"),
+    "<circling>.winding": Metric("int", "times the cycle polygon winds around the centre"),
+    "<pure_shape>.same_as_circling": Metric("bool", "tau_k = 0 mod pi: the circling solution"),
+}
+STABILITY_METRICS: dict[str, Metric] = {
+    "stable": Metric("list", "names of the stable equilibria"),
+    "n_exist": Metric("int", "how many equilibria exist"),
+    "<equilibrium>.exists": Metric("bool", "whether the equilibrium exists"),
+    "<equilibrium>.verdict": Metric("str", "stable, unstable, marginal or absent"),
+    "<equilibrium>.max_real": Metric(
+        "number", "largest non-neutral real part (1/tau); None if absent"
+    ),
+    "<equilibrium>.k": Metric("int", "winding number (circling) or index of tau_k"),
+    "<equilibrium>.tau": Metric("number", "pure-shape parameter tau_k (rad); None if absent"),
+    "<equilibrium>.reason": Metric("str", "why it does not exist (empty if it does)"),
+    "<equilibrium>.eigenvalues_tau": Metric("list", "eigenvalues in tau as [re, im] pairs"),
 }
 
 
@@ -156,6 +228,27 @@ def stability_task(params: Mapping[str, object]) -> dict:
     return {"stable": stable, "n_exist": exist, **out}
 
 
-register_task("simulate", simulate_task, 1, SIMULATE_PARAMS, doc="simulate and classify")
-register_task("equilibria", equilibria_task, 1, {}, doc="equilibria of every component")
-register_task("stability", stability_task, 1, STABILITY_PARAMS, doc="eigenvalue stability")
+register_task(
+    "simulate",
+    simulate_task,
+    1,
+    SIMULATE_PARAMS,
+    doc="simulate and classify",
+    metrics=SIMULATE_METRICS,
+)
+register_task(
+    "equilibria",
+    equilibria_task,
+    1,
+    {},
+    doc="equilibria of every component",
+    metrics=EQUILIBRIA_METRICS,
+)
+register_task(
+    "stability",
+    stability_task,
+    1,
+    STABILITY_PARAMS,
+    doc="eigenvalue stability",
+    metrics=STABILITY_METRICS,
+)
