@@ -37,10 +37,10 @@ class Outcome:
     message : str
         One sentence a person can read.
     numbers : dict
-        ``manifold_error`` (max |kappa - alpha| at the end of the run, rad),
+        ``manifold_error`` (max ``|kappa - alpha|`` at the end of the run, rad),
         ``shape_drift`` (max change of the shape over the last quarter of the
         continuation), ``lambda_dot`` (d ln rho_ref / d tau = d rho_ref / dt),
-        ``heading_spread`` (max |x_i - x_ref| of unit velocities),
+        ``heading_spread`` (max ``|x_i - x_ref|`` of unit velocities),
         ``turn_rate_tau`` (reference arc's turn rate in tau), ``tau_horizon``,
         and for periodic runs ``period_tau``, ``period_spread``, ``amplitude``;
         for collisions ``time`` / ``tau`` and ``agents``.
@@ -76,11 +76,11 @@ def classify(
     max_extensions : int
         How many more horizons to try when the shape neither settles nor recurs.
     manifold_tol : float
-        Max |kappa - alpha| (rad) at the run's end to continue on the manifold.
+        Max ``|kappa - alpha|`` (rad) at the run's end to continue on the manifold.
     shape_tol : float
         A shape that changes less than this over the last quarter is settled.
     rate_tol : float
-        |lambda_dot| and heading spread below this count as zero.
+        ``|lambda_dot|`` and heading spread below this count as zero.
     periodic_tol : float
         Relative spread of return times and return states of a periodic orbit.
 

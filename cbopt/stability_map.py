@@ -88,7 +88,7 @@ class StabilityMap:
         ``alpha_3`` (radians).
     alpha_diff : float
         ``alpha_1 - alpha_2`` (radians).
-    real, imag : ndarray, shape (2, *shape)
+    real, imag : ndarray, shape ``(2, *shape)``
         Real and imaginary parts of agent 3's two eigenvalues: ``[0]`` has the
         larger real part (for a complex pair: the positive imaginary part), so
         ``imag[1] == -imag[0]``.

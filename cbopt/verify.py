@@ -33,7 +33,7 @@ class Verification:
     Attributes
     ----------
     shape_drift : float
-        Max |change| of (theta, rho_tilde) over the simulation.
+        Max ``|change|`` of (theta, rho_tilde) over the simulation.
     horizon : float
         Simulated rescaled time tau (the real time is ``(exp(l tau) - 1)/l`` with
         ``l = lambda_dot``, reference arc of length 1 at the start).
@@ -41,7 +41,7 @@ class Verification:
         Distance from the rootfinder's solution to the analytic equilibrium, in
         (theta, rho_tilde) (angles only for rectilinear).
     root_residual : float
-        Max |w_dot| at the rootfinder's solution.
+        Max ``|w_dot|`` at the rootfinder's solution.
     root_method : str
     ok : bool
         Both checks within `tol`.

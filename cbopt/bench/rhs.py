@@ -131,7 +131,7 @@ def bench_model_build(
     target : float, optional
         Minimum ratio to meet.
     rtol : float
-        Agreement required between the two RHS values (relative to max |xdot|).
+        Agreement required between the two RHS values (relative to max ``|xdot|``).
     progress : bool
         Print each result as it is measured.
 

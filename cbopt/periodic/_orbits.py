@@ -96,7 +96,7 @@ class Orbit:
         ``rtol``, ``atol``, ``sigma``; ``target_arc_term`` (b's target's
         ``(sin alpha_j + sin theta_j)/rho_tilde_j``, = 2 sin alpha_ref);
         ``crossing_theta``, ``crossing_rho`` (the two crossings: rho_tilde's extremes);
-        ``closure_error`` (max |z(period) - z(0)|, theta less the winding; large only
+        ``closure_error`` (max ``|z(period) - z(0)|``, theta less the winding; large only
         on orbits passing near collision, where theta' ~ 2/rho_tilde).
     """
 

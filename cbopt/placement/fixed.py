@@ -1,7 +1,7 @@
 """Many agents with fixed parents: one separable NLP over every bearing, and its check.
 
 With every new agent's parent given and no separation requirement, agent j's station is
-its parent's station plus its own lag ``2 sense alpha_j``, so the NLP separates:
+its parent's station plus its own lag ``2 sense alpha_j``, so the NLP separates::
 
     minimise    sum_j 1 - cos(2 sense alpha_j - r_j)
     subject to  the Routh-Hurwitz rows of every agent (margin >= min_margin),

@@ -114,12 +114,6 @@ def check_metrics(part: PartSpec) -> None:
     Covers ``metrics`` and the metric each plot reads (a histogram's or outcome
     map's ``metric``, a line's ``y``, a stability map's ``<equilibrium>.verdict``).
     Tasks registered without metric descriptions are not checked.
-
-    Examples
-    --------
-    >>> from cbopt.study.spec import load_study
-    >>> spec = load_study("studies/paper.toml", tiny=True)  # doctest: +SKIP
-    >>> check_metrics(spec.part("prop41"))  # doctest: +SKIP
     """
     task = part.task
     if task.metrics is None:

@@ -49,6 +49,11 @@ def register_report_generator(name: str, fn: Generator) -> None:
     _GENERATORS[name] = fn
 
 
+def report_generators() -> dict[str, Generator]:
+    """The registered report generators by name (a copy)."""
+    return dict(_GENERATORS)
+
+
 def _fmt(value: object) -> str:
     if isinstance(value, float):
         return f"{value:.6g}"
