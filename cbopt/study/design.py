@@ -20,8 +20,8 @@ from .tasks import system_from_params
 
 COVERAGE_PARAMS = {
     "k": Param("int", required=True, doc="number of new agents"),
-    "min_margin": Param("number", 0.1, doc="smallest admissible margin (tau)"),
-    "min_separation": Param("angle", 0.0, doc="smallest phase gap between agents"),
+    "min_margin": Param("number", 0.1, doc="smallest admissible margin (1/tau)"),
+    "min_separation": Param("angle", 0.0, doc="smallest phase gap between stations (rad)"),
 }
 
 COVERAGE_METRICS = {
@@ -56,12 +56,16 @@ def coverage_task(params: Mapping[str, object]) -> dict:
 
 STEER_PARAMS = {
     "agent": Param("label", required=True, doc="the branch agent to steer"),
-    "start_alpha": Param("angle", required=True, doc="alpha of the station it starts on"),
-    "lag": Param("angle", required=True, doc="target lag behind its target"),
-    "t_final": Param("number", 6.0, positive=True, doc="arrival time"),
+    "start_alpha": Param("angle", required=True, doc="alpha of the station it starts on (rad)"),
+    "lag": Param("angle", required=True, doc="station lag behind its target (rad)"),
+    "t_final": Param("number", 6.0, positive=True, doc="arrival time (time units)"),
     "segments": Param("int", 10, doc="piecewise-constant alpha segments"),
-    "u_max": Param("number", 3.0, positive=True, doc="steering rate bound"),
-    "safety": Param("number", 0.2, positive=True, doc="safety distance"),
+    "u_max": Param(
+        "number", 3.0, positive=True, doc="bound on the steering rate |u| (rad per time unit)"
+    ),
+    "safety": Param(
+        "number", 0.2, positive=True, doc="distance kept to every agent (length units)"
+    ),
     "hessian": Param("str", "exact", choices=("exact", "limited-memory"), doc="IPOPT Hessian"),
 }
 
@@ -114,9 +118,14 @@ def transient_task(params: Mapping[str, object]) -> dict:
 
 FEEDBACK_PARAMS = {
     "agent": Param("label", required=True, doc="the branch agent to hold"),
-    "lag": Param("angle", required=True, doc="station lag behind its target"),
-    "design": Param("str", "heading", choices=("shape", "heading"), doc="LQR model"),
-    "t_final": Param("number", 60.0, positive=True, doc="simulated time"),
+    "lag": Param("angle", required=True, doc="station lag behind its target (rad)"),
+    "design": Param(
+        "str",
+        "heading",
+        choices=("shape", "heading"),
+        doc="LQR on (theta, rho_tilde), or with the heading lag",
+    ),
+    "t_final": Param("number", 60.0, positive=True, doc="simulated time (time units)"),
 }
 
 FEEDBACK_METRICS = {

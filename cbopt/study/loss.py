@@ -22,11 +22,18 @@ from .tasks import SIMULATE_PARAMS, initial_state, sim_options, system_from_para
 
 LOSS_PARAMS: dict[str, Param] = {
     **SIMULATE_PARAMS,
-    "t_final": Param("number", 100.0, positive=True, doc="simulated time"),
+    "t_final": Param("number", 100.0, positive=True, doc="simulated time (time units)"),
     "agent": Param("label", required=True, doc="the agent that is lost"),
-    "loss_at": Param("number", 0.5, positive=True, doc="loss time as a fraction of t_final"),
+    "loss_at": Param(
+        "number", 0.5, positive=True, doc="loss time as a fraction of t_final, in (0, 1)"
+    ),
     "retarget": Param("str", "target", choices=("target", "reject"), doc="re-targeting rule"),
-    "threshold": Param("number", 1e-3, positive=True, doc="deviation that counts as changed"),
+    "threshold": Param(
+        "number",
+        1e-3,
+        positive=True,
+        doc="position deviation that counts as changed (length units)",
+    ),
 }
 
 LOSS_METRICS: dict[str, Metric] = {

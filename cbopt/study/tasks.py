@@ -18,19 +18,30 @@ from ..system import CBSystem
 from .registry import Metric, Param, register_task
 
 SIMULATE_PARAMS: dict[str, Param] = {
-    "t_final": Param("number", 200.0, positive=True, doc="simulated time"),
-    "samples": Param("int", None, doc="output samples (default 10 per unit time, >= 200)"),
+    "t_final": Param("number", 200.0, positive=True, doc="simulated time (time units)"),
+    "samples": Param("int", None, doc="output samples (automatic: 10 per unit time, >= 200)"),
     "seed": Param("int", 0, doc="seed of the random start"),
-    "start": Param("str", "random", choices=("random", "manifold"), doc="kind of start"),
-    "method": Param("str", "cvodes", choices=("cvodes", "rk"), doc="integrator"),
+    "start": Param(
+        "str",
+        "random",
+        choices=("random", "manifold"),
+        doc="random: generic start; manifold: CB headings",
+    ),
+    "method": Param(
+        "str", "cvodes", choices=("cvodes", "rk"), doc="CVODES (adaptive) or fixed-step RK4"
+    ),
     "rtol": Param("number", 1e-8, positive=True, doc="CVODES relative tolerance"),
     "atol": Param("number", 1e-10, positive=True, doc="CVODES absolute tolerance"),
-    "collision_distance": Param("number", 1e-3, positive=True, doc="collision arc length"),
+    "collision_distance": Param(
+        "number", 1e-3, positive=True, doc="an arc this short is a collision (length units)"
+    ),
     "classify": Param("bool", True, doc="classify the outcome (cbopt.classify)"),
 }
 STABILITY_PARAMS: dict[str, Param] = {
-    "tol": Param("number", 1e-8, positive=True, doc="real parts within tol of 0 are marginal"),
-    "rho_ref": Param("number", 1.0, positive=True, doc="reference length of real-time spectra"),
+    "tol": Param(
+        "number", 1e-8, positive=True, doc="real parts within tol of 0 are marginal (1/tau)"
+    ),
+    "rho_ref": Param("number", 1.0, positive=True, doc="reference arc length of real-time spectra"),
 }
 
 _CLASSIFIER_NUMBERS: dict[str, Metric] = {
