@@ -108,8 +108,10 @@ def test_the_shipped_studies_use_usable_metrics(path):
 
 
 def test_every_builtin_task_describes_its_metrics():
-    for name in task_names():
-        task = get_task(name)
+    builtin = [get_task(n) for n in task_names() if get_task(n).fn.__module__.startswith("cbopt.")]
+    assert len(builtin) >= 7
+    for task in builtin:
+        name = task.name
         assert task.metrics, name
         assert usable_metrics(task)
         assert all(m.doc for _, m in task.metrics), name
