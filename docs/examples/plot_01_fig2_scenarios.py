@@ -22,11 +22,16 @@ SCENARIOS = {
     "2d": [PI / 3, 7 * PI / 12, PI / 12, PI / 2],
 }
 
-fig, axes = plt.subplots(2, 2, figsize=(9, 8.5))
-for ax, (name, alpha) in zip(axes.flat, SCENARIOS.items(), strict=True):
+runs = {}
+for name, alpha in SCENARIOS.items():
     system = cbopt.cb_system("1>2,2>3,3>1,4>1", alpha)
     traj = cbopt.simulate(system, cbopt.random_state(system.graph, seed=0), np.linspace(0, 60, 601))
-    outcome = cbopt.classify(traj)
-    print(f"Fig {name}: {outcome.kind}: {outcome.message}")
+    runs[name] = (traj, cbopt.classify(traj))
+    print(f"Fig {name}: {runs[name][1].kind}: {runs[name][1].message}")
+
+# %%
+# The last 30 time units of each run (open circles: where the tail starts).
+fig, axes = plt.subplots(2, 2, figsize=(9, 8.5))
+for ax, (name, (traj, outcome)) in zip(axes.flat, runs.items(), strict=True):
     plot_trajectory(traj, ax, title=f"Fig {name}: {outcome.kind}", tail=30.0, legend=name == "2a")
 fig.tight_layout()
