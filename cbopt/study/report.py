@@ -50,6 +50,11 @@ def register_report_generator(name: str, fn: Generator) -> None:
     _GENERATORS[name] = fn
 
 
+def report_generators() -> dict[str, Generator]:
+    """The registered report generators by name (a copy)."""
+    return dict(_GENERATORS)
+
+
 def _fmt(value: object) -> str:
     if isinstance(value, float):
         return f"{value:.6g}"
@@ -153,7 +158,6 @@ def write_report(spec: StudySpec, results: str | Path = DEFAULT_RESULTS) -> Path
     figures = folder / "figures"
     records = collect(plan, results)
     info = manifest.read(folder / "manifest.json")
-    git = info.get("git") or {}
     version = (info.get("versions") or manifest.versions()).get("cbopt")
     lines = [f"# Study `{spec.name}`{' (tiny)' if spec.tiny else ''}", ""]
     if spec.description:
@@ -161,9 +165,7 @@ def write_report(spec: StudySpec, results: str | Path = DEFAULT_RESULTS) -> Path
     lines += [
         f"- study file: `{spec.source}` (sha256 `{spec.sha256[:16]}`)",
         f"- results: `{folder}` (store `store.sqlite`, manifest `manifest.json`)",
-        f"- cbopt {version}, git commit `{git.get('commit', 'unknown')}`"
-        f"{' (dirty)' if git.get('dirty') else ''}",
-        f"- report written {manifest.now()}",
+        f"- cbopt {version} (git commit, package versions and run times: `manifest.json`)",
         "",
     ]
     summary = []
