@@ -17,6 +17,7 @@ from .classify import classify
 from .demo import FIG2, run_scenario
 from .equilibria import circling, equilibria, pure_shape, rectilinear
 from .initial import manifold_state, state_from_shape
+from .models import model_for
 from .periodic import centre, conserved_quantity
 from .simulate import simulate
 from .stability import stability
@@ -258,7 +259,7 @@ def claim_rectilinear_remark() -> Claim:
 
 
 def claim_fig2c_bad_branch() -> Claim:
-    """New finding: Fig 2c's cycle with alpha_4 = -pi/5 (ERRATA says finite-tau collision)."""
+    """Fig 2c's cycle with alpha_4 = -pi/5: no branch equilibrium, no finite-tau collision."""
     s = cb_system("1>2,2>3,3>1,4>1", (2 * PI / 3,) * 3 + (-PI / 5,))
     exists = any(
         e.exists and e.kind == "pure_shape" and abs(e.lambda_dot) > 0 for e in equilibria(s)
@@ -268,50 +269,91 @@ def claim_fig2c_bad_branch() -> Claim:
     late = traj.time > 200
     slope = float(np.polyfit(np.log(traj.time[late]), np.log(traj.rho[late, 3]), 1)[0])
     p = math.tan(PI / 5) * 2 * math.sin(PI / 3) * math.cos(PI / 3) / 1.5
+    fit = abs(slope + p) < 5e-3
     return Claim(
         "fig2c-bad-branch",
         "(not in the paper)",
-        "Fig 2c's cycle with alpha_4 = -pi/5 has no branch equilibrium: agent 4 collides "
-        "with agent 1 in finite rescaled time",
-        f"no equilibrium for agent 4 (confirmed: {not exists}), but no finite-time "
-        f"collision either: agent 4 closes in algebraically, rho_41 ~ "
-        f"t^{slope:.4f} (predicted -tan(pi/5) omega / lambda' = {-p:.4f}), so rho_tilde "
-        "decays only exponentially in tau; the collision distance is reached only "
-        "eventually and depends on the start",
-        False,
+        "Fig 2c's cycle with alpha_4 = -pi/5 has no branch equilibrium; agent 4 settles "
+        "into a tail chase behind agent 1 and closes in, rho_tilde_41 decaying exponentially "
+        "in tau and rho_41 only algebraically in real time (no finite-time collision)",
+        f"no equilibrium for agent 4 (confirmed: {not exists}); agent 4 closes in "
+        f"algebraically, rho_41 ~ t^{slope:.4f} (predicted -tan(pi/5) omega / lambda' = "
+        f"{-p:.4f}), so rho_tilde decays only exponentially in tau; the collision distance "
+        "is reached only eventually and depends on the start",
+        fit and not exists,
         {
             "slope": slope,
             "predicted": -p,
-            "confirmed_by_fit": abs(slope + p) < 5e-3,
+            "confirmed_by_fit": fit,
             "no_equilibrium": not exists,
         },
     )
 
 
+PITFALL_ALPHA = (-0.4631, 1.6642, -0.8383)
+"""The numerical pitfall's bearings (radians), for agents 1, 2, 3."""
+
+
+def _unconstrained_eigenvalues(eq) -> np.ndarray:
+    """Eigenvalues of the (theta, rho_tilde) Jacobian with the closure constraints dropped.
+
+    Exact (CasADi AD) Jacobian of the pure-shape dynamics in every arc's theta and
+    rho_tilde except the reference arc's rho_tilde (identically 1).
+    """
+    s = eq.system
+    jac = np.asarray(model_for(s.graph).pure_shape_jacobian(eq.theta, eq.rho_tilde, s.alpha)[0])
+    ref = s.graph.components[0].reference
+    keep = [i for i in range(2 * s.n) if i != s.n + ref]
+    return np.linalg.eigvals(jac[np.ix_(keep, keep)])
+
+
+def _pitfall_case(graph: str) -> tuple[str, np.ndarray, np.ndarray]:
+    """(name, physical, unconstrained) eigenvalues of the pitfall's only equilibrium."""
+    s = cb_system(graph, PITFALL_ALPHA)
+    (eq,) = [e for e in equilibria(s) if e.exists]
+    free = _unconstrained_eigenvalues(eq)
+    physical = stability(eq).eigenvalues_tau
+    extra = np.array([v for v in free if np.min(np.abs(physical - v)) > 1e-6 and abs(v) > 1e-9])
+    return f"{eq.kind} k={eq.k} (tau = {eq.tau:+.4f})", physical, extra
+
+
 def claim_pitfall() -> Claim:
-    """New finding: ERRATA's pitfall eigenvalues for alpha = (-0.4631, 1.6642, -0.8383)."""
-    s = cb_system("1>2,2>3,3>1", [-0.4631, 1.6642, -0.8383])
-    found = [(e, stability(e)) for e in equilibria(s) if e.exists]
-    text = "; ".join(
-        f"{e.kind} k={e.k} (tau = {e.tau:+.4f}): eigenvalues "
-        + ", ".join(f"{v.real:+.4f}{v.imag:+.4f}j" for v in np.sort_complex(r.eigenvalues_tau))
-        for e, r in found
-    )
-    match = any(
-        np.allclose(
-            np.sort_complex(r.eigenvalues_tau), [-0.4329 - 0.5332j, -0.4329 + 0.5332j], atol=1e-3
+    """Numerical pitfall: unconstrained cycle Jacobians have unstable transverse modes."""
+
+    def fmt(values: np.ndarray) -> str:  # conjugate pairs once, as "a +- bj"
+        return ", ".join(
+            f"{v.real:.4f} +- {v.imag:.4f}j" if abs(v.imag) > 1e-12 else f"{v.real:.4f}"
+            for v in np.sort_complex(values)
+            if v.imag >= -1e-12
         )
-        for _, r in found
+
+    cases = {g: _pitfall_case(g) for g in ("1>2,2>1,3>1", "1>2,2>3,3>1")}
+    want = {
+        "1>2,2>1,3>1": (
+            [-0.4329 + 0.5332j, -0.4329 - 0.5332j],
+            [0.8014 + 0.5489j, 0.8014 - 0.5489j],
+        ),
+        "1>2,2>3,3>1": ([-0.3469, -1.7262], [0.7143 + 0.5369j, 0.7143 - 0.5369j]),
+    }
+    holds = all(
+        np.allclose(np.sort_complex(cases[g][1]), np.sort_complex(phys), atol=1e-4)
+        and np.allclose(np.sort_complex(cases[g][2]), np.sort_complex(free), atol=1e-4)
+        for g, (phys, free) in want.items()
+    )
+    text = "; ".join(
+        f"graph {g}, {name}: physical {fmt(phys)}, unconstrained transverse {fmt(free)}"
+        for g, (name, phys, free) in cases.items()
     )
     return Claim(
         "pitfall-example",
         "(not in the paper)",
-        "for alpha = (-0.4631, 1.6642, -0.8383) the physical cycle eigenvalues are "
-        "-0.4329 +- 0.5332j (unconstrained Jacobian: 0.8014 +- 0.5489j)",
-        f"cbopt (similarity coordinates, exact Jacobian): {text}; the pitfall itself (an "
-        "unconstrained Jacobian with unstable transverse modes) is real, but these numbers "
-        "are not reproduced",
-        match,
+        "on the graph 1>2,2>1,3>1 with alpha = (-0.4631, 1.6642, -0.8383) the physical "
+        "eigenvalues are -0.4329 +- 0.5332j while the unconstrained Jacobian adds "
+        "0.8014 +- 0.5489j; on the 3-cycle the same alphas give -0.3469, -1.7262 and "
+        "0.7143 +- 0.5369j",
+        f"cbopt (exact Jacobians): {text}",
+        holds,
+        {g: {"physical": fmt(c[1]), "unconstrained": fmt(c[2])} for g, c in cases.items()},
     )
 
 

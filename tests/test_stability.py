@@ -477,26 +477,97 @@ def test_pitfall_cycle_is_the_k1_spiral_with_unstable_unconstrained_transverse_m
     assert rate == pytest.approx(rep.max_real, abs=5e-3)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "ERRATA says the physical eigenvalues for alpha = (-0.4631, 1.6642, -0.8383) are "
-        "-0.4329 +- 0.5332j, but the only equilibrium of that 3-cycle (pure_shape k=1, "
-        "tau = -0.9263) has real eigenvalues -0.3469, -1.7262 in cbopt, in an independent "
-        "finite-difference linearisation and in a nonlinear run (monotone decay at rate "
-        "0.347, no oscillation); no permutation or reflection of these alphas gives a "
-        "complex pair with that ratio. The ERRATA figure is not reproducible."
-    ),
+def unconstrained_shape_rhs(targets, ref, alpha, theta, rho_tilde):
+    """The paper's eqs 13-14 in (theta, rho_tilde) for every arc, closure ignored (numpy).
+
+    Arc i is named by its pursuer; j = target(i):
+    theta_i' = (sin a_i + sin theta_i)/rho~_i - (sin a_j + sin theta_j)/rho~_j,
+    rho~_i' = rho~_i (cos a_ref + cos theta_ref) - (cos a_i + cos theta_i).
+    """
+    turn = (np.sin(alpha) + np.sin(theta)) / rho_tilde
+    theta_dot = turn - turn[targets]
+    closing = np.cos(alpha) + np.cos(theta)
+    return theta_dot, rho_tilde * closing[ref] - closing
+
+
+def unconstrained_spectrum(eq, step=FD_STEP):
+    """Central differences of `unconstrained_shape_rhs` in (theta, rho~ but the reference's)."""
+    g = eq.system.graph
+    targets, ref = np.asarray(g.targets), g.components[0].reference
+    alpha = np.asarray(eq.system.alpha, dtype=float)
+    n = g.n
+    keep = [i for i in range(n) if i != ref]
+
+    def f(v):
+        rt = np.ones(n)
+        rt[keep] = v[n:]
+        th_dot, rt_dot = unconstrained_shape_rhs(targets, ref, alpha, v[:n], rt)
+        return np.concatenate([th_dot, rt_dot[keep]])
+
+    v0 = np.concatenate([eq.theta, eq.rho_tilde[keep]])
+    assert np.max(np.abs(f(v0))) < 1e-12  # an equilibrium of the unconstrained ODE too
+    jac = np.column_stack(
+        [(f(v0 + step * e) - f(v0 - step * e)) / (2 * step) for e in np.eye(v0.size)]
+    )
+    return np.linalg.eigvals(jac)
+
+
+@pytest.mark.parametrize(
+    ("graph", "physical", "transverse"),
+    [
+        # the pitfall's own graph: a 2-cycle with agent 3 pursuing agent 1
+        (PROP41, [-0.43294 + 0.53323j, -0.43294 - 0.53323j], [0.80140 + 0.54892j]),
+        # the same alphas on the 3-cycle: the pitfall is there too
+        ("1>2,2>3,3>1", [-0.34691, -1.72623], [0.71430 + 0.53687j]),
+    ],
+    ids=["2-cycle+branch", "3-cycle"],
 )
-def test_pitfall_errata_eigenvalues():
-    s = cb_system("1>2,2>3,3>1", PITFALL)
-    target = [-0.4329 + 0.5332j, -0.4329 - 0.5332j]
-    matches = [
-        (e.kind, e.k)
-        for e in equilibria(s)
-        if e.exists and same_spectrum(stability(e).cycle_eigenvalues_tau, target, 2e-4)
-    ]
-    assert matches, "no equilibrium has the ERRATA's physical eigenvalues"
+def test_pitfall_errata_eigenvalues(graph, physical, transverse):
+    """The corrected pitfall: physical eigenvalues stable, unconstrained ones not."""
+    s = cb_system(graph, PITFALL)
+    found = [e for e in equilibria(s) if e.exists]
+    assert [(e.kind, e.k) for e in found] == [("pure_shape", 1)]
+    rep = stability(found[0])
+    assert same_spectrum(rep.eigenvalues_tau, physical, 1e-5)
+    assert rep.verdict == "stable"
+    # independent: finite differences of the unconstrained shape ODE (numpy, written here)
+    free = unconstrained_spectrum(found[0])
+    # the cycle's sum of theta is conserved (the angular closure line): one zero
+    transverse = [transverse[0], np.conj(transverse[0])]
+    assert same_spectrum(free, [*physical, *transverse, 0.0], 1e-5)
+    for ev in rep.eigenvalues_tau:  # the physical modes are modes of the free ODE too
+        assert np.min(np.abs(free - ev)) < FD_TOL
+    # cbopt's own AD Jacobian of the unconstrained ODE agrees with the differences
+    jac = np.asarray(
+        model_for(s.graph).pure_shape_jacobian(found[0].theta, found[0].rho_tilde, s.alpha)[0]
+    )
+    keep = [i for i in range(2 * s.n) if i != s.n]  # rho~ of the reference arc is 1
+    assert same_spectrum(np.linalg.eigvals(jac[np.ix_(keep, keep)]), free, FD_TOL)
+
+
+def test_pitfall_unconstrained_integration_leaves_the_equilibrium():
+    """Integrated unconstrained (numpy + scipy), a 1e-9 kick grows like exp(0.8014 tau)."""
+    s = cb_system(PROP41, PITFALL)
+    eq = pure_shape(s, 1)
+    targets, alpha = np.asarray(s.graph.targets), np.asarray(s.alpha)
+    # the physical modes are the branch block's (ERRATA's closed form, written here)
+    block = errata_branch_block(alpha[2], alpha[0], eq.tau)
+    assert same_spectrum(np.linalg.eigvals(block), stability(eq).eigenvalues_tau, 1e-12)
+
+    def rhs(_, y):
+        rt = np.concatenate([[1.0], y[3:]])
+        th_dot, rt_dot = unconstrained_shape_rhs(targets, 0, alpha, y[:3], rt)
+        return np.concatenate([th_dot, rt_dot[1:]])
+
+    y0 = np.concatenate([eq.theta, eq.rho_tilde[1:]])
+    kick = 1e-9 * np.array([1.0, -2.0, 0.5, 1.0, 0.3])
+    sol = solve_ivp(rhs, (0, 100), y0 + kick, rtol=1e-12, atol=1e-14, dense_output=True)
+    assert sol.status == 0
+    tau = np.linspace(2.0, 16.0, 61)  # still linear: the deviation stays below 1e-3
+    dev = np.linalg.norm(sol.sol(tau) - y0[:, None], axis=0)
+    assert dev.max() < 1e-3
+    assert np.polyfit(tau, np.log(dev), 1)[0] == pytest.approx(0.8014, abs=0.03)
+    assert np.max(np.abs(angle_diff(sol.y[0], y0[0]))) > 1.0  # theta_21 leaves 1.66 for good
 
 
 # ====================================== eigenvalues independent of cbopt's Jacobian
