@@ -22,6 +22,27 @@ chains of any depth) this module gives, with ERRATA.md's corrected conditions:
 Alphas are wrapped to (-pi, pi] before ``k`` is counted (``k`` depends on the
 representation; equilibria are identified by ``tau mod pi``). Lags and phases are
 in [0, 2 pi), measured along the direction of motion.
+
+Tolerances
+----------
+Every degeneracy test uses the one angle tolerance `ANGLE_TOL` (radians), on the
+quantity whose scale does not grow with the formation:
+
+- **the sum rule** (circling): the cycle circles iff ``|tau_c| <= ANGLE_TOL`` with
+  ``tau_c = (sum_cycle alpha_i - k pi)/m`` for the nearest ``k``, i.e. iff the sum
+  misses ``k pi`` by at most ``m ANGLE_TOL`` (relative to the m angles summed, whose
+  round-off grows like m). A pure-shape equilibrium is the circling one
+  (``details["same_as_circling"]``) by the same test on its own tau, so the two
+  never disagree; circling reports the computed ``offset`` (``sum - k pi``) and
+  ``lambda_dot_computed`` (``2 sin(tau_c) sin(alpha_ref - tau_c)``, the growth rate
+  the pure-shape formula gives) so a near-degenerate case shows how near it is;
+- **a degenerate station**: ``|sin(alpha_i - tau)| <= ANGLE_TOL`` (``tau = tau_c``
+  for circling) puts agent i on its target (``rho_tilde_i = 0``); the sine is
+  already scale-free (at most 1), so the test is absolute;
+- **the half-plane rule** (rectilinear): bearings close the cycle iff the largest
+  circular gap is below ``pi - ANGLE_TOL``, or they are collinear (every
+  ``|sin(alpha_i - alpha_ref)| <= ANGLE_TOL``) with a gap of at most
+  ``pi + ANGLE_TOL`` (both directions present).
 """
 
 from __future__ import annotations
@@ -37,7 +58,9 @@ from .initial import state_from_shape
 from .system import CBSystem
 
 KINDS = ("rectilinear", "circling", "pure_shape")
-TOL = 1e-9  # existence tolerance on angle sums and signs (radians)
+ANGLE_TOL = 1e-9
+"""The one degeneracy tolerance (radians) of every existence test (module docstring)."""
+TOL = ANGLE_TOL  # the name other modules import for the station sign test
 
 
 @dataclass(frozen=True)
@@ -220,10 +243,10 @@ def _sign_failure(system: CBSystem, s: np.ndarray, what: str) -> str:
     """Name the first agent whose value in `s` lacks the reference's sign, or ''."""
     g = system.graph
     ref = g.components[0].reference
-    if abs(s[ref]) <= TOL:
+    if abs(s[ref]) <= ANGLE_TOL:
         return f"{what} of the reference agent {g.label(ref)} is zero"
     for i in g.depth_order:
-        if abs(s[i]) <= TOL:
+        if abs(s[i]) <= ANGLE_TOL:
             return f"{what} of agent {g.label(i)} is zero (degenerate station)"
         if np.sign(s[i]) != np.sign(s[ref]):
             return (
@@ -246,8 +269,8 @@ def rectilinear(system: CBSystem, component: int = 0) -> Equilibrium:
     gaps = np.diff(np.concatenate([ang, [ang[0] + 2 * np.pi]]))
     largest = float(gaps.max())
     vec = np.vstack([np.cos(alpha[cyc]), np.sin(alpha[cyc])])
-    collinear = bool(np.linalg.matrix_rank(vec, tol=1e-9) <= 1)
-    ok = largest < np.pi - TOL or (collinear and abs(largest - np.pi) <= 1e-9)
+    collinear = bool(np.max(np.abs(np.sin(alpha[cyc] - alpha[cyc[0]]))) <= ANGLE_TOL)
+    ok = largest < np.pi - ANGLE_TOL or (collinear and largest <= np.pi + ANGLE_TOL)
     if not ok:
         j = int(np.argmax(gaps))
         return Equilibrium(
@@ -319,23 +342,39 @@ def _closure_lengths(vec: np.ndarray) -> np.ndarray:
 
 # -------------------------------------------------------------- circling
 def circling(system: CBSystem, component: int = 0) -> Equilibrium:
-    """The circling relative equilibrium of a connected system (ERRATA 3.1(2), 3.3)."""
+    """The circling relative equilibrium of a connected system (ERRATA 3.1(2), 3.3).
+
+    Exists iff the sum rule holds (``|tau_c| <= ANGLE_TOL``, module docstring) and
+    every ``sin(alpha_i - tau_c)`` has the reference agent's sign. ``details`` adds
+    the computed ``offset`` (``sum_cycle alpha - k pi``, rad) and
+    ``lambda_dot_computed`` (the growth rate at that offset, within the tolerance
+    of the reported ``lambda_dot = 0``).
+
+    Examples
+    --------
+    >>> import math
+    >>> from cbopt import cb_system
+    >>> s = cb_system("1>2,2>3,3>1", [math.pi / 3, math.pi / 4, 5 * math.pi / 12 + 2e-9])
+    >>> e = circling(s)
+    >>> e.exists, f"{e.details['offset']:.1e}", f"{e.details['lambda_dot_computed']:.2e}"
+    (True, '2.0e-09', '1.15e-09')
+    """
     cyc, alpha = _cycle(system)
     g = system.graph
     m = len(cyc)
-    total = float(np.sum(alpha[cyc]))
-    k = round(total / np.pi)
-    off = total - k * np.pi
-    failure = _sign_failure(system, np.sin(alpha), "sin(alpha)")
+    k, off, tau_c = _sum_rule(alpha[cyc])
+    summed = abs(tau_c) <= ANGLE_TOL
+    # the signs pure_shape tests at this tau (identical when the sum rule holds)
+    failure = _sign_failure(system, np.sin(alpha - tau_c if summed else alpha), "sin(alpha)")
     if failure:
         return Equilibrium("circling", None, False, failure, system, component)
-    if abs(off) > 1e-9 or not 1 <= abs(k) <= m - 1:
+    if not summed or not 1 <= abs(k) <= m - 1:
         return Equilibrium(
             "circling",
             None,
             False,
-            f"the cycle's alphas sum to {total:.6g} rad, not a multiple k*pi "
-            f"(off by {off:+.3g} rad)",
+            f"the cycle's alphas sum to {float(np.sum(alpha[cyc])):.6g} rad, not a multiple "
+            f"k*pi (off by {off:+.3g} rad, more than m * {ANGLE_TOL:g})",
             system,
             component,
         )
@@ -351,6 +390,8 @@ def circling(system: CBSystem, component: int = 0) -> Equilibrium:
         "turn_rate_tau": 2.0 * s_ref,
         "sense": "ccw" if sense > 0 else "cw",
         "winding": abs(k),
+        "offset": off,
+        "lambda_dot_computed": 2.0 * math.sin(tau_c) * math.sin(alpha[ref] - tau_c),
     }
     return Equilibrium(
         "circling",
@@ -368,6 +409,18 @@ def circling(system: CBSystem, component: int = 0) -> Equilibrium:
     )
 
 
+def _sum_rule(alpha_cycle: np.ndarray) -> tuple[int, float, float]:
+    """``(k, offset, tau_c)``: the nearest multiple ``k pi`` of the cycle's sum of alphas.
+
+    ``offset = sum - k pi`` (rad) and ``tau_c = offset / m``; the cycle circles iff
+    ``|tau_c| <= ANGLE_TOL`` (the sum rule of the module docstring).
+    """
+    total = float(np.sum(alpha_cycle))
+    k = round(total / np.pi)
+    off = total - k * np.pi
+    return k, off, off / len(alpha_cycle)
+
+
 def _lags_behind_reference(graph: PursuitGraph, lag: np.ndarray) -> np.ndarray:
     """Lag of each agent behind the reference agent: lags add along the chain.
 
@@ -383,7 +436,13 @@ def _lags_behind_reference(graph: PursuitGraph, lag: np.ndarray) -> np.ndarray:
 
 # ------------------------------------------------------------ pure shape
 def pure_shape(system: CBSystem, k: int, component: int = 0) -> Equilibrium:
-    """The pure-shape equilibrium with ``tau_k`` (ERRATA Prop 3.2)."""
+    """The pure-shape equilibrium with ``tau_k`` (ERRATA Prop 3.2).
+
+    Exists iff every ``|sin(alpha_i - tau_k)| > ANGLE_TOL`` with the reference
+    agent's sign. ``details["same_as_circling"]`` applies the sum rule of
+    `circling` (module docstring) to this tau: it is True exactly when
+    ``tau_k = tau_c (mod pi)`` with ``|tau_c| <= ANGLE_TOL``.
+    """
     cyc, alpha = _cycle(system)
     g = system.graph
     m = len(cyc)
@@ -396,7 +455,8 @@ def pure_shape(system: CBSystem, k: int, component: int = 0) -> Equilibrium:
     theta = wrap(np.pi - alpha + 2.0 * tau)
     rt = s / s[ref]
     lam = 2.0 * math.sin(tau) * math.sin(alpha[ref] - tau)
-    same = abs(math.sin(tau)) <= TOL
+    k_c, _, tau_c = _sum_rule(alpha[cyc])
+    same = abs(tau_c) <= ANGLE_TOL and (k - k_c) % m == 0  # the circling test, module doc
     return Equilibrium(
         "pure_shape",
         k,

@@ -18,6 +18,14 @@ agent's distance is free. Those directions give exactly zero eigenvalues; they
 are reported as ``neutral_modes`` with the reason and excluded from the verdict.
 Circling and pure-shape equilibria are isolated in shape space: no neutral modes.
 
+Collinear rectilinear cycles (bearings ``a`` or ``a + pi``, both present) have
+``m - 2`` transverse eigenvalues whose sum, the trace of the cycle block, is
+``-sum_i cos(alpha_i)/rho_tilde_i``. For m = 3 that is the one transverse
+eigenvalue (negative for ``(a, a + pi, a)`` iff ``cos a > 0``); from m = 4 on the
+sum does not decide stability (``(a, a + pi, a, a + pi, a)`` with rho 1 : 1.5 : 1 :
+1.5 : 1 at ``a = 0.3`` has trace -1.592 and eigenvalues -1.234 +- 0.366j and
++0.877, a saddle). The verdict is always taken from the exact spectrum.
+
 Verdict: with ``r`` the largest real part of the remaining eigenvalues,
 ``stable`` if ``r < -tol``, ``unstable`` if ``r > tol``, else ``marginal``.
 Real-time eigenvalues are ``lambda_t = lambda_tau / rho_ref`` at the stated

@@ -1,0 +1,223 @@
+"""Scientific fidelity: collinear cycles beyond 3 agents, tolerances, slow spirals, placement,
+the careful collision path.
+
+References are computed here: finite differences of an independent numpy model,
+scipy runs, closed forms of the corrected propositions, both sides of each threshold.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from scipy.integrate import solve_ivp
+from test_stability import independent_spectrum, same_spectrum, similarity_rhs_numpy
+
+from cbopt import cb_system
+from cbopt.equilibria import ANGLE_TOL, circling, pure_shape, rectilinear
+from cbopt.stability import stability
+
+from _helpers import hypothesis_settings
+
+PI = math.pi
+FD_TOL = 1e-6  # central differences: O(h^2) truncation, O(eps/h) round-off
+
+
+def cycle_graph(m: int) -> str:
+    return ",".join(f"{i}>{i % m + 1}" for i in range(1, m + 1))
+
+
+# ============================================ collinear rectilinear cycles, m = 4, 5
+@st.composite
+def collinear_cycles(draw):
+    """(alpha, rho_tilde): bearings a or a + pi (both present), a point of the closure cone."""
+    m = draw(st.integers(4, 5))
+    a = draw(st.floats(-PI, PI))
+    flips = draw(st.lists(st.booleans(), min_size=m, max_size=m).filter(lambda f: 0 < sum(f) < m))
+    rho = np.array(draw(st.lists(st.floats(0.3, 3.0), min_size=m, max_size=m)))
+    f = np.array(flips)
+    rho[f] *= rho[~f].sum() / rho[f].sum()  # closure: sum rho_i exp(j alpha_i) = 0
+    return tuple(a + PI * x for x in flips), rho / rho[0]
+
+
+def transverse_trace(alpha, rho_tilde) -> float:
+    """-sum_i cos(alpha_i)/rho_tilde_i: the 3-cycle's transverse eigenvalue."""
+    return float(-np.sum(np.cos(alpha) / rho_tilde))
+
+
+@hypothesis_settings(max_examples=40)
+@given(collinear_cycles())
+def test_collinear_cycles_exact_jacobian_matches_finite_differences(case):
+    """m = 4, 5: -sum cos(alpha_i)/rho~_i is the trace of the transverse block (m - 2 modes)."""
+    alpha, rt = case
+    m = len(alpha)
+    eq = rectilinear(cb_system(cycle_graph(m), alpha))
+    assert eq.exists and eq.details["collinear"]
+    eq = dataclasses.replace(eq, rho_tilde=rt)  # any point of the family
+    rep = stability(eq)
+    _, cyc_fd = independent_spectrum(eq)
+    assert same_spectrum(rep.cycle_eigenvalues_tau, cyc_fd, FD_TOL)
+    assert rep.neutral_modes == m - 2  # m - rank - 1 side-length ratios, rank 1
+    np.testing.assert_allclose(rep.neutral_eigenvalues, 0.0, atol=1e-9)
+    alpha = np.asarray(eq.system.alpha)
+    assert np.trace(rep.cycle_jacobian) == pytest.approx(transverse_trace(alpha, rt), abs=1e-9)
+    kept = sorted(cyc_fd, key=abs)[m - 2 :]  # the m - 2 transverse modes
+    assert sum(kept).real == pytest.approx(transverse_trace(alpha, rt), abs=1e-5)
+    worst = max(v.real for v in kept)
+    if abs(worst) > 1e-4:
+        assert rep.verdict == ("stable" if worst < 0 else "unstable")
+
+
+def heading_spread_rate(system, rho_tilde, kick, tau):
+    """Growth rate of the heading spread from the equilibrium (numpy + scipy, tau time)."""
+    g = system.graph
+    targets = np.asarray(g.targets)
+    alpha = np.asarray(system.alpha)
+    eq = dataclasses.replace(rectilinear(system), rho_tilde=rho_tilde)
+    x = eq.full_state().reshape(-1, 3)
+    z = x[:, 0] + 1j * x[:, 1]
+    w = (z - z[0]) / (z[1] - z[0])
+    free = list(range(2, g.n))
+
+    def rhs(_, y):
+        wf = w.copy()
+        wf[free] = y[: len(free)] + 1j * y[len(free) :]
+        out = similarity_rhs_numpy(targets, 0, alpha, wf)[free]
+        return np.concatenate([out.real, out.imag])
+
+    y0 = np.concatenate([w[free].real, w[free].imag]) + kick
+    sol = solve_ivp(rhs, (0, tau[-1]), y0, rtol=1e-12, atol=1e-14, dense_output=True)
+    spread = []
+    for y in sol.sol(tau).T:
+        wf = w.copy()
+        wf[free] = y[: len(free)] + 1j * y[len(free) :]
+        d = wf[targets] - wf
+        v = np.exp(-1j * alpha) * d / np.abs(d)
+        spread.append(np.max(np.abs(v - v[0])))
+    return float(np.polyfit(tau, np.log(spread), 1)[0]), max(spread)
+
+
+@pytest.mark.parametrize(
+    ("flips", "rho", "eigs"),
+    [
+        # trace < 0 but a saddle: the 3-cycle rule would call it stable
+        ((0, 1, 0, 1, 0), (1, 1.5, 1, 1.5, 1), [-1.23447 + 0.36552j, -1.23447 - 0.36552j, 0.87672]),
+        ((0, 0, 1, 1), (1, 2, 1.5, 1.5), [0.90513, -1.06435]),
+        # trace 0, a saddle
+        ((0, 1, 0, 1), (1, 1, 1, 1), [-1.35105, 1.35105]),
+        # stable
+        ((0, 0, 0, 1), (1, 2, 0.5, 3.5), [-1.26028, -1.81044]),
+    ],
+    ids=["5-cycle-saddle", "4-cycle-saddle", "4-cycle-trace-0", "4-cycle-stable"],
+)
+def test_collinear_cycles_beyond_three_agents(flips, rho, eigs):
+    a = 0.3
+    alpha = tuple(a + PI * f for f in flips)
+    m = len(alpha)
+    system = cb_system(cycle_graph(m), alpha)
+    rt = np.asarray(rho, dtype=float)
+    rep = stability(dataclasses.replace(rectilinear(system), rho_tilde=rt))
+    transverse = sorted(rep.cycle_eigenvalues_tau, key=abs)[m - 2 :]
+    assert same_spectrum(transverse, eigs, 1e-5)
+    assert sum(eigs).real == pytest.approx(transverse_trace(np.asarray(system.alpha), rt), abs=1e-4)
+    worst = max(v.real for v in eigs)
+    assert rep.verdict == ("stable" if worst < 0 else "unstable")
+    # nonlinear: the heading spread (zero on the family) grows or decays at that rate
+    kick = (1e-4 if worst < 0 else 1e-8) * np.linspace(1.0, -0.6, 2 * (m - 2))
+    tau = np.linspace(4.0, 10.0, 31) if worst < 0 else np.linspace(1.0, 6.0, 26)
+    rate, biggest = heading_spread_rate(system, rt, kick, tau)
+    assert biggest < 1e-3  # still linear
+    assert rate == pytest.approx(worst, abs=0.05)
+
+
+# ================================================ tolerances: both sides of each rule
+FIG2B_CYCLE = (PI / 3, PI / 4, 5 * PI / 12)  # sums to pi: circling, k = 1
+
+
+@pytest.mark.parametrize("m", [3, 6])
+@pytest.mark.parametrize("factor", [-1.1, -0.9, 0.9, 1.1])
+def test_sum_rule_is_one_test_for_circling_and_pure_shape(m, factor):
+    """|sum alpha - k pi| <= m ANGLE_TOL, the same for circling and same_as_circling."""
+    base = [PI / m] * m  # sums to pi
+    off = factor * m * ANGLE_TOL
+    base[-1] += off
+    s = cb_system(cycle_graph(m), base)
+    circ, ps = circling(s), pure_shape(s, 1)
+    inside = abs(factor) < 1
+    assert circ.exists == inside == ps.details["same_as_circling"], circ.reason
+    tau = off / m  # Prop 3.2, written here: lambda' = 2 sin(tau) sin(alpha_1 - tau)
+    lam = 2 * math.sin(tau) * math.sin(PI / m - tau)
+    assert ps.exists and ps.lambda_dot == pytest.approx(lam, rel=1e-6)
+    if inside:
+        assert circ.details["offset"] == pytest.approx(off, rel=1e-6)
+        assert circ.details["lambda_dot_computed"] == pytest.approx(lam, rel=1e-6)
+        assert (
+            circ.lambda_dot == 0.0
+            and circ.as_dict()["lambda_dot_computed"] == circ.details["lambda_dot_computed"]
+        )
+    else:
+        assert "off by" in circ.reason
+
+
+def test_sum_rule_scales_with_the_cycle_length():
+    off = 0.9 * 6 * ANGLE_TOL  # inside for m = 6, outside for m = 3
+    for m, inside in ((6, True), (3, False)):
+        base = [PI / m] * m
+        base[-1] += off
+        assert circling(cb_system(cycle_graph(m), base)).exists is inside
+
+
+def test_issue_case_offset_2e9_on_a_3_cycle_agrees():
+    s = cb_system("1>2,2>3,3>1", [FIG2B_CYCLE[0], FIG2B_CYCLE[1], FIG2B_CYCLE[2] + 2e-9])
+    circ, ps = circling(s), pure_shape(s, 1)
+    assert circ.exists and ps.details["same_as_circling"]
+    assert circ.details["lambda_dot_computed"] == pytest.approx(1.1547e-9, rel=1e-3)
+
+
+@pytest.mark.parametrize("factor", [-2.0, -0.5, 0.5, 2.0])
+def test_degenerate_station_rule_circling(factor):
+    """|sin(alpha_b - tau)| <= ANGLE_TOL: the branch agent sits on its target."""
+    delta = factor * ANGLE_TOL
+    s = cb_system("1>2,2>3,3>1,4>1", (*FIG2B_CYCLE, delta))
+    eq = circling(s)
+    if abs(factor) < 1:
+        assert not eq.exists and "agent 4" in eq.reason and "degenerate" in eq.reason
+    elif delta > 0:
+        assert eq.exists
+        assert eq.stations[4].rho_tilde == pytest.approx(math.sin(delta) / math.sin(PI / 3))
+    else:  # the opposite sign to the reference agent's
+        assert not eq.exists and "opposite sign" in eq.reason
+
+
+@pytest.mark.parametrize("factor", [0.5, 2.0])
+def test_degenerate_station_rule_pure_shape(factor):
+    """Fig 2c's cycle: tau_1 = pi/3; agent 4 at alpha = tau + delta."""
+    delta = factor * ANGLE_TOL
+    s = cb_system("1>2,2>3,3>1,4>1", (2 * PI / 3,) * 3 + (PI / 3 + delta,))
+    eq = pure_shape(s, 1)
+    assert eq.tau == pytest.approx(PI / 3, abs=1e-15)
+    assert eq.exists == (factor > 1)
+    if eq.exists:
+        rt = math.sin(delta) / math.sin(2 * PI / 3 - PI / 3)
+        assert eq.stations[4].rho_tilde == pytest.approx(rt, rel=1e-6)
+
+
+@pytest.mark.parametrize("factor", [0.5, 2.0])
+def test_half_plane_rule(factor):
+    """Largest gap pi - delta: the cycle closes with equal headings iff delta > ANGLE_TOL."""
+    delta = factor * ANGLE_TOL
+    eq = rectilinear(cb_system("1>2,2>3,3>1", (0.0, 2.0, PI + delta)))
+    assert eq.exists == (factor > 1)
+    assert not eq.details.get("collinear", False)
+
+
+@pytest.mark.parametrize("factor", [-2.0, -0.5, 0.5, 2.0])
+def test_collinear_rule(factor):
+    """(a, a, a + pi + delta): collinear with both directions iff |delta| <= ANGLE_TOL."""
+    delta = factor * ANGLE_TOL
+    eq = rectilinear(cb_system("1>2,2>3,3>1", (0.4, 0.4, 0.4 + PI + delta)))
+    assert eq.exists == (abs(factor) < 1)
+    if eq.exists:
+        assert eq.details["collinear"] and eq.details["cycle_continuum_dim"] == 1
