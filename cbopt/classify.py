@@ -9,19 +9,36 @@ the continued shape: ``(cos theta, sin theta, rho_tilde)`` of every arc.
 
 Kinds: ``rectilinear``, ``circling``, ``pure_shape`` (shape-preserving spiral,
 growing or shrinking), ``periodic``, ``collision``, ``undetermined``.
+
+Horizon
+-------
+The first continuation lasts ``tau_horizon``. If the shape has not settled by
+then, the classifier looks up the component's linearly stable equilibria
+(`cbopt.equilibria`, `cbopt.stability`: exact Jacobians of Functions built once
+per graph structure) and takes the one nearest the run's end as the candidate it
+converges to. The next horizon is the rescaled time that candidate's slowest
+decay rate ``r`` (minus its largest non-neutral real part) needs to bring the
+deviation ``d`` below the settling tolerance, ``(4/3) ln(10 d / shape_tol) / r``
+(the drift is measured over the last quarter), at least ``tau_horizon`` and at
+most what is left of ``tau_cap``. ``numbers`` then holds ``slowest_rate_tau``,
+``candidate`` and ``tau_horizon_cap_hit`` (True when the cap cut the horizon
+short).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ._shape_numeric import similarity_features, similarity_lengths
 from .angles import wrap
+from .equilibria import equilibria
 from .initial import state_from_similarity
 from .models import GraphStructure, model_for
 from .simulate import IntegratorMethod, Trajectory, call_integrator, integrator_for, simulate
+from .stability import stability
 
 KINDS = ("rectilinear", "circling", "pure_shape", "periodic", "collision", "undetermined")
 
@@ -41,8 +58,10 @@ class Outcome:
         ``shape_drift`` (max change of the shape over the last quarter of the
         continuation), ``lambda_dot`` (d ln rho_ref / d tau = d rho_ref / dt),
         ``heading_spread`` (max |x_i - x_ref| of unit velocities),
-        ``turn_rate_tau`` (reference arc's turn rate in tau), ``tau_horizon``,
-        and for periodic runs ``period_tau``, ``period_spread``, ``amplitude``;
+        ``turn_rate_tau`` (reference arc's turn rate in tau), ``tau_horizon``
+        (rescaled time continued in all), ``tau_horizon_cap_hit``; when the horizon
+        was adapted ``slowest_rate_tau`` and ``candidate`` (module docstring);
+        for periodic runs ``period_tau``, ``period_spread``, ``amplitude``;
         for collisions ``time`` / ``tau`` and ``agents``.
     """
 
@@ -60,6 +79,7 @@ def classify(
     *,
     tau_horizon: float = 200.0,
     max_extensions: int = 2,
+    tau_cap: float = 20_000.0,
     manifold_tol: float = 1e-4,
     shape_tol: float = 1e-6,
     rate_tol: float = 1e-6,
@@ -72,9 +92,12 @@ def classify(
     traj : Trajectory
         A run from `cbopt.simulate`.
     tau_horizon : float
-        Rescaled time to continue for, per extension.
+        Rescaled time of the first continuation, and the least of every extension.
     max_extensions : int
-        How many more horizons to try when the shape neither settles nor recurs.
+        How many more horizons to try when the shape neither settles nor recurs;
+        each is adapted to the slowest rate of the equilibrium the run converges to.
+    tau_cap : float
+        Most rescaled time continued in all.
     manifold_tol : float
         Max |kappa - alpha| (rad) at the run's end to continue on the manifold.
     shape_tol : float
@@ -115,9 +138,12 @@ def classify(
         )
     continuation = _Continuation(traj)
     w = continuation.start
+    horizon, done = min(tau_horizon, tau_cap), 0.0
+    numbers["tau_horizon_cap_hit"] = False
     for extension in range(max_extensions + 1):
-        run = continuation.run(w, tau_horizon)
-        numbers["tau_horizon"] = tau_horizon * (extension + 1)
+        run = continuation.run(w, horizon)
+        done += horizon
+        numbers["tau_horizon"] = done
         if run.collided and not run.real_collision:
             ahead = continuation.real_time_check(run)
             if ahead is not None:
@@ -152,9 +178,24 @@ def classify(
         if verdict is not None:
             return verdict
         w = run.w[-1]
+        if extension == max_extensions:
+            break
+        need = continuation.needed_horizon(run, shape_tol, numbers)
+        horizon = min(max(tau_horizon, need), tau_cap - done)
+        if need > tau_cap - done:
+            numbers["tau_horizon_cap_hit"] = True
+        if horizon <= 0.0:
+            break
+    slow = ""
+    if "candidate" in numbers:
+        slow = (
+            f"; it approaches the {numbers['candidate']} equilibrium, whose slowest mode "
+            f"decays at {numbers['slowest_rate_tau']:.3g} per unit tau"
+            + (f" (capped at tau_cap = {tau_cap:g})" if numbers["tau_horizon_cap_hit"] else "")
+        )
     return Outcome(
         "undetermined",
-        f"the shape neither settles nor recurs within tau = {numbers['tau_horizon']:g}",
+        f"the shape neither settles nor recurs within tau = {numbers['tau_horizon']:g}" + slow,
         numbers,
     )
 
@@ -190,6 +231,37 @@ class _Continuation:
         self.start = np.concatenate([w0.reshape(-1, order="F"), lam0])
         self.alpha = np.asarray(self.system.alpha)
         self.log_dc = float(np.log(traj.stats.get("collision_distance", 1e-3)))
+        self._candidates: list[_Candidate] | None = None  # computed when first needed
+
+    def needed_horizon(self, run: _Run, shape_tol: float, numbers: dict) -> float:
+        """Rescaled time the candidate equilibria need to settle (0: no candidate).
+
+        Per component that has not settled: the nearest linearly stable
+        equilibrium the run moved towards over `run`; the time its slowest mode
+        needs to shrink the deviation below `shape_tol` over a last quarter (module
+        docstring). Records ``candidate`` and ``slowest_rate_tau`` in `numbers`.
+        """
+        if self._candidates is None:
+            self._candidates = _stable_candidates(self.system)
+        n = self.system.n
+        need, best = 0.0, None
+        for comp in self.system.graph.components:
+            idx = np.asarray(comp.agents)
+            cols = np.concatenate([idx, n + idx, 2 * n + idx])
+            f = run.features[:, cols]
+            if np.max(np.abs(f[int(0.75 * len(f)) :] - f[-1])) < shape_tol:
+                continue  # settled
+            near = [(c.distance(f[-1]), c) for c in self._candidates if c.agents == comp.agents]
+            near = [(d, c) for d, c in near if d < c.distance(f[0])]  # moving towards it
+            if not near:
+                return 0.0
+            d, c = min(near, key=lambda x: x[0])
+            need = max(need, 4.0 / 3.0 * math.log(max(10.0 * d / shape_tol, 1.0)) / c.rate)
+            best = c if best is None or c.rate < best.rate else best
+        if best is not None:
+            numbers["candidate"] = best.name
+            numbers["slowest_rate_tau"] = best.rate
+        return need
 
     def _integrate(self, y0: np.ndarray, horizon: float, k: int) -> np.ndarray:
         grid = tuple(np.linspace(0.0, 1.0, k + 1)[1:].tolist())
@@ -303,6 +375,45 @@ class _Continuation:
         return _Run(
             np.array([tau]), y[-1:], np.zeros((1, 1)), 0.0, 0.0, 0.0, True, tau, agents, real
         )
+
+
+@dataclass(frozen=True)
+class _Candidate:
+    """A linearly stable equilibrium of one component, in the run's feature layout."""
+
+    name: str
+    agents: tuple  # the component's agent indices in the full system
+    cos: np.ndarray
+    sin: np.ndarray
+    rho_tilde: np.ndarray | None  # None: rectilinear (the side lengths are a continuum)
+    rate: float  # slowest decay rate, -max_real (1 / tau)
+
+    def distance(self, f: np.ndarray) -> float:
+        """Max-norm distance of features ``[cos; sin; rho_tilde]`` (component's arcs)."""
+        m = self.cos.size
+        d = max(np.max(np.abs(f[:m] - self.cos)), np.max(np.abs(f[m : 2 * m] - self.sin)))
+        if self.rho_tilde is not None:
+            d = max(d, np.max(np.abs(f[2 * m :] - self.rho_tilde)))
+        return float(d)
+
+
+def _stable_candidates(system) -> list[_Candidate]:
+    """Every linearly stable equilibrium of every component (exact Jacobians)."""
+    out = []
+    for e in equilibria(system):
+        if not e.exists or e.details.get("same_as_circling"):
+            continue
+        rep = stability(e)
+        if rep.verdict != "stable":
+            continue
+        name = e.kind + (f" k={e.k}" if e.kind == "pure_shape" else "")
+        if len(system.graph.components) > 1:
+            name += f" (component {e.component})"
+        rt = None if e.kind == "rectilinear" else np.asarray(e.rho_tilde, dtype=float)
+        theta = np.asarray(e.theta, dtype=float)
+        agents = tuple(system.graph.components[e.component].agents)
+        out.append(_Candidate(name, agents, np.cos(theta), np.sin(theta), rt, -rep.max_real))
+    return out
 
 
 def _decide(run: _Run, numbers: dict, shape_tol: float, rate_tol: float, periodic_tol: float):

@@ -15,8 +15,10 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 from test_stability import independent_spectrum, same_spectrum, similarity_rhs_numpy
 
-from cbopt import cb_system
+from cbopt import cb_system, manifold_state, simulate
+from cbopt.classify import classify
 from cbopt.equilibria import ANGLE_TOL, circling, pure_shape, rectilinear
+from cbopt.initial import state_from_shape
 from cbopt.stability import stability
 
 from _helpers import hypothesis_settings
@@ -221,3 +223,95 @@ def test_collinear_rule(factor):
     assert eq.exists == (abs(factor) < 1)
     if eq.exists:
         assert eq.details["collinear"] and eq.details["cycle_continuum_dim"] == 1
+
+
+# ====================================================== slow spirals: adaptive horizon
+def slow_spiral():
+    """A 2-cycle spiral (lambda' ~ 0.0097) whose branch station sits at rho_tilde ~ 100.
+
+    tau = asin(1.46/3), alpha_1 = tau + 0.01, alpha_2 = alpha_1 + pi - 0.02 (k = 1),
+    alpha_3 = tau + pi/2: the branch block has trace -3 sin(tau)/rho~ = -0.0146 and
+    det 2 sin^2(0.01), so its modes decay at only ~0.0073 per unit tau.
+    Agent 3 starts at rho_tilde 80, theta 0.3 off its station.
+    """
+    tau = math.asin(1.46 / 3)
+    a1 = tau + 0.01
+    s = cb_system("1>2,2>1,3>1", [a1, a1 + PI - 0.02, tau + PI / 2])
+    eq = pure_shape(s, 1)
+    x0 = state_from_shape(s, eq.theta + np.array([0.0, 0.0, 0.3]), np.array([1.0, 1.0, 80.0]))
+    return s, simulate(s, x0, np.linspace(0.0, 20.0, 201))
+
+
+def branch_rate(s, eq) -> float:
+    """Slowest decay rate of the branch block (ERRATA's closed form, written here)."""
+    a1, a3 = s.alpha[0], s.alpha[2]
+    tau = eq.tau
+    trace = -(math.sin(a1 - tau) / math.sin(a3 - tau)) * (2 * math.cos(a3 - 2 * tau) - math.cos(a3))
+    det = 2 * math.sin(a1 - tau) ** 2
+    disc = complex(trace**2 / 4 - det) ** 0.5
+    return -max((trace / 2 + disc).real, (trace / 2 - disc).real)
+
+
+def test_slow_spiral_is_pure_shape_at_the_default_horizon():
+    s, traj = slow_spiral()
+    assert traj.status == "success"
+    out = classify(traj)
+    assert out.kind == "pure_shape", out.message
+    rate = branch_rate(s, pure_shape(s, 1))
+    assert rate == pytest.approx(0.0073, abs=5e-5)
+    assert out.numbers["slowest_rate_tau"] == pytest.approx(rate, rel=1e-9)
+    assert out.numbers["candidate"] == "pure_shape k=1"
+    assert out.numbers["tau_horizon_cap_hit"] is False
+    assert out.numbers["tau_horizon"] > 600  # beyond the old fixed 3 x 200
+    # the old fixed horizon did not settle it
+    fixed = classify(traj, max_extensions=0, tau_horizon=600.0)
+    assert fixed.kind == "undetermined"
+
+
+def test_slow_spiral_long_independent_run_reaches_the_station():
+    """numpy + scipy in tau from the run's end: agent 3 reaches Prop 3.2's station."""
+    s, traj = slow_spiral()
+    eq = pure_shape(s, 1)
+    targets, alpha = np.asarray(s.graph.targets), np.asarray(s.alpha)
+    x = traj.final_state.reshape(-1, 3)
+    z = x[:, 0] + 1j * x[:, 1]
+    w = (z - z[0]) / (z[1] - z[0])
+
+    def rhs(_, y):
+        wf = w.copy()
+        wf[2] = y[0] + 1j * y[1]
+        out = similarity_rhs_numpy(targets, 0, alpha, wf)[2]
+        return [out.real, out.imag]
+
+    sol = solve_ivp(rhs, (0, 4000), [w[2].real, w[2].imag], method="DOP853", rtol=1e-10, atol=1e-10)
+    w3 = sol.y[0, -1] + 1j * sol.y[1, -1]
+    station = math.sin(alpha[2] - eq.tau) / math.sin(alpha[0] - eq.tau)
+    assert abs(w3) == pytest.approx(station, rel=1e-8)  # rho_tilde_3 = |w_1 - w_3|
+    assert abs(abs(w[2]) - station) > 5.0  # it started far from it
+
+
+def test_slow_spiral_cap_is_reported():
+    _, traj = slow_spiral()
+    out = classify(traj, tau_cap=1000.0)
+    assert out.kind == "undetermined"
+    assert out.numbers["tau_horizon_cap_hit"] is True
+    assert out.numbers["tau_horizon"] == pytest.approx(1000.0)
+    assert "0.0073 per unit tau" in out.message and "tau_cap = 1000" in out.message
+
+
+def test_settled_runs_do_not_look_up_equilibria(monkeypatch):
+    """Ordinary cases stay cheap: no stability analysis when the first horizon settles."""
+    import sys
+
+    cls = sys.modules["cbopt.classify"]  # the package's `classify` shadows the module
+
+    def boom(*_):
+        raise AssertionError("stability looked up for a settled run")
+
+    monkeypatch.setattr(cls, "stability", boom)
+    monkeypatch.setattr(cls, "equilibria", boom)
+    s = cb_system("1>2,2>3,3>1,4>1", (*FIG2B_CYCLE, PI / 6))
+    traj = simulate(s, manifold_state(s, seed=1), np.linspace(0, 40, 401))
+    out = classify(traj)
+    assert out.kind == "circling" and out.numbers["tau_horizon_cap_hit"] is False
+    assert "slowest_rate_tau" not in out.numbers
