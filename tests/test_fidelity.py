@@ -19,6 +19,7 @@ from cbopt import cb_system, manifold_state, simulate
 from cbopt.classify import classify
 from cbopt.equilibria import ANGLE_TOL, circling, pure_shape, rectilinear
 from cbopt.initial import state_from_shape
+from cbopt.placement import place_agent
 from cbopt.stability import stability
 
 from _helpers import hypothesis_settings
@@ -315,3 +316,32 @@ def test_settled_runs_do_not_look_up_equilibria(monkeypatch):
     out = classify(traj)
     assert out.kind == "circling" and out.numbers["tau_horizon_cap_hit"] is False
     assert "slowest_rate_tau" not in out.numbers
+
+
+# ================================================== placement: no degenerate suggestion
+def fig2b_cycle():
+    return cb_system("1>2,2>3,3>1", FIG2B_CYCLE)
+
+
+def test_forced_parent_on_its_own_station_suggests_no_degenerate_station():
+    p = place_agent(fig2b_cycle(), 4, 0.0, parents=[1])
+    assert not p.success
+    assert "alpha 0 deg (margin 0.000)" not in p.message
+    assert "degenerate station, not suggested" in p.message
+    assert "via 2, alpha 60 deg gives margin 0.250" in p.message  # what would work
+
+
+def test_forced_parent_compromise_is_the_non_degenerate_one():
+    """Lag 300 deg via 1: stable stations (cos alpha_b >= 0) lie at lags (0, 180] deg."""
+    p = place_agent(fig2b_cycle(), 4, math.radians(300), parents=[1])
+    assert not p.success
+    assert p.alpha == pytest.approx(PI / 2, abs=1e-6)  # the stable end away from alpha = 0
+    assert math.cos(p.alpha) >= -1e-8  # margin >= 0 (ERRATA: stable iff cos alpha_b > 0)
+    assert p.error == pytest.approx(math.radians(120), abs=1e-6)
+    assert "down to 60 deg off" in p.message and "degenerate" in p.message
+
+
+def test_a_small_exact_lag_is_still_placed():
+    lag = 1e-4  # alpha_b = 5e-5, five times DEGENERATE: small but a real station
+    p = place_agent(fig2b_cycle(), 4, lag, parents=[1])
+    assert p.success and p.alpha == pytest.approx(lag / 2, rel=1e-6)

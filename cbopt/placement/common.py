@@ -21,6 +21,10 @@ from ..system import CBSystem
 
 TWO_PI = 2.0 * math.pi
 EDGE = 1e-6  # alpha stays this far (rad) from sin(alpha_b - tau) = 0
+DEGENERATE = 10 * EDGE
+"""``|sin(alpha_b - tau)|`` below this (rad) is a degenerate station: rho_tilde ~ 0, the
+agent on its parent. A compromise that ends there is the solver stopping at its bound
+(the lag error falls only towards alpha_b -> 0), so it is never suggested."""
 EXACT = 1e-7  # a station error below this (rad) counts as exact
 FEAS = 1e-8  # constraint tolerance when judging a solution
 _OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -452,12 +456,25 @@ def _solve_1d(kind, starts, p, lo, hi, m):
         iters += int(st["iter_count"])
         alpha = float(np.clip(float(res["x"]), lo, hi))
         ok = st["return_status"] in _OK
-        key = (not ok, float(res["f"]))
+        # a degenerate compromise only wins if nothing else is found (exact ones always do)
+        f = float(res["f"])
+        key = (not ok, degenerate_station(alpha, p[3]) and f >= 1e-14, f)
         if best is None or key < best[0]:
             best = (key, alpha, st["return_status"])
-        if ok and best[0][1] < 1e-14:
+        if ok and best[0][2] < 1e-14:
             break
-    return best[1], best[0][1], best[2], iters, secs
+    return best[1], best[0][2], best[2], iters, secs
+
+
+def degenerate_station(alpha_b: float, tau: float = 0.0) -> bool:
+    """Whether bearing `alpha_b` puts the agent on its parent (`DEGENERATE`).
+
+    Examples
+    --------
+    >>> degenerate_station(2e-6), degenerate_station(0.1)
+    (True, False)
+    """
+    return abs(math.sin(float(alpha_b) - float(tau))) < DEGENERATE
 
 
 def _feasible(alpha, alpha_ref, tau, m, lo, hi) -> bool:

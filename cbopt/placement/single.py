@@ -29,6 +29,7 @@ from .common import (
     _new_label,
     _solve_1d,
     branch_values,
+    degenerate_station,
     fa,
 )
 
@@ -114,11 +115,12 @@ def place_agent(
             f"{fa(np.mod(target_lag, TWO_PI))} behind {behind}, margin {_m(best.margin)}"
         )
     else:
-        feas = [c for c in tried if c.feasible]
+        real = [c for c in tried if not degenerate_station(c.alpha)] or tried
+        feas = [c for c in real if c.feasible]
         best = (
             min(feas, key=lambda c: (c.lag_error, -c.margin))
             if feas
-            else max(tried, key=lambda c: c.margin)
+            else max(real, key=lambda c: c.margin)
         )
         message = _explain(circ, float(target_lag), target, behind, tried, m, (lo, hi), best)
     new = system.with_agent(label, best.parent, best.alpha)
@@ -172,8 +174,8 @@ def _explain(circ, target_lag, target, behind, tried, m, bounds, best) -> str:
     alts = []
     for par, lag in circ.lag_ref.items():
         r = float(np.mod(target - lag, TWO_PI))
-        if 2 * EDGE < r < TWO_PI - 2 * EDGE and lo <= circ.sense * r / 2 <= hi:
-            a = circ.sense * r / 2
+        a = circ.sense * r / 2
+        if 2 * EDGE < r < TWO_PI - 2 * EDGE and lo <= a <= hi and not degenerate_station(a):
             alts.append((float(branch_values(a, circ.alpha_ref)["margin"][0]), par, a))
     good = [x for x in alts if m is None or x[0] >= m]
     peak = math.sqrt(2.0) * abs(math.sin(circ.alpha_ref))
@@ -191,11 +193,25 @@ def _explain(circ, target_lag, target, behind, tried, m, bounds, best) -> str:
         )
     elif not good:
         text += "; a chain of new agents may hold it (place_agents, allow_chains=True)"
-    if best.feasible and best.lag_error > EXACT:
+    if degenerate_station(best.alpha):
         text += (
-            f"; the closest station meeting the constraints is {fa(best.lag_error)} off, "
-            f"via {best.parent} with alpha {fa(best.alpha)} (margin {_m(best.margin)})"
+            f"; via {best.parent} the constraints are met closer to this lag only as "
+            "alpha_b -> 0, with the agent on its parent (a degenerate station, not suggested)"
         )
+    elif best.feasible and best.lag_error > EXACT:
+        # towards alpha_b -> 0 the station tends to the parent's own (margin -> 0+)
+        limit = float(_lag_error(circ.lag_ref[best.parent], target))
+        nearer = (m is None or m <= 0) and limit < best.lag_error - EXACT
+        text += (
+            f"; the closest {'non-degenerate ' if nearer else ''}station meeting the "
+            f"constraints is {fa(best.lag_error)} off, via {best.parent} with alpha "
+            f"{fa(best.alpha)} (margin {_m(best.margin)})"
+        )
+        if nearer:
+            text += (
+                f"; stations nearer this lag exist only towards alpha_b -> 0 (down to "
+                f"{fa(limit)} off, the agent on its parent: degenerate)"
+            )
     return text
 
 
