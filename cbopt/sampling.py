@@ -117,3 +117,83 @@ def vouched(rho2_start: np.ndarray, fine: np.ndarray, d_c: float) -> np.ndarray:
     [True, False]
     """
     return rho2_start > (d_c + 2.0 * np.diff(fine)) ** 2
+
+
+def safe_steps(
+    states: np.ndarray, targets: np.ndarray, alpha: np.ndarray, mu: np.ndarray, d_c: float
+) -> np.ndarray:
+    """The longest step from each state that provably keeps every arc above `d_c`.
+
+    With the CB law ``u_i = mu_i sin(kappa_i - alpha_i) + w_i`` (``w_i = v_i / rho_i``
+    the line-of-sight rate, ``v_i = sin kappa_i + sin theta_i``), an arc obeys
+    ``rho' = -cos kappa - cos theta``, ``kappa' = -mu sin(kappa - alpha)`` and
+    ``theta_i' = w_i - u_j``, so ``|rho_i''| <= K_i + |w_i| + U_j`` with
+    ``K_i = mu_i |sin(kappa_i - alpha_i)|`` (|kappa - alpha| only shrinks; ``K = mu``
+    beyond 90 deg) and ``U_j = K_j + 2 / f_j`` while every arc k stays above a
+    floor ``f_k``. Then ``rho_i(t + h) >= rho_i + rho_i' h - M_i h^2 / 2``, and a step
+    for which every such bound stays above its floor keeps every arc there (the
+    first arc to reach its floor would contradict its own bound).
+
+    ``|w_i|`` is bounded two ways, and the longer step taken: ``|w_i| <= 2 / f_i``;
+    or, where ``a = 2 cos theta_i + cos kappa_i < 0`` (a pursuer closing in from
+    behind, as in a tail chase), from ``w_i' = (a w_i - cos theta_i u_j + cos kappa_i
+    kappa_i') / rho_i``: while ``a <= a_0 / 2 = -c``, ``|w_i|`` never exceeds
+    ``max(|w_i(0)|, (U_j + K_i) / c)``; with twice that bound ``W``, ``a`` stays
+    below ``-c`` for ``h <= c / (2 (W + U_j) + K_i)`` (``|a'| <= 2 |theta'| +
+    |kappa'|``), which closes the argument. Each arc also has the first-order
+    step ``room / 2`` (``|rho'| <= 2``). Two choices of floor are tried, ``f = d_c``
+    for every arc (room ``gap``) and ``f_k = d_c + gap_k / 2`` (room ``gap / 2``),
+    and the longer step is returned.
+
+    Parameters
+    ----------
+    states : ndarray, shape (K, 3n)
+        Flat states (layout of `cbopt.models`), every arc longer than `d_c`.
+    targets : ndarray of int, shape (n,)
+    alpha, mu : ndarray, shape (n,)
+        Bearing angles (rad) and gains (1 / time).
+    d_c : float
+        Collision distance.
+
+    Returns
+    -------
+    ndarray, shape (K,)
+        Steps in time units (0 where a state is not above `d_c`).
+
+    Examples
+    --------
+    >>> x = np.array([[0.0, 0.0, 0.0, 1.0, 0.0, np.pi]])  # head on, 1 apart, closing at 2
+    >>> h = safe_steps(x, np.array([1, 0]), np.zeros(2), np.ones(2), 1e-3)
+    >>> bool(0.4995 <= h[0] <= 0.4996)  # (1 - 1e-3) / 2: the head-on limit
+    True
+    """
+    px, py, phi = states[:, 0::3], states[:, 1::3], states[:, 2::3]
+    dx, dy = px[:, targets] - px, py[:, targets] - py
+    rho = np.hypot(dx, dy)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ex, ey = dx / rho, dy / rho
+        hx, hy = np.cos(phi), np.sin(phi)
+        sk, ck = hx * ey - hy * ex, hx * ex + hy * ey  # sin, cos kappa
+        st = hy[:, targets] * ex - hx[:, targets] * ey  # sin theta
+        ct = -(hx[:, targets] * ex + hy[:, targets] * ey)  # cos theta
+        ca, sa = np.cos(alpha), np.sin(alpha)
+        big_k = mu * np.where(ck * ca + sk * sa >= 0.0, np.abs(sk * ca - ck * sa), 1.0)
+        rate, w, a = -ck - ct, (sk + st) / rho, 2.0 * ct + ck
+        gap = rho - d_c
+        best = np.zeros(states.shape[0])
+        for floor, room in ((np.full_like(gap, d_c), gap), (d_c + 0.5 * gap, 0.5 * gap)):
+            u_j = (big_k + 2.0 / floor)[:, targets]
+            crude = np.maximum(0.5 * room, _quadratic(rate, big_k + 2.0 / floor + u_j, room))
+            c = -0.5 * a
+            w_bar = 2.0 * np.maximum(np.abs(w), (u_j + big_k) / c)
+            sharp = np.minimum(
+                c / (2.0 * (w_bar + u_j) + big_k), _quadratic(rate, big_k + w_bar + u_j, room)
+            )
+            step = np.maximum(crude, np.where(a < 0.0, sharp, 0.0))
+            best = np.maximum(best, np.min(np.where(gap > 0.0, step, 0.0), axis=1))
+    return np.nan_to_num(best, nan=0.0, posinf=0.0)
+
+
+def _quadratic(rate: np.ndarray, big_m: np.ndarray, room: np.ndarray) -> np.ndarray:
+    """Largest h with ``rate h - big_m h^2 / 2 >= -room`` (stable form of the root)."""
+    return 2.0 * room / (np.sqrt(rate * rate + 2.0 * big_m * room) - rate)

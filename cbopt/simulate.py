@@ -13,14 +13,16 @@ computed past an undetected collision is no solution; see `cbopt.sampling`).
 The output is oversampled so that this bound usually clears the collision
 distance ``d_c`` on the first pass, which has a budget of `SCREEN_STEPS` CVODES
 steps per sample (a run into a collision fails fast instead of grinding at the
-1/rho singularity). A sample the bound does not vouch for is re-sampled finely
-in one call; if that does not vouch for it either, it is re-integrated in steps
-that provably keep every arc above ``d_c`` (first-order ``gap/2``, or the
-second-order bound on ``rho''``, see `_Runner._allowed_step`), with the full
-``max_num_steps``. A step that ends below ``d_c`` brackets the crossing, which
-is bisected. The run stops at the first time an arc's length reaches ``d_c``
-(to 1e-9, or 1e-12 in time) and reports status ``collision`` with the time and
-the two agents; no NaN is ever returned.
+1/rho singularity). A sample the bound does not vouch for is vouched for by the
+second-order bound when its interval is shorter than the longest provably safe
+step from its start (`cbopt.sampling.safe_steps`; long for slow approaches, such
+as a pursuer tail-chasing its target just above ``d_c``); otherwise it is
+re-sampled finely in one call; if that does not vouch for it either, it is
+re-integrated in such provably safe steps, with the full ``max_num_steps``. A
+step that ends below ``d_c`` brackets the crossing, which is bisected. The run
+stops at the first time an arc's length reaches ``d_c`` (to 1e-12 in time) and
+reports status ``collision`` with the time and the two agents; no NaN is ever
+returned.
 """
 
 from __future__ import annotations
@@ -49,6 +51,7 @@ from .sampling import (
     arc_lengths,
     arc_lengths_squared,
     refine_grid,
+    safe_steps,
     subdivision,
     vouched,
 )
@@ -74,6 +77,9 @@ BDF_MIN_AGENTS = 200
 """``multistep="auto"`` uses BDF from this many agents on, Adams below (see `simulate`)."""
 RESAMPLE_MAX = 4096
 """Most samples an unsafe output sample is re-sampled into before the careful path."""
+TIGHT_CHUNK = 100.0
+"""A first-pass chunk lasts at most this many times the closest arc's gap to the
+collision distance (but at least one output interval)."""
 SCREEN_STEPS = 500
 """CVODES step budget per output sample of the oversampled first pass. Running
 into a collision costs at most this many steps; a pass that needs more (a close
@@ -307,8 +313,11 @@ class _Runner:
         self.d_c = d_c
         self.targets = np.asarray(system.graph.targets)
         self.p = hoisted_parameters(system.alpha, system.mu)
+        self.alpha = np.asarray(system.alpha, dtype=float)
+        self.mu = np.asarray(system.mu, dtype=float)
         self.refinements = 0
         self.resampled = 0
+        self.second_order = 0
 
     def _call(
         self, x: np.ndarray, duration: float, grid: tuple[float, ...], out=None, screen=False
@@ -335,12 +344,22 @@ class _Runner:
         k, n_values = 0, x0.size
         while k < len(t) - 1:
             ahead = t[k : min(k + chunk, len(t) - 1) + 1]
-            sub = subdivision(ahead, self._rho_min(xs[-1])[0])
+            rho_min = self._rho_min(xs[-1])[0]
+            # samples rho_min / 3 apart vouch by the first-order bound; half the safe
+            # step apart by the second-order one (fewer when an arc hovers near d_c)
+            dt = float(np.max(np.diff(ahead)))
+            second = 2.0 * dt / max(float(self._safe_steps(xs[-1][None])[0]), 1e-300)
+            second = 1 << math.ceil(math.log2(min(max(second, 1.0), 2.0**20)))  # few grids
+            sub = max(1, min(subdivision(ahead, rho_min), second))
             # small systems: oversample more while it is nearly free, so a formation
             # that tightens within the chunk is still vouched for without refinement
             cheap = CHEAP_VALUES // (n_values * (len(ahead) - 1))
             sub = max(sub, min(CHEAP_SUB, cheap))
             m = int(min(len(ahead) - 1, max(1, OUTPUT_BUDGET // (sub * n_values))))
+            # close to d_c the first pass may run into a collision and on through the
+            # stiffening 1/rho: keep its chunks short there, so little is thrown away
+            near = int(np.searchsorted(ahead, ahead[0] + TIGHT_CHUNK * (rho_min - self.d_c)))
+            m = max(1, min(m, near - 1))
             out, times, hit, failure = self._chunk(xs[-1], t[k : k + m + 1], sub)
             xs.extend(out)
             ts.extend(times)
@@ -375,6 +394,10 @@ class _Runner:
         # only interval starts (valid by induction) may vouch for an interval:
         # unsafe where min rho_k - 2 dt_k <= d_c (compared squared, no sqrt)
         unsafe = np.nonzero(~vouched(rho2, fine, self.d_c))[0]
+        if unsafe.size:  # the second-order bound vouches for slow approaches
+            safe = np.diff(fine)[unsafe] <= self._safe_steps(xs[unsafe])
+            self.second_order += int(np.count_nonzero(safe))
+            unsafe = unsafe[~safe]
         for k in unsafe:
             if self._vouched_finer(xs[k], fine[k], fine[k + 1]):
                 continue
@@ -463,21 +486,29 @@ class _Runner:
         """Integrate [t0, t1] without skipping a collision.
 
         Each step is the largest that provably keeps every arc above the
-        collision distance: the first-order step ``gap/2`` (``|rho'| <= 2``) or the
-        second-order one from ``rho'' <= M`` (see `_allowed_step`), whichever is
-        longer. Near the threshold the second-order step lands almost on it, so
-        convergence is fast even for slow approaches. A step that nevertheless
-        ends below the threshold (or fails) brackets the crossing, which is then
-        bisected to ``1e-12`` in time.
+        collision distance (`cbopt.sampling.safe_steps`: first order ``gap/2``, or
+        the second-order bound on ``rho''``, sharpened for pursuers closing in from
+        behind). Near the threshold the second-order step lands almost on it, so
+        convergence is fast even for slow approaches; the crossing is reached when
+        the arc is within 1e-9 of ``d_c`` and no step longer than ``1e-12`` (in
+        time) is provably safe, or the gap is down to the round-off of the
+        coordinates (an arc grazing ``d_c`` without crossing goes on). A
+        step that nevertheless ends below the threshold (or fails) brackets the
+        crossing, which is then bisected to ``1e-12`` in time.
         """
         self.refinements += 1
         t = t0
         for _ in range(10_000):
-            rho, rate = self._rates(x)
+            rho = arc_lengths(x.reshape(-1, 3), self.targets)
             arc = int(np.argmin(rho))
-            if rho[arc] - self.d_c <= 1e-9 * max(1.0, self.d_c):
+            gap, safe = rho[arc] - self.d_c, float(self._safe_steps(x[None, :])[0])
+            # resolved in time, or as far as the coordinates resolve an arc length
+            floor = 64.0 * np.finfo(float).eps * max(1.0, float(np.max(np.abs(x))))
+            if gap <= 1e-9 * max(1.0, self.d_c) and (
+                safe <= 1e-12 * max(1.0, abs(t)) or gap <= floor
+            ):
                 return x, t, arc, None
-            h = min(t1 - t, self._allowed_step(rho - self.d_c, rate))
+            h = min(t1 - t, safe)
             x_new = self._try(x, h)
             if x_new is None or self._rho_min(x_new)[0] <= self.d_c:
                 return self._bisect(x, t, h)
@@ -486,33 +517,9 @@ class _Runner:
                 return x, t1, None, None
         return x, t, None, f"collision refinement did not converge by t = {t:.6g}"
 
-    def _allowed_step(self, gap: np.ndarray, rate: np.ndarray) -> float:
-        """The longest step that provably keeps every arc above the collision distance.
-
-        With ``rho' = -cos kappa - cos theta``, ``rho'' = sin(kappa) kappa' +
-        sin(theta) theta'`` where ``|kappa'| <= mu_i`` and ``|theta'| <= |w_i| +
-        |u_j| <= 2/rho_i + mu_j + 2/rho_j`` (paper eqs. 2, 6). While every arc k
-        stays above a floor ``f_k``, ``|rho_i''| <= M_i = mu_i + mu_j + 2/f_i +
-        2/f_j``, so ``rho_i(t + h) >= rho_i + rho_i' h - M_i h^2 / 2``; a step
-        for which each such bound stays above its floor keeps every arc there
-        (the first arc to reach its floor would contradict its own bound). Two
-        choices of floor are both rigorous and the longer step is taken:
-        ``f = d_c`` for every arc (room ``gap``), and ``f_k = d_c + gap_k / 2``
-        (room ``gap / 2``, much smaller ``M`` while the arcs are far from
-        ``d_c``). Each arc's allowance is the larger of the first-order step
-        (``|rho'| <= 2``) and the root of the quadratic bound.
-        """
-        mu = np.asarray(self.system.mu)
-        tgt = self.targets
-
-        def step(floor: np.ndarray, room: np.ndarray) -> float:
-            inv = 2.0 / floor
-            big_m = mu + mu[tgt] + inv + inv[tgt]
-            second = (rate + np.sqrt(rate**2 + 2.0 * big_m * room)) / big_m
-            return float(np.maximum(0.5 * room, second).min())
-
-        d_c = np.full_like(gap, self.d_c)
-        return max(step(d_c, gap), step(d_c + 0.5 * gap, 0.5 * gap))
+    def _safe_steps(self, xs: np.ndarray) -> np.ndarray:
+        """`cbopt.sampling.safe_steps` of flat states (K, 3n) of this system."""
+        return safe_steps(xs, self.targets, self.alpha, self.mu, self.d_c)
 
     def _try(self, x: np.ndarray, h: float) -> np.ndarray | None:
         try:
@@ -531,8 +538,6 @@ class _Runner:
                 hi = mid
             else:
                 lo, x_lo = mid, x_mid
-            if self._rho_min(x_lo)[0] - self.d_c <= 1e-9 * max(1.0, self.d_c):
-                break
         if self._rho_min(x_lo)[0] - self.d_c > 1e-6 * max(1.0, self.d_c):
             return x_lo, t + lo, None, f"integrator failed near t = {t + lo:.6g} before a collision"
         return x_lo, t + lo, self._rho_min(x_lo)[1], None
@@ -565,6 +570,7 @@ def _make_trajectory(system, t_out, xs, arc, failure, runner: _Runner, how: Inte
         "atol": how.atol,
         "refined_intervals": runner.refinements,
         "resampled_intervals": runner.resampled,
+        "second_order_intervals": runner.second_order,
         "multistep": how.multistep,
         "rhs": fast_dynamics(runner.structure)[1],
     }

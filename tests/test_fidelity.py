@@ -20,6 +20,7 @@ from cbopt.classify import classify
 from cbopt.equilibria import ANGLE_TOL, circling, pure_shape, rectilinear
 from cbopt.initial import state_from_shape
 from cbopt.placement import place_agent
+from cbopt.sampling import safe_steps
 from cbopt.stability import stability
 
 from _helpers import hypothesis_settings
@@ -345,3 +346,88 @@ def test_a_small_exact_lag_is_still_placed():
     lag = 1e-4  # alpha_b = 5e-5, five times DEGENERATE: small but a real station
     p = place_agent(fig2b_cycle(), 4, lag, parents=[1])
     assert p.success and p.alpha == pytest.approx(lag / 2, abs=1e-7)  # EXACT in the lag
+
+
+# ============================================== careful collision path: safe steps
+def full_rhs_numpy(targets, alpha, mu):
+    """The unicycle CB model (paper eqs 1, 6), numpy: u = mu sin(kappa - alpha) + w."""
+
+    def f(_, y):
+        x = y.reshape(-1, 3)
+        d = x[targets, :2] - x[:, :2]
+        rho = np.hypot(d[:, 0], d[:, 1])
+        los = np.arctan2(d[:, 1], d[:, 0])
+        kappa, theta = los - x[:, 2], los + PI - x[targets, 2]
+        u = mu * np.sin(kappa - alpha) + (np.sin(kappa) + np.sin(theta)) / rho
+        return np.column_stack([np.cos(x[:, 2]), np.sin(x[:, 2]), u]).ravel()
+
+    return f
+
+
+def min_arc_over(x0, h, targets, alpha, mu):
+    """Smallest arc length on [0, h] from x0 (scipy, tight tolerances, dense samples)."""
+    sol = solve_ivp(
+        full_rhs_numpy(targets, alpha, mu), (0, h), x0, rtol=1e-11, atol=1e-13, dense_output=True
+    )
+    assert sol.status == 0
+    xs = sol.sol(np.linspace(0, h, 2001)).T.reshape(2001, -1, 3)
+    d = xs[:, targets, :2] - xs[:, :, :2]
+    return float(np.min(np.hypot(d[..., 0], d[..., 1])))
+
+
+@st.composite
+def near_contact_states(draw):
+    """Fig 2's graph with agent 4 just above d_c behind agent 1 (tail chase or not)."""
+    d_c = draw(st.sampled_from([1e-3, 1e-2]))
+    a4 = draw(st.floats(-PI, PI))
+    alpha = np.array([2 * PI / 3, 2 * PI / 3, 2 * PI / 3, a4])
+    mu = np.array(draw(st.lists(st.floats(0.2, 2.0), min_size=4, max_size=4)))
+    theta4 = draw(st.one_of(st.just(PI + a4), st.floats(-PI, PI)))  # tail chase or any
+    kick = np.array([0.0, 0.0, 0.0, draw(st.floats(-0.5, 0.5))])  # agent 4 off the manifold
+    rho4 = d_c * draw(st.floats(1.05, 5.0))
+    s = cb_system("1>2,2>3,3>1,4>1", alpha)
+    x0 = state_from_shape(s, [PI, PI, PI, theta4], [1.0, 1.0, 1.0, rho4], kappa=alpha + kick)
+    return np.asarray(x0), alpha, mu, d_c
+
+
+@hypothesis_settings(max_examples=60)
+@given(near_contact_states())
+def test_safe_steps_keep_every_arc_above_the_collision_distance(case):
+    x0, alpha, mu, d_c = case
+    targets = np.array([1, 2, 0, 0])
+    h = float(safe_steps(x0[None, :], targets, alpha, mu, d_c)[0])
+    assert h > 0
+    assert min_arc_over(x0, h, targets, alpha, mu) >= d_c * (1 - 1e-9)
+
+
+def test_safe_steps_are_exact_head_on_and_long_in_a_tail_chase():
+    # head on, 1 apart: rho = 1 - 2t reaches d_c at exactly (1 - d_c)/2
+    x = np.array([[0.0, 0.0, 0.0, 1.0, 0.0, PI]])
+    (h,) = safe_steps(x, np.array([1, 0]), np.zeros(2), np.ones(2), 1e-3)
+    assert h == pytest.approx((1 - 1e-3) / 2, rel=1e-12)
+    # Fig 2c's agent 4 tail-chasing agent 1 at 1.2 d_c: far beyond the first-order gap/2
+    alpha = np.array([2 * PI / 3] * 3 + [-PI / 5])
+    s = cb_system("1>2,2>3,3>1,4>1", alpha)
+    x0 = state_from_shape(s, [PI, PI, PI, PI - PI / 5], [150.0, 150.0, 150.0, 1.2e-3])
+    targets, mu = np.array([1, 2, 0, 0]), np.ones(4)
+    (h,) = safe_steps(np.asarray(x0)[None, :], targets, alpha, mu, 1e-3)
+    assert h > 100 * 0.5 * 0.2e-3
+    assert min_arc_over(np.asarray(x0), h, targets, alpha, mu) >= 1e-3
+
+
+@pytest.mark.parametrize(
+    ("d0", "dtheta", "t_ref"), [(2e-3, 0.2, 4.0822715), (1.5e-3, 0.5, 2.7285345)]
+)
+def test_tail_chase_collision_time_matches_scipy(d0, dtheta, t_ref):
+    """Agent 4 closes slowly on agent 1 (Fig 2c's cycle, alpha_4 = -pi/5).
+
+    t_ref: scipy LSODA with a terminal event at rtol 1e-12 (4.08227148, 2.72853449), and
+    Radau agrees to 1e-6; the crossing is slow, so its time is sensitive to the tolerance.
+    """
+    alpha = (2 * PI / 3,) * 3 + (-PI / 5,)
+    s = cb_system("1>2,2>3,3>1,4>1", alpha)
+    x0 = state_from_shape(s, [PI, PI, PI, PI - PI / 5 + dtheta], [1.0, 1.0, 1.0, d0])
+    traj = simulate(s, x0, np.linspace(0, 20, 81), rtol=1e-10, atol=1e-12)
+    assert traj.status == "collision" and traj.collision.agents == (4, 1)
+    assert traj.collision.time == pytest.approx(t_ref, abs=2e-6)
+    assert np.all(np.isfinite(traj.states)) and traj.rho.min() >= 1e-3 * (1 - 1e-9)

@@ -428,8 +428,11 @@ def test_resampling_unsafe_samples_changes_speed_only(seed, monkeypatch):
     careful = simulate(system, x0, t)
     assert careful.stats["resampled_intervals"] == 0
     if seed != 44:  # the collision's approach is left to the careful path
-        assert fast.stats["resampled_intervals"] > 0
-        assert fast.stats["refined_intervals"] < careful.stats["refined_intervals"]
+        # vouched for without the careful path: re-sampled, or by the second-order bound
+        assert fast.stats["resampled_intervals"] + fast.stats["second_order_intervals"] > 0
+        assert fast.stats["refined_intervals"] <= careful.stats["refined_intervals"]
+        if fast.stats["resampled_intervals"]:
+            assert fast.stats["refined_intervals"] < careful.stats["refined_intervals"]
     assert fast.status == careful.status == ("collision" if seed == 44 else "success")
     assert fast.time.shape == careful.time.shape
     if seed == 44:
