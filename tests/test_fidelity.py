@@ -16,8 +16,9 @@ from scipy.integrate import solve_ivp
 from test_stability import independent_spectrum, same_spectrum, similarity_rhs_numpy
 
 from cbopt import cb_system, manifold_state, simulate
+from cbopt.bench.accuracy import AccuracyRow, accuracy_rows, write_accuracy
 from cbopt.classify import classify
-from cbopt.equilibria import ANGLE_TOL, circling, pure_shape, rectilinear
+from cbopt.equilibria import ANGLE_TOL, circling, component_system, pure_shape, rectilinear
 from cbopt.initial import state_from_shape
 from cbopt.placement import place_agent
 from cbopt.sampling import safe_steps
@@ -301,6 +302,21 @@ def test_slow_spiral_cap_is_reported():
     assert "0.0073 per unit tau" in out.message and "tau_cap = 1000" in out.message
 
 
+def test_slow_spiral_beside_a_settled_component():
+    """Two components: the circling 2-cycle settles at once, the spiral sets the horizon."""
+    tau = math.asin(1.46 / 3)
+    a1 = tau + 0.01
+    s = cb_system("1>2,2>1,3>1,4>5,5>4", [a1, a1 + PI - 0.02, tau + PI / 2, PI / 3, 2 * PI / 3])
+    eq = pure_shape(component_system(s, 0), 1)
+    theta = np.concatenate([eq.theta + np.array([0.0, 0.0, 0.3]), [2 * PI / 3, PI / 3]])
+    frames = np.array([[0.0, 0.0, 0.0], [500.0, 0.0, 0.0]]).T
+    x0 = state_from_shape(s, theta, np.array([1.0, 1.0, 80.0, 1.0, 1.0]), frame=frames)
+    out = classify(simulate(s, x0, np.linspace(0.0, 20.0, 201)))
+    assert out.kind == "pure_shape", out.message
+    assert out.numbers["candidate"] == "pure_shape k=1 (component 0)"
+    assert out.numbers["slowest_rate_tau"] == pytest.approx(0.0073, abs=5e-5)
+
+
 def test_settled_runs_do_not_look_up_equilibria(monkeypatch):
     """Ordinary cases stay cheap: no stability analysis when the first horizon settles."""
     import sys
@@ -431,3 +447,30 @@ def test_tail_chase_collision_time_matches_scipy(d0, dtheta, t_ref):
     assert traj.status == "collision" and traj.collision.agents == (4, 1)
     assert traj.collision.time == pytest.approx(t_ref, abs=2e-6)
     assert np.all(np.isfinite(traj.states)) and traj.rho.min() >= 1e-3 * (1 - 1e-9)
+
+
+# ================================================================ accuracy study
+def test_accuracy_study_rows_converge_and_the_table_lists_them(tmp_path):
+    rows = accuracy_rows(cases=("fig2d_periodic",), rtols=(1e-6, 1e-10), quick=True)
+    assert len(rows) == 4 and all(isinstance(r, AccuracyRow) for r in rows)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        rows[0].rtol = 1.0
+    by = {(r.method.split()[0], r.rtol): r for r in rows}
+    for method in ("cbopt", "scipy"):
+        loose, tight = by[(method, 1e-6)], by[(method, 1e-10)]
+        assert tight.end_error < 1e-2 * loose.end_error  # four orders of rtol buy >= two
+        assert tight.e_drift < 1e-2 * loose.e_drift
+        assert tight.e_drift < 1e-7
+    # E drift, recomputed here from a cbopt run at the same settings
+    s = cb_system("1>2,2>3,3>1,4>1", (PI / 3, 7 * PI / 12, PI / 12, PI / 2))
+    eq = circling(s)
+    x0 = state_from_shape(
+        s, [*eq.theta[:3], PI / 2 + 0.6], [*eq.rho_tilde[:3], 1 / math.sin(PI / 3)]
+    )
+    traj = simulate(s, x0, np.linspace(0, 10.0, 201), rtol=1e-10, atol=1e-12)
+    rt = traj.rho[:, 3] / traj.rho[:, 0]
+    energy = rt * (1 + np.sin(traj.theta[:, 3])) - rt**2 * math.sin(PI / 3)
+    assert by[("cbopt", 1e-10)].e_drift == pytest.approx(np.ptp(energy), rel=0.5, abs=1e-12)
+    path = write_accuracy(tmp_path / "accuracy.md", rows)
+    table = [line for line in path.read_text().splitlines() if line.startswith("| fig2d")]
+    assert len(table) == 4 and "| 1e-10 | 1e-12 |" in table[-1]
