@@ -217,6 +217,7 @@ def write_accuracy(path: Path | str, rows: Sequence[AccuracyRow]) -> Path:
         f"orbit) against DOP853 at rtol {REFERENCE_RTOL:g}, atol {REFERENCE_ATOL:g}; "
         "atol = rtol / 100 in every run. Written by `python -m cbopt.bench.accuracy`.",
         "",
+        "",
     ]
     path.write_text("\n".join(head) + accuracy_markdown(rows))
     return path
