@@ -244,7 +244,7 @@ def simulate(
     >>> import numpy as np
     >>> from cbopt import cb_system, random_state
     >>> s = cb_system("1>2,2>1", alpha=[1.0, 2.0])
-    >>> traj = simulate(s, random_state(s.graph, seed=0), np.linspace(0, 5, 11))
+    >>> traj = simulate(s, random_state(s.graph, seed=1), np.linspace(0, 5, 11))
     >>> traj.status
     'success'
     """
