@@ -14,6 +14,7 @@ import math
 import re
 from typing import NamedTuple
 
+from ._limits import short_text
 from .errors import ParameterError
 
 MAX_NESTING = 100
@@ -48,7 +49,7 @@ class _Context(NamedTuple):
 
     def error(self, problem: str, hint: str = "") -> ParameterError:
         """Build a one-line error naming the problem and quoting the input."""
-        message = f"{problem} in {self.kind} {self.text!r}"
+        message = f"{problem} in {self.kind} {short_text(self.text)}"
         return ParameterError(f"{message}{hint}")
 
 
@@ -212,7 +213,7 @@ def _evaluate(text: str, kind: str, allow_unit: bool) -> float:
         raise ParameterError(f"{kind} must be given as a string, got {type(text).__name__}")
     ctx = _Context(text, kind)
     if not text.strip():
-        raise ParameterError(f"{kind} {text!r} is empty")
+        raise ParameterError(f"{kind} {short_text(text)} is empty")
     tokens = _tokenize(ctx)
     _check_parentheses(tokens, ctx)
     parser = _Parser(tokens, ctx)

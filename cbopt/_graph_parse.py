@@ -42,8 +42,24 @@ def _checked_label(value: object, where: str = "") -> Label:
     """Return the canonical label for `value` or raise a GraphError."""
     label = _as_label(value)
     if label is None:
-        raise GraphError(f"bad agent {value!r}{where}: use {_LABEL_RULE}")
+        shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
+        raise GraphError(f"bad agent {shown}{where}: use {_LABEL_RULE}")
     return label
+
+
+def parse_label(text: object, where: str = "") -> Label:
+    """The label `text` names: ASCII digits are the int label, else a name.
+
+    The one label grammar of cbopt (graphs, per-agent lists, events, options):
+    ``"4"`` is ``4``, ``"a_1"`` is ``"a_1"``; anything else, including non-ASCII
+    digits such as ``"٤"``, is a `GraphError` naming it (and `where` it was).
+
+    Examples
+    --------
+    >>> parse_label(" 4 "), parse_label("lead")
+    (4, 'lead')
+    """
+    return _checked_label(text.strip() if isinstance(text, str) else text, where)
 
 
 def _format_labels(labels: Sequence[Label], limit: int = 10) -> str:

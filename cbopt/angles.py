@@ -42,6 +42,8 @@ import numpy as np
 
 from ._angle_expr import MAX_NESTING as MAX_NESTING
 from ._angle_expr import _evaluate
+from ._graph_parse import _as_label
+from ._limits import short_list, short_text
 from .errors import ParameterError
 
 __all__ = [
@@ -261,13 +263,14 @@ def _split_top_level(text: str) -> list[str]:
             depth -= 1
             if depth < 0:
                 raise ParameterError(
-                    f"unbalanced parentheses (unmatched ')' at position {i + 1}) in {text!r}"
+                    f"unbalanced parentheses (unmatched ')' at position {i + 1}) in "
+                    f"{short_text(text)}"
                 )
         elif ch == "," and depth == 0:
             parts.append(text[start:i])
             start = i + 1
     if depth > 0:
-        raise ParameterError(f"unbalanced parentheses ({depth} missing ')') in {text!r}")
+        raise ParameterError(f"unbalanced parentheses ({depth} missing ')') in {short_text(text)}")
     parts.append(text[start:])
     return parts
 
@@ -286,11 +289,11 @@ def _items(text: str, what: str) -> list[str]:
     if not isinstance(text, str):
         raise ParameterError(f"{what} must be given as a string, got {type(text).__name__}")
     if not text.strip():
-        raise ParameterError(f"{what} {text!r} is empty")
+        raise ParameterError(f"{what} {short_text(text)} is empty")
     items = _split_top_level(text)
     for number, item in enumerate(items, start=1):
         if not item.strip():
-            raise ParameterError(f"entry {number} of {text!r} is empty (stray comma?)")
+            raise ParameterError(f"entry {number} of {short_text(text)} is empty (stray comma?)")
     return items
 
 
@@ -335,14 +338,16 @@ def parse_assignments(text: str, parse: Callable[[str], float] = parse_angle) ->
     for item in _items(text, "assignment list"):
         key, sep, value = item.partition("=")
         key = key.strip()
+        entry = short_text(item.strip(), 30)
         if not sep:
             raise ParameterError(
-                f"missing '=' in entry {item.strip()!r} of {text!r}; write agent=value"
+                f"missing '=' in entry {entry} of {short_text(text)}; write agent=value"
             )
         if not key:
-            raise ParameterError(f"empty agent label in entry {item.strip()!r} of {text!r}")
+            raise ParameterError(f"empty agent label in entry {entry} of {short_text(text)}")
         if key in result:
-            raise ParameterError(f"agent {key} given twice in {text!r}")
+            shown = key if len(key) <= 30 else short_text(key, 30)
+            raise ParameterError(f"agent {shown} given twice in {short_text(text)}")
         result[key] = _parse_value(value, key, parse)
     return result
 
@@ -356,6 +361,14 @@ def _label_index(labels: Sequence[L]) -> dict[str, L]:
             raise ParameterError(f"agent labels {index[key]!r} and {label!r} both read as {key!r}")
         index[key] = label
     return index
+
+
+def _own_key(key: str, index: dict[str, L]) -> str | None:
+    """The `index` key an assignment's key names: as written, or as a label (``04`` is 4)."""
+    if key in index:
+        return key
+    label = _as_label(key)
+    return str(label) if label is not None and str(label) in index else None
 
 
 def parse_angle_list(
@@ -403,22 +416,28 @@ def parse_angle_list(
     True
     """
     index = _label_index(labels)
-    agents = ", ".join(index)
+    agents = short_list(index)
     items = _items(text, f"--{name}")
     if any("=" in item for item in items):
-        given = parse_assignments(text, parse)
-        unknown = [key for key in given if key not in index]
-        if unknown:
-            raise ParameterError(f"unknown agent {unknown[0]!r} in --{name}; agents are {agents}")
+        given: dict[str, float] = {}
+        for key, value in parse_assignments(text, parse).items():
+            own = _own_key(key, index)
+            if own is None:
+                raise ParameterError(
+                    f"unknown agent {short_text(key, 30)} in --{name}; agents are {agents}"
+                )
+            if own in given:
+                raise ParameterError(f"agent {own} given twice in --{name}")
+            given[own] = value
         missing = [key for key in index if key not in given]
         if missing:
             plural = "s" if len(missing) > 1 else ""
-            raise ParameterError(f"no {name} for agent{plural} {', '.join(missing)}")
+            raise ParameterError(f"no {name} for agent{plural} {short_list(missing)}")
         return {label: given[key] for key, label in index.items()}
     if len(items) != len(index):
         raise ParameterError(
             f"{len(index)} {_value_word(parse)}s needed (agents {agents}), got {len(items)}"
-            f" in --{name} {text!r}"
+            f" in --{name} {short_text(text)}"
         )
     return {
         label: _parse_value(item, label, parse)

@@ -14,11 +14,13 @@ solution, every alpha where
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .equilibria import Equilibrium, circling, pure_shape, rectilinear
+from .errors import ParameterError
 from .graph import Label
 from .stability import stability
 from .system import CBSystem
@@ -99,9 +101,24 @@ def _equilibrium(system: CBSystem, kind: str, k: int | None) -> Equilibrium:
     return pure_shape(system, int(k))
 
 
+def equilibrium_at(
+    system: CBSystem, label: Label, alpha: float, kind: str, k: int | None = None
+) -> Equilibrium:
+    """The `kind` (and `k`) equilibrium of `system` with agent `label`'s alpha set to `alpha`.
+
+    Examples
+    --------
+    >>> import math
+    >>> from cbopt import cb_system
+    >>> s = cb_system("1>2,2>1", [math.pi / 3, 2 * math.pi / 3])
+    >>> equilibrium_at(s, 2, 0.5, "circling").exists
+    False
+    """
+    return _equilibrium(system.with_alpha({label: alpha}), kind, k)
+
+
 def _evaluate(system: CBSystem, label: Label, value: float, kind: str, k: int | None):
-    s = system.with_alpha({label: value})
-    eq = _equilibrium(s, kind, k)
+    eq = equilibrium_at(system, label, value, kind, k)
     if not eq.exists:
         return eq, None
     return eq, stability(eq)
@@ -141,10 +158,14 @@ def sweep_alpha(
     [1.570796]
     """
     if kind not in ("circling", "pure_shape", "rectilinear"):
-        raise ValueError(f"unknown equilibrium kind {kind!r}")
+        raise ParameterError(f"unknown equilibrium kind {kind!r}")
     if kind == "pure_shape" and k is None:
-        raise ValueError("kind='pure_shape' needs k")
-    alphas = np.asarray(alphas, dtype=float)
+        raise ParameterError("kind='pure_shape' needs k")
+    if not (math.isfinite(xtol) and xtol > 0):
+        raise ParameterError(f"xtol must be finite and > 0, got {xtol}")
+    alphas = np.asarray(alphas, dtype=float).reshape(-1)
+    if alphas.size == 0 or not np.all(np.isfinite(alphas)):
+        raise ParameterError("alphas must be one or more finite angles")
     label = system.graph.label(system.graph.index(label))
     results = [_evaluate(system, label, a, kind, k) for a in alphas]
     dim = max((len(r.eigenvalues_tau) for _, r in results if r is not None), default=0)
@@ -209,12 +230,23 @@ def _events(system, label, alphas, exists, max_real, kind, k, xtol) -> list[Even
     return out
 
 
+BISECT_STEPS = 200
+"""Most halvings of an event's bracket (2^-200 of any double bracket is below eps)."""
+
+
 def _bisect(same_as_left, lo: float, hi: float, xtol: float) -> float:
-    """Boundary between lo (predicate true) and hi (false), to xtol."""
-    while hi - lo > xtol:
+    """Boundary between lo (predicate true) and hi (false), to xtol.
+
+    The width is also relative (four ulps of the larger end), since a bracket at
+    ``alpha ~ 1e7`` cannot shrink to an absolute 1e-10, and at most `BISECT_STEPS`
+    halvings are made.
+    """
+    for _ in range(BISECT_STEPS):
+        if hi - lo <= max(xtol, 4 * np.spacing(max(abs(lo), abs(hi)))):
+            break
         mid = 0.5 * (lo + hi)
         if same_as_left(mid):
             lo = mid
         else:
             hi = mid
-    return 0.5 * (lo + hi)
+    return float(0.5 * (lo + hi))

@@ -1,4 +1,9 @@
-"""Exception types raised by cbopt for bad user input and failed solves."""
+"""Exception types raised by cbopt for bad user input and failed solves.
+
+Every error cbopt raises on purpose is a `CBoptError`; the command line turns
+one into a short message on stderr and exit code 2. Anything else reaching the
+command line is a bug in cbopt and is reported as an internal error (exit 1).
+"""
 
 
 class CBoptError(ValueError):
@@ -19,3 +24,11 @@ class ParameterError(CBoptError):
 
 class SimulationError(CBoptError):
     """A simulation request cannot be carried out as asked."""
+
+
+class OutputError(CBoptError):
+    """An output file or folder cannot be written as named (checked before any work)."""
+
+
+class TooLargeError(CBoptError):
+    """A request would need more memory or time than it can have (the message says how much)."""

@@ -19,8 +19,9 @@ All algorithms are iterative and O(n) or O(n log n), so graphs of 1e5 agents (lo
 deep chains) build and decompose in a fraction of a second.
 
 This module holds `PursuitGraph` and the constructors `cycle`, `cycle_with_branches`,
-`chain` and `random_graph`; it re-exports `Label` (from `cbopt._graph_parse`, label and
-arc parsing) and `Component` (from `cbopt._decompose`, the cycle/tier decomposition).
+`chain` and `random_graph`; it re-exports `Label` and `parse_label` (from
+`cbopt._graph_parse`, label and arc parsing: the one label grammar, used for every label
+cbopt reads) and `Component` (from `cbopt._decompose`, the cycle/tier decomposition).
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ from ._graph_parse import (
     _format_labels,
     _parse_arc,
 )
+from ._graph_parse import parse_label as parse_label
 from .errors import GraphError
 
 _EMPTY = "empty pursuit graph: give arcs like '1>2,2>1'"

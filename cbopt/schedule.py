@@ -22,9 +22,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._limits import short_text
 from .angles import parse_angle, parse_number
 from .errors import SimulationError
-from .graph import Label
+from .graph import Label, parse_label
 from .simulate import Collision, Trajectory, simulate
 from .system import CBSystem
 
@@ -228,51 +229,54 @@ def parse_event(text: str) -> Event:
     """Parse a CLI event: ``"40:join 5>4 alpha=pi/6"``, ``"60:lose 2"``, ``"60:leave 2"``.
 
     Options after the agent: ``alpha=`` and ``mu=`` (join), ``retarget=reject|target``
-    (lose, leave). Labels that are digit strings become ints.
+    (lose, leave). Labels follow `cbopt.graph.parse_label`: ASCII digit strings
+    become ints, names stay strings, anything else is refused.
 
     Examples
     --------
     >>> parse_event("60:lose 2 retarget=target")
     Loss(time=60.0, agent=2, retarget='target', reason='lost')
     """
+    if not isinstance(text, str):
+        raise SimulationError(f"an event is written as text, got {type(text).__name__}")
+    shown = short_text(text)
     m = _EVENT.match(text)
     if not m:
         raise SimulationError(
-            f"bad event {text!r}: expected 'T:join A>B alpha=X', 'T:lose A' or 'T:leave A'"
+            f"bad event {shown}: expected 'T:join A>B alpha=X', 'T:lose A' or 'T:leave A'"
         )
     time = parse_number(m["time"])
     words = m["rest"].split()
-    head, opts = words[0], _options(words[1:], text)
+    head, opts = words[0], _options(words[1:], shown)
     kind = m["kind"].lower()
+    where = f" in event {shown}"
     if kind == "join":
         if ">" not in head:
-            raise SimulationError(f"bad event {text!r}: a join needs 'agent>target'")
-        agent, target = (_label(s) for s in head.split(">", 1))
+            raise SimulationError(f"bad event {shown}: a join needs 'agent>target'")
+        agent, target = (parse_label(s, where) for s in head.split(">", 1))
         if "alpha" not in opts:
-            raise SimulationError(f"bad event {text!r}: a join needs alpha=...")
+            raise SimulationError(f"bad event {shown}: a join needs alpha=...")
         unknown = set(opts) - {"alpha", "mu"}
         if unknown:
-            raise SimulationError(f"bad event {text!r}: unknown option {sorted(unknown)[0]!r}")
+            raise SimulationError(f"bad event {shown}: unknown option {sorted(unknown)[0]!r}")
         return Join(
             time, agent, target, parse_angle(opts["alpha"]), parse_number(opts.get("mu", "1"))
         )
     unknown = set(opts) - {"retarget"}
     if unknown:
-        raise SimulationError(f"bad event {text!r}: unknown option {sorted(unknown)[0]!r}")
+        raise SimulationError(f"bad event {shown}: unknown option {sorted(unknown)[0]!r}")
     reason = "lost" if kind == "lose" else "left"
-    return Loss(time, _label(head), opts.get("retarget", "reject"), reason)
+    return Loss(time, parse_label(head, where), opts.get("retarget", "reject"), reason)
 
 
-def _options(words: Sequence[str], text: str) -> dict[str, str]:
+def _options(words: Sequence[str], shown: str) -> dict[str, str]:
     out = {}
     for w in words:
         if "=" not in w:
-            raise SimulationError(f"bad event {text!r}: expected key=value, got {w!r}")
+            raise SimulationError(f"bad event {shown}: expected key=value, got {short_text(w)}")
         k, v = w.split("=", 1)
-        out[k.strip().lower()] = v.strip()
+        key = k.strip().lower()
+        if key in out:
+            raise SimulationError(f"bad event {shown}: {key}= given twice")
+        out[key] = v.strip()
     return out
-
-
-def _label(token: str) -> Label:
-    token = token.strip()
-    return int(token) if token.isdigit() else token

@@ -2,18 +2,26 @@
 
 Every command takes ``--help``; most take ``--json`` and then print exactly one
 JSON object on stdout. Bad input exits with code 2 and a one-line message on
-stderr (no traceback). One module per command group; each adds its parsers.
+stderr naming what to change (no traceback), checked before any work is done.
+An unexpected exception is a bug in cbopt: it exits with code 1 and a one-line
+"internal error" (``CBOPT_DEBUG=1`` shows the traceback). One module per command
+group; each adds its parsers.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import warnings
 from collections.abc import Sequence
 
 from ..errors import CBoptError
 from . import analysis, bench, place, simulate, study
-from .common import EXIT_BAD_INPUT, Parser
+from .common import EXIT_BAD_INPUT, Parser, short_message
+
+EXIT_INTERNAL = 1
+EXIT_INTERRUPTED = 130
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -35,20 +43,43 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _fail(message: str, code: int, lines: int = 1) -> int:
+    print(short_message(message, lines), file=sys.stderr)
+    return code
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``cbopt`` console script."""
+    """Entry point of the ``cbopt`` console script.
+
+    Returns the exit code: 0 done, 1 an internal error (or what a command
+    documents, e.g. infeasible placements, failed study cases), 2 bad input,
+    130 interrupted.
+    """
     args = build_parser().parse_args(argv)
-    try:
-        return int(args.run(args) or 0)
-    except CBoptError as exc:
-        print(f"cbopt: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except OSError as exc:  # an output path that cannot be written
-        print(
-            f"cbopt: error: cannot write {exc.filename or ''}: {exc.strerror or exc}",
-            file=sys.stderr,
-        )
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("cbopt: interrupted", file=sys.stderr)
-        return 130
+    with warnings.catch_warnings(record=True) as caught:  # shown only after a success
+        try:
+            code = int(args.run(args) or 0)
+        except CBoptError as exc:
+            return _fail(f"cbopt: error: {exc}", EXIT_BAD_INPUT)
+        except MemoryError:
+            return _fail(
+                "cbopt: error: out of memory: ask for a smaller run (fewer samples, agents "
+                "or points)",
+                EXIT_BAD_INPUT,
+            )
+        except OSError as exc:  # a file that cannot be read or written
+            where = f"{exc.filename}: " if exc.filename else ""
+            return _fail(f"cbopt: error: {where}{exc.strerror or exc}", EXIT_BAD_INPUT)
+        except KeyboardInterrupt:
+            return _fail("cbopt: interrupted", EXIT_INTERRUPTED)
+        except Exception as exc:
+            if os.environ.get("CBOPT_DEBUG", "") not in ("", "0"):
+                raise
+            return _fail(
+                f"cbopt: internal error: {type(exc).__name__}: {short_message(str(exc))} "
+                "(a bug in cbopt: please report it; set CBOPT_DEBUG=1 to see the traceback)",
+                EXIT_INTERNAL,
+            )
+    for w in caught:  # a successful run shows its warnings, each once
+        warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    return code

@@ -4,10 +4,27 @@ from __future__ import annotations
 
 import argparse
 import math
-from pathlib import Path
 
-from ..errors import CBoptError
-from .common import add_system_args, header, print_json, system_from_args
+from .._limits import check_memory, short_text
+from ..errors import CBoptError, TooLargeError
+from ..graph import parse_label
+from .common import (
+    FIGURE_SUFFIXES,
+    REPORT_SUFFIXES,
+    add_system_args,
+    count,
+    header,
+    number,
+    output_file,
+    output_folder,
+    path_arg,
+    print_json,
+    system_from_args,
+)
+
+MAX_LOCUS_POINTS = 20_000
+"""Most ``locus --points``: each is an equilibrium and its spectrum, ~0.6 ms for 4 agents
+(``points * agents`` is also held to ``5 * MAX_LOCUS_POINTS``)."""
 
 
 # -------------------------------------------------------- equilibria, stability
@@ -99,17 +116,19 @@ def add_stability_parser(sub) -> None:
     add_system_args(p)
     p.add_argument(
         "--tol",
-        type=float,
+        type=number(0.0, 1.0, open_lo=True),
         default=1e-8,
         help="real parts within tol of 0 are marginal (default 1e-8)",
     )
     p.add_argument(
         "--rho-ref",
-        type=float,
+        type=number(0.0, 1e12, open_lo=True),
         default=1.0,
         help="reference arc length for real-time eigenvalues (default 1)",
     )
-    p.add_argument("--report", type=Path, help="write a Markdown report (figures beside it)")
+    p.add_argument(
+        "--report", type=path_arg, help="write a Markdown report (.md, figures beside it)"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(run=_run_stability)
 
@@ -117,19 +136,18 @@ def add_stability_parser(sub) -> None:
 def _run_stability(args: argparse.Namespace) -> int:
     from ..stability import stability_all
 
+    report = output_file(args.report, "--report", REPORT_SUFFIXES, ".md")
     system = system_from_args(args)
-    if not (0 < args.tol < math.inf and 0 < args.rho_ref < math.inf):
-        raise CBoptError("--tol and --rho-ref must be > 0")
     pairs = stability_all(system, tol=args.tol, rho_ref=args.rho_ref)
-    if args.report:
+    if report:
         from ..report import write_stability_report
 
-        write_stability_report(system, pairs, args.report)
+        write_stability_report(system, pairs, report)
     entries = [r.as_dict() if r is not None else e.as_dict() for e, r in pairs]
     if args.json:
         out = header(system) | {"equilibria": entries}
-        if args.report:
-            out["report"] = str(args.report)
+        if report:
+            out["report"] = str(report)
         print_json(out)
         return 0
     print(f"graph {system.graph.to_string()}")
@@ -145,8 +163,8 @@ def _run_stability(args: argparse.Namespace) -> int:
         print(f"    eigenvalues (tau): {eig}")
         for lab, modes in r.agents.items():
             print(f"    agent {lab}: margin {modes.margin:+.4f}")
-    if args.report:
-        print(f"report: {args.report}")
+    if report:
+        print(f"report: {report}")
     return 0
 
 
@@ -174,9 +192,14 @@ def add_periodic_parser(sub) -> None:
         help="the branch agent with alpha = +-pi/2 (default: the last agent)",
     )
     p.add_argument("--theta0", default=None, help="start theta of the orbit (angle)")
-    p.add_argument("--rho0", type=float, default=None, help="start rho_tilde of the orbit")
-    p.add_argument("--portrait", type=Path, help="write the phase portrait (PNG)")
-    p.add_argument("--figures", type=Path, help="write the paper's Figs 3a, 3b, 4 here")
+    p.add_argument(
+        "--rho0",
+        type=number(0.0, open_lo=True),
+        default=None,
+        help="start rho_tilde of the orbit (> 0)",
+    )
+    p.add_argument("--portrait", type=path_arg, help="write the phase portrait (PNG, PDF or SVG)")
+    p.add_argument("--figures", type=path_arg, help="write the paper's Figs 3a, 3b, 4 here")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(run=_run_periodic)
 
@@ -185,15 +208,17 @@ def _run_periodic(args: argparse.Namespace) -> int:
     from ..angles import parse_angle
     from ..periodic import centre, orbit_through, phase_portrait
 
+    portrait = output_file(args.portrait, "--portrait", FIGURE_SUFFIXES, ".png")
+    figures = output_folder(args.figures, "--figures")
     system = system_from_args(args)
     g = system.graph
-    label = g.labels[-1] if args.agent is None else g.label(g.index(args.agent))
+    label = g.labels[-1] if args.agent is None else g.label(g.index(parse_label(args.agent)))
     b = g.index(label)
     ref = g.components[0].reference
     sign = 1 if math.sin(system.alpha[b]) > 0 else -1
     c = centre(system.alpha[ref], sign)
-    theta0 = parse_angle(args.theta0) if args.theta0 else math.pi / 2 + 0.3
-    rho0 = args.rho0 if args.rho0 else (c.rho_tilde if c else 1.0)
+    theta0 = math.pi / 2 + 0.3 if args.theta0 is None else parse_angle(args.theta0)
+    rho0 = args.rho0 if args.rho0 is not None else (c.rho_tilde if c else 1.0)
     orbit = orbit_through(system, label, theta0, rho0)
     out = header(system) | {
         "agent": label,
@@ -219,20 +244,20 @@ def _run_periodic(args: argparse.Namespace) -> int:
         },
     }
     files = []
-    if args.portrait:
+    if portrait:
         from ..plotting import save_phase_portrait
 
         files.append(
             save_phase_portrait(
                 phase_portrait(system, label),
-                args.portrait,
+                portrait,
                 title=f"agent {label}, alpha = {sign:+d} pi/2",
             )
         )
-    if args.figures:
+    if figures:
         from ..paper import periodic_figures
 
-        files.extend(periodic_figures(args.figures))
+        files.extend(periodic_figures(figures))
     out["files"] = [str(f) for f in files]
     if args.json:
         print_json(out)
@@ -266,44 +291,101 @@ def add_locus_parser(sub) -> None:
     add_system_args(p)
     p.add_argument("--agent", required=True, help="the agent whose alpha is swept")
     p.add_argument("--kind", choices=("circling", "pure_shape", "rectilinear"), default="circling")
-    p.add_argument("--k", type=int, default=None, help="pure-shape index k")
-    p.add_argument("--range", default="-pi,pi", help='alpha range "lo,hi" (default "-pi,pi")')
-    p.add_argument("--points", type=int, default=361, help="sweep points (default 361)")
-    p.add_argument("--plot", type=Path, help="write the locus figure (PNG)")
+    p.add_argument(
+        "--k", type=count(0), default=None, help="pure-shape index k (0..m-1, m the cycle length)"
+    )
+    p.add_argument(
+        "--range",
+        default="-pi,pi",
+        help='alpha range "lo,hi", at most one turn (default "-pi,pi")',
+    )
+    p.add_argument(
+        "--points",
+        type=count(2, MAX_LOCUS_POINTS),
+        default=361,
+        help=f"sweep points (default 361, at most {MAX_LOCUS_POINTS})",
+    )
+    p.add_argument("--plot", type=path_arg, help="write the locus figure (PNG, PDF or SVG)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(run=_run_locus)
+
+
+def _alpha_range(text: str) -> tuple[float, float]:
+    """``--range "lo,hi"``: lo < hi, at most one turn (alpha is 2 pi-periodic)."""
+    from ..angles import parse_angle
+
+    parts = text.split(",")
+    if len(parts) != 2:
+        raise CBoptError(f"--range must be 'lo,hi', got {short_text(text)}")
+    lo, hi = (parse_angle(x) for x in parts)
+    if not hi > lo:
+        raise CBoptError(f"--range needs lo < hi, got {short_text(text)}")
+    if hi - lo > 2 * math.pi * (1 + 1e-12):
+        raise CBoptError(
+            f"--range {short_text(text)} spans {math.degrees(hi - lo):.6g} deg: alpha is "
+            "2 pi-periodic, give at most one turn (e.g. -pi,pi)"
+        )
+    return lo, hi
+
+
+def _check_locus(system, label, args) -> None:
+    """Refuse a pure-shape index the cycle does not have, or a sweep too large to hold."""
+    m = len(system.graph.components[0].cycle)
+    if args.kind == "pure_shape":
+        if args.k is None:
+            raise CBoptError(f"--kind pure_shape needs --k (0..{m - 1} on a {m}-agent cycle)")
+        if args.k >= m:
+            raise CBoptError(
+                f"--k {args.k}: a {m}-agent cycle has pure-shape equilibria k = 0..{m - 1}"
+            )
+    dim = 2 * system.n + 2
+    check_memory(args.points * (48 * dim + 4000), f"--points {args.points}", "ask for fewer")
+    if args.points * system.n > 5 * MAX_LOCUS_POINTS:
+        raise TooLargeError(
+            f"--points {args.points} on {system.n} agents: {args.points} spectra of size "
+            f"{dim} (points x agents = {args.points * system.n}, at most "
+            f"{5 * MAX_LOCUS_POINTS}); ask for fewer points"
+        )
 
 
 def _run_locus(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from ..angles import parse_angle
     from ..continuation import sweep_alpha
 
+    plot = output_file(args.plot, "--plot", FIGURE_SUFFIXES, ".png")
     system = system_from_args(args)
-    label = system.graph.label(system.graph.index(args.agent))
-    parts = args.range.split(",")
-    if len(parts) != 2:
-        raise CBoptError(f"--range must be 'lo,hi', got {args.range!r}")
-    lo, hi = (parse_angle(x) for x in parts)
-    if not (hi > lo and args.points >= 2):
-        raise CBoptError("--range needs lo < hi and --points >= 2")
-    if args.kind == "pure_shape" and args.k is None:
-        raise CBoptError("--kind pure_shape needs --k")
+    label = system.graph.label(system.graph.index(parse_label(args.agent)))
+    lo, hi = _alpha_range(args.range)
+    _check_locus(system, label, args)
     eps = 1e-6 * (hi - lo)
     locus = sweep_alpha(
         system, label, np.linspace(lo + eps, hi - eps, args.points), kind=args.kind, k=args.k
     )
-    if args.plot:
+    if not locus.exists.any():
+        raise CBoptError(_nowhere(system, locus, lo, hi))
+    if plot:
         from ..plotting import save_alpha_locus
 
-        save_alpha_locus(locus, args.plot, current=system.alpha[system.graph.index(label)])
+        save_alpha_locus(locus, plot, current=system.alpha[system.graph.index(label)])
     if args.json:
         print_json(header(system) | {"locus": locus.as_dict()})
         return 0
     print(f"{args.kind} equilibrium, alpha_{label} in [{lo:.4f}, {hi:.4f}] ({args.points} points)")
     for e in locus.events:
         print(f"  {e.description}")
-    if args.plot:
-        print(f"figure: {args.plot}")
+    if plot:
+        print(f"figure: {plot}")
     return 0
+
+
+def _nowhere(system, locus, lo: float, hi: float) -> str:
+    """Why a sweep found its equilibrium nowhere (the reason at its first point)."""
+    from ..continuation import equilibrium_at
+
+    name = locus.kind + ("" if locus.k is None else f" k={locus.k}")
+    first = equilibrium_at(system, locus.label, float(locus.alphas[0]), locus.kind, locus.k)
+    return (
+        f"the {name} equilibrium exists nowhere on alpha_{locus.label} in [{lo:.4g}, {hi:.4g}] "
+        f"({first.reason}): sweep another agent, --kind or --k"
+    )

@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 
 from ..errors import CBoptError
-from .common import jsonable
+from .common import jsonable, output_file, output_folder, path_arg
 
 
 # -------------------------------------------------------------------- bench
@@ -23,11 +23,14 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--quick", action="store_true", help="fewer repeats, smaller sizes")
     p.add_argument(
-        "--json", type=Path, metavar="FILE", help="also write the results as a JSON list to FILE"
+        "--json",
+        type=path_arg,
+        metavar="FILE",
+        help="also write the results as a JSON list to FILE (.json)",
     )
     p.add_argument(
         "--out",
-        type=Path,
+        type=path_arg,
         default=Path("results/bench"),
         help="folder for bench.json and bench.md (default results/bench)",
     )
@@ -37,6 +40,10 @@ def add_parser(sub) -> None:
 def _run_bench(args: argparse.Namespace) -> int:
     if importlib.util.find_spec("scipy") is None:
         raise CBoptError("cbopt bench needs scipy for its baselines: pip install scipy")
+    output_folder(args.out, "--out")
+    for name in ("bench.json", "bench.md"):
+        output_file(args.out / name, "--out", (".json", ".md"))
+    json_path = output_file(args.json, "--json", (".json",), ".json")
     from ..bench import TARGETS, environment, format_notes, format_table, run_benchmarks
 
     results = run_benchmarks(quick=args.quick, targets=TARGETS)
@@ -49,9 +56,9 @@ def _run_bench(args: argparse.Namespace) -> int:
     (args.out / "bench.md").write_text(
         f"# cbopt bench\n\n{env}\n\n{table}\n\n## Notes\n\n{notes}\n"
     )
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(jsonable(rows), indent=2))
+    if json_path:
+        json_path.parent.mkdir(parents=True, exist_ok=True)
+        json_path.write_text(json.dumps(jsonable(rows), indent=2))
     print()
     print(table)
     return 0

@@ -1,27 +1,158 @@
-"""Shared pieces of the command line: system arguments, JSON output, errors."""
+"""Shared pieces of the command line: system arguments, checked values, outputs, JSON.
+
+Everything a command is given is checked before it does any work: numbers and
+counts by the argparse types `number` and `count` (one ASCII-digit integer
+grammar, the angle module's expression grammar for numbers), output files and
+folders by `output_file` and `output_folder` (suffix, not a folder, a writable
+place to create it in), and sizes by `cbopt._limits.check_memory`.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
 import math
+import os
+import re
+from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import numpy as np
 
+from .._limits import short_text
 from ..angles import parse_angle_list, parse_number
+from ..errors import CBoptError, OutputError
 from ..graph import PursuitGraph
 from ..system import CBSystem
 
 EXIT_BAD_INPUT = 2
+FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
+"""What the figure writers of `cbopt.plotting` accept (``.png`` is added when none)."""
+ANIMATION_SUFFIXES = (".gif",)
+REPORT_SUFFIXES = (".md",)
+MAX_MESSAGE = 400
+"""Longest error line the command line prints (characters)."""
+_INTEGER = re.compile(r"[+-]?[0-9]+")
+
+
+def short_message(message: str, lines: int = 1) -> str:
+    """At most `lines` lines of at most `MAX_MESSAGE` characters each."""
+    kept = [
+        line if len(line) <= MAX_MESSAGE else line[: MAX_MESSAGE - 3] + "..."
+        for line in str(message).strip().splitlines()[:lines] or [""]
+    ]
+    return "\n".join(kept)
 
 
 class Parser(argparse.ArgumentParser):
     """ArgumentParser whose errors are one line on stderr with exit code 2."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(EXIT_BAD_INPUT, f"cbopt: error: {message}\n")
+        self.exit(EXIT_BAD_INPUT, f"cbopt: error: {short_message(message)}\n")
 
 
+# ---------------------------------------------------------- checked values
+def count(lo: int, hi: int | None = None) -> Callable[[str], int]:
+    """Argparse type: an integer of ASCII digits in ``[lo, hi]``."""
+
+    def parse(text: str) -> int:
+        if not _INTEGER.fullmatch(text.strip()):
+            raise argparse.ArgumentTypeError(f"expected an integer, got {short_text(text)}")
+        value = int(text)
+        if value < lo or (hi is not None and value > hi):
+            where = f">= {lo}" if hi is None else f"in {lo}..{hi}"
+            raise argparse.ArgumentTypeError(f"must be an integer {where}, got {value}")
+        return value
+
+    return parse
+
+
+def number(lo: float = -math.inf, hi: float = math.inf, *, open_lo: bool = False):
+    """Argparse type: a finite number expression (``1e-8``, ``pi/2``) in ``[lo, hi]``.
+
+    ``open_lo`` excludes `lo` itself (``number(0, open_lo=True)``: > 0).
+    """
+
+    def parse(text: str) -> float:
+        if text.strip().lower().lstrip("+-") in ("inf", "infinity", "nan"):
+            raise argparse.ArgumentTypeError(f"must be a finite number, got {short_text(text)}")
+        try:
+            value = parse_number(text)
+        except CBoptError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+        below = value <= lo if open_lo else value < lo
+        if below or value > hi:
+            left = "(" if open_lo else "["
+            raise argparse.ArgumentTypeError(f"must be in {left}{lo:g}, {hi:g}], got {text}")
+        return value
+
+    return parse
+
+
+def path_arg(text: str) -> Path:
+    """Argparse type: a non-empty path."""
+    if not text.strip() or "\0" in text:
+        raise argparse.ArgumentTypeError(f"needs a file or folder name, got {short_text(text)}")
+    return Path(text)
+
+
+# ---------------------------------------------------------------- outputs
+def _creatable(path: Path, flag: str) -> None:
+    """Refuse `path` unless its nearest existing ancestor is a writable folder."""
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OutputError(f"{flag} {path}: {parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"{flag} {path}: cannot create anything in {parent} (not writable)")
+
+
+def output_file(
+    path: Path | None, flag: str, suffixes: Sequence[str], default: str | None = None
+) -> Path | None:
+    """The file `flag` names, checked before any work (None stays None).
+
+    `default` is added when the name has no suffix (as the writers do); any other
+    suffix must be one of `suffixes`. The path must not be a folder, an existing
+    file must be writable, and a missing one creatable (missing folders are made).
+    """
+    if path is None:
+        return None
+    if path.is_dir():
+        raise OutputError(f"{flag} {path} is a folder: give a file name such as {path / 'x'}")
+    if not path.suffix and default:
+        path = path.with_suffix(default)
+    if path.suffix.lower() not in suffixes:
+        raise OutputError(
+            f"{flag} {path}: cannot write a {path.suffix or 'suffix-less'} file; use a name "
+            f"ending in {', '.join(suffixes)}"
+        )
+    if path.is_dir():
+        raise OutputError(f"{flag} {path} is a folder: give a file name such as {path / 'x'}")
+    if path.exists():
+        if not os.access(path, os.W_OK):
+            raise OutputError(f"{flag} {path}: the file is not writable")
+        return path
+    _creatable(path, flag)
+    return path
+
+
+def output_folder(path: Path | None, flag: str) -> Path | None:
+    """The folder `flag` names, checked before any work (None stays None)."""
+    if path is None:
+        return None
+    if path.exists():
+        if not path.is_dir():
+            raise OutputError(f"{flag} {path} is a file: give a folder")
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise OutputError(f"{flag} {path}: the folder is not writable")
+        return path
+    _creatable(path, flag)
+    return path
+
+
+# ---------------------------------------------------------------- systems
 def add_system_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--graph",
@@ -44,19 +175,20 @@ def system_from_args(args: argparse.Namespace) -> CBSystem:
     if "=" in args.mu or "," in args.mu:
         mu = parse_angle_list(args.mu, graph.labels, parse=parse_number, name="mu")
     else:
-        mu = {label: parse_number(args.mu) for label in graph.labels}
+        mu = dict.fromkeys(graph.labels, parse_number(args.mu))
     return CBSystem(
         graph, tuple(alpha[lab] for lab in graph.labels), tuple(mu[lab] for lab in graph.labels)
     )
 
 
+# ------------------------------------------------------------------- JSON
 def jsonable(obj):
     if isinstance(obj, dict):
         return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
         return [jsonable(v) for v in obj]
     if isinstance(obj, np.generic):
-        return obj.item()
+        return jsonable(obj.item())
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     return obj

@@ -5,9 +5,15 @@ from __future__ import annotations
 import argparse
 import math
 
+from .._limits import check_memory, format_bytes, short_text
 from ..angles import parse_angle, parse_number
-from ..errors import CBoptError, ParameterError
-from .common import add_system_args, header, print_json, system_from_args
+from ..errors import CBoptError, ParameterError, TooLargeError
+from ..graph import Label, parse_label
+from .common import add_system_args, count, header, print_json, system_from_args
+
+MAX_COVERAGE = 10_000
+"""Most agents ``--coverage`` places (dense NLP: ~70 s at 10,000, quadratic growth)."""
+COVERAGE_SECONDS = 70.0  # measured at MAX_COVERAGE new agents on Fig 2b
 
 ADD_HELP = (
     'new agent, repeatable: "4:lag=200deg" (lag behind the reference agent) or '
@@ -37,7 +43,10 @@ def add_parser(sub) -> None:
         help='fix a new agent\'s parent, repeatable: "4>1"',
     )
     p.add_argument(
-        "--coverage", type=int, metavar="K", help="add K agents, maximise the smallest gap"
+        "--coverage",
+        type=count(1),
+        metavar="K",
+        help=f"add K agents (at most {MAX_COVERAGE}), maximise the smallest gap",
     )
     p.add_argument(
         "--min-margin",
@@ -53,34 +62,68 @@ def add_parser(sub) -> None:
     p.set_defaults(run=_run_place)
 
 
-def parse_add(text: str) -> tuple[str, float, str | None]:
-    """``"4:lag=200deg,behind=2"`` -> ``("4", radians, "2")``."""
+def parse_add(text: str) -> tuple[Label, float, Label | None]:
+    """``"4:lag=200deg,behind=2"`` -> ``(4, radians, 2)``."""
+    shown = short_text(text)
     label, sep, rest = text.partition(":")
     if not sep or not label.strip() or not rest.strip():
-        raise ParameterError(f"bad --add {text!r}: write LABEL:lag=ANGLE[,behind=LABEL]")
+        raise ParameterError(f"bad --add {shown}: write LABEL:lag=ANGLE[,behind=LABEL]")
     fields: dict[str, str] = {}
     for item in rest.split(","):
         key, eq, value = (part.strip() for part in item.partition("="))
         if not eq or key not in ("lag", "behind") or not value or key in fields:
             raise ParameterError(
-                f"bad --add {text!r} at {item.strip()!r}: write LABEL:lag=ANGLE[,behind=LABEL]"
+                f"bad --add {shown} at {short_text(item.strip(), 30)}: write "
+                "LABEL:lag=ANGLE[,behind=LABEL]"
             )
         fields[key] = value
     if "lag" not in fields:
-        raise ParameterError(f"bad --add {text!r}: lag= is required")
-    return label.strip(), parse_angle(fields["lag"]), fields.get("behind")
+        raise ParameterError(f"bad --add {shown}: lag= is required")
+    where = f" in --add {shown}"
+    behind = fields.get("behind")
+    return (
+        parse_label(label, where),
+        parse_angle(fields["lag"]),
+        None if behind is None else parse_label(behind, where),
+    )
 
 
-def _parents(specs: list[str], labels: list[str]) -> dict[str, str]:
-    out = {}
+def _adds(texts: list[str]) -> list[tuple[Label, float, Label | None]]:
+    adds = [parse_add(text) for text in texts]
+    labels = [a[0] for a in adds]
+    twice = [lab for i, lab in enumerate(labels) if lab in labels[:i]]
+    if twice:
+        raise ParameterError(f"--add names agent {twice[0]} twice: give each new agent once")
+    return adds
+
+
+def _parents(specs: list[str], labels: list[Label]) -> dict[Label, Label]:
+    out: dict[Label, Label] = {}
     for spec in specs:
+        shown = short_text(spec)
         child, sep, parent = (part.strip() for part in spec.partition(">"))
         if not sep or not child or not parent:
-            raise ParameterError(f"bad --parent {spec!r}: write NEW>PARENT, e.g. 4>1")
+            raise ParameterError(f"bad --parent {shown}: write NEW>PARENT, e.g. 4>1")
+        where = f" in --parent {shown}"
+        child, parent = parse_label(child, where), parse_label(parent, where)
         if child not in labels:
-            raise ParameterError(f"--parent {spec!r}: {child} is not an agent given by --add")
+            raise ParameterError(f"--parent {shown}: {child} is not an agent given by --add")
+        if child in out:
+            raise ParameterError(f"--parent fixes agent {child}'s parent twice: give it once")
         out[child] = parent
     return out
+
+
+def _check_coverage(system, k: int) -> None:
+    """Refuse a coverage too large to solve (its NLP is dense in the new agents)."""
+    n = system.n + k
+    if k > MAX_COVERAGE:
+        hours = COVERAGE_SECONDS * (k / MAX_COVERAGE) ** 2 / 3600
+        raise TooLargeError(
+            f"--coverage {k}: the NLP couples all {k} new agents densely ({format_bytes(8 * k * n)}"
+            f" per matrix, about {hours:.2g} hours); at most {MAX_COVERAGE} agents"
+        )
+    check_memory(8 * 4 * k * n, f"--coverage {k}", "add fewer agents")
 
 
 def _run_place(args: argparse.Namespace) -> int:
@@ -91,12 +134,15 @@ def _run_place(args: argparse.Namespace) -> int:
     margin = margin if margin is None else parse_number(margin)
     sep = parse_angle(args.min_separation)
     if not (math.isfinite(sep) and 0 <= sep < 2 * math.pi):
-        raise ParameterError(f"--min-separation must be in [0, 360 deg), got {args.min_separation}")
-    adds = [parse_add(text) for text in args.add]
+        raise ParameterError(
+            f"--min-separation must be in [0, 360 deg), got {short_text(args.min_separation)}"
+        )
+    adds = _adds(args.add)
     fixed = _parents(args.parent, [a[0] for a in adds])
     if args.coverage is not None:
         if adds or fixed:
             raise CBoptError("--coverage chooses the stations itself: drop --add and --parent")
+        _check_coverage(system, args.coverage)
         result = cover(system, args.coverage, min_margin=margin, min_separation=sep)
     elif not adds:
         raise CBoptError("nothing to place: give --add LABEL:lag=ANGLE or --coverage K")
@@ -105,7 +151,7 @@ def _run_place(args: argparse.Namespace) -> int:
         parents = [fixed[label]] if label in fixed else None
         result = place_agent(system, label, lag, behind=behind, parents=parents, min_margin=margin)
     else:
-        requests = [(lab, lag, behind) if behind else (lab, lag) for lab, lag, behind in adds]
+        requests = [(lab, lag) if b is None else (lab, lag, b) for lab, lag, b in adds]
         result = place_agents(
             system, requests, min_margin=margin, min_separation=sep, parents=fixed or None
         )

@@ -3,14 +3,26 @@
 from __future__ import annotations
 
 import argparse
-import math
 import time
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import CBoptError
-from .common import add_system_args, print_json, system_from_args
+from .._limits import check_memory
+from .common import (
+    ANIMATION_SUFFIXES,
+    FIGURE_SUFFIXES,
+    add_system_args,
+    count,
+    number,
+    output_file,
+    output_folder,
+    path_arg,
+    print_json,
+    system_from_args,
+)
+
+MAX_T_FINAL = 1e6
 
 
 # ----------------------------------------------------------------- simulate
@@ -23,14 +35,19 @@ def add_parser(sub) -> None:
         "optionally plot or animate it.",
     )
     add_system_args(p)
-    p.add_argument("--t-final", type=float, default=200.0, help="simulated time (default 200)")
+    p.add_argument(
+        "--t-final",
+        type=number(0.0, MAX_T_FINAL, open_lo=True),
+        default=200.0,
+        help="simulated time (default 200)",
+    )
     p.add_argument(
         "--samples",
-        type=int,
+        type=count(2),
         default=None,
         help="output samples (default 10 per unit time, at least 200)",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the random start (default 0)")
+    p.add_argument("--seed", type=count(0), default=0, help="seed of the random start (default 0)")
     p.add_argument(
         "--start",
         choices=("random", "manifold"),
@@ -38,11 +55,13 @@ def add_parser(sub) -> None:
         help="generic random start, or random positions on the CB manifold",
     )
     p.add_argument("--method", choices=("cvodes", "rk"), default="cvodes")
-    p.add_argument("--rtol", type=float, default=1e-8)
-    p.add_argument("--atol", type=float, default=1e-10)
+    p.add_argument("--rtol", type=number(), default=1e-8, help="relative tolerance (default 1e-8)")
+    p.add_argument(
+        "--atol", type=number(), default=1e-10, help="absolute tolerance (default 1e-10)"
+    )
     p.add_argument(
         "--collision-distance",
-        type=float,
+        type=number(0.0, open_lo=True),
         default=1e-3,
         help="an arc this short is a collision (default 1e-3)",
     )
@@ -54,10 +73,40 @@ def add_parser(sub) -> None:
         help='schedule event, repeatable: "40:join 5>4 alpha=pi/6", "60:lose 2", '
         '"60:leave 2 retarget=target"',
     )
-    p.add_argument("--plot", type=Path, help="write a trajectory figure (PNG)")
-    p.add_argument("--animate", type=Path, help="write an animation (GIF)")
+    p.add_argument("--plot", type=path_arg, help="write a trajectory figure (PNG, PDF or SVG)")
+    p.add_argument("--animate", type=path_arg, help="write an animation (GIF)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(run=_run_simulate)
+
+
+def _timepts(t_final: float, samples: int | None, agents: int) -> np.ndarray:
+    """The output grid, refused up front if its trajectory cannot fit in memory."""
+    k = samples or max(200, round(10 * t_final) + 1)
+    # states, the shape views and the per-sample rows while integrating: ~12 copies
+    check_memory(
+        k * (12 * 24 * agents + 200),
+        f"{k} samples of {agents} agents",
+        "ask for fewer --samples (or a shorter --t-final)",
+    )
+    return np.linspace(0.0, t_final, k)
+
+
+def _check_request(args: argparse.Namespace, system, events) -> tuple[np.ndarray, dict]:
+    """Everything `simulate` will be asked, checked before any work: (timepts, options)."""
+    from ..schedule import Join
+    from ..simulate import check_method
+
+    joins = [e for e in events if isinstance(e, Join)]
+    timepts = _timepts(args.t_final, args.samples, system.n + len(joins))
+    options = {
+        "method": args.method,
+        "rtol": args.rtol,
+        "atol": args.atol,
+        "collision_distance": args.collision_distance,
+    }
+    mu = [*system.mu, *(e.mu for e in joins)]
+    check_method(mu, timepts, method=args.method, rtol=args.rtol, atol=args.atol)
+    return timepts, options
 
 
 def _run_simulate(args: argparse.Namespace) -> int:
@@ -65,37 +114,28 @@ def _run_simulate(args: argparse.Namespace) -> int:
     from ..initial import manifold_state, random_state
     from ..schedule import parse_event, simulate_schedule
 
+    plot = output_file(args.plot, "--plot", FIGURE_SUFFIXES, ".png")
+    animation = output_file(args.animate, "--animate", ANIMATION_SUFFIXES, ".gif")
     system = system_from_args(args)
-    if not (math.isfinite(args.t_final) and 0 < args.t_final <= 1e6):
-        raise CBoptError("--t-final must be a positive number")
-    samples = args.samples or max(200, round(10 * args.t_final) + 1)
-    if samples < 2:
-        raise CBoptError("--samples must be at least 2")
-    timepts = np.linspace(0.0, args.t_final, samples)
+    events = [parse_event(e) for e in args.event]
+    timepts, options = _check_request(args, system, events)
     if args.start == "random":
         x0 = random_state(system.graph, seed=args.seed)
     else:
         x0 = manifold_state(system, seed=args.seed)
-    events = [parse_event(e) for e in args.event]
-    options = {
-        "method": args.method,
-        "rtol": args.rtol,
-        "atol": args.atol,
-        "collision_distance": args.collision_distance,
-    }
     start = time.perf_counter()
     run = simulate_schedule(system, x0, timepts, events, **options)
     traj = run.final
     outcome = classify(traj)
     elapsed = time.perf_counter() - start
-    if args.plot:
+    if plot:
         from ..plotting import save_trajectory_figure
 
-        save_trajectory_figure(traj, args.plot, outcome=outcome)
-    if args.animate:
+        save_trajectory_figure(traj, plot, outcome=outcome)
+    if animation:
         from ..plotting import animate_trajectory
 
-        animate_trajectory(traj, args.animate)
+        animate_trajectory(traj, animation)
     g = traj.graph
     summary = {
         "graph": g.to_string(),
@@ -131,10 +171,10 @@ def _run_simulate(args: argparse.Namespace) -> int:
     )
     print(f"status: {run.status}: {run.message}")
     print(f"outcome: {outcome.kind}: {outcome.message}")
-    if args.plot:
-        print(f"figure: {args.plot}")
-    if args.animate:
-        print(f"animation: {args.animate}")
+    if plot:
+        print(f"figure: {plot}")
+    if animation:
+        print(f"animation: {animation}")
     return 0
 
 
@@ -149,15 +189,20 @@ def add_demo_parser(sub) -> None:
     )
     p.add_argument(
         "--out",
-        type=Path,
+        type=path_arg,
         default=Path("results/demo"),
         help="output folder (default results/demo)",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the random starts (default 0)")
-    p.add_argument("--t-final", type=float, default=200.0, help="simulated time (default 200)")
+    p.add_argument("--seed", type=count(0), default=0, help="seed of the random starts (default 0)")
+    p.add_argument(
+        "--t-final",
+        type=number(0.0, MAX_T_FINAL, open_lo=True),
+        default=200.0,
+        help="simulated time (default 200)",
+    )
     p.add_argument(
         "--plot-time",
-        type=float,
+        type=number(0.0, MAX_T_FINAL, open_lo=True),
         default=60.0,
         help="time span drawn in the figures (default 60; the outcome uses --t-final)",
     )
@@ -172,8 +217,10 @@ def _run_demo(args: argparse.Namespace) -> int:
     from ..demo import FIG2, run_scenario
     from ..plotting import animate_trajectory, fig2_panel, save_trajectory_figure
 
-    if not (0 < args.t_final <= 1e6 and 0 < args.plot_time < math.inf):
-        raise CBoptError("--t-final must be in (0, 1e6] and --plot-time positive")
+    output_folder(args.out, "--out")
+    names = [f"fig2{sc.key}.png" for sc in FIG2] + ["fig2.png"]
+    for name in names + ([] if args.no_animation else ["fig2d.gif"]):
+        output_file(args.out / name, "--out", (".png", ".gif"))
     start = time.perf_counter()
     results = []
     for sc in tqdm(FIG2, desc="Fig 2 scenarios", disable=args.json, leave=False):

@@ -11,13 +11,23 @@ interrupted (finished cases are kept: rerun to continue).
 from __future__ import annotations
 
 import argparse
+import os
+import re
 import sys
 from pathlib import Path
 
-from .common import print_json
+from .._limits import short_text
+from ..study.errors import StudyError
+from .common import count, output_folder, path_arg, print_json
 
 EXIT_FAILED_CASES = 1
 EXIT_INTERRUPTED = 130
+WORKERS_PER_CORE = 8
+"""Most ``--workers`` per core of this machine (each worker holds its own CasADi)."""
+_ADDRESS = re.compile(
+    r"(?:(?:tcp|tls|ucx|ws|wss)://)?(?:[A-Za-z0-9_-][A-Za-z0-9_.-]*|\[[0-9A-Fa-f:.]+\])"
+    r":(?P<port>[0-9]{1,5})/?"
+)
 
 
 def add_parser(sub) -> None:
@@ -44,7 +54,7 @@ def add_parser(sub) -> None:
         metavar="ADDR",
         help="join a running Dask cluster, e.g. tcp://host:8786 (implies --executor dask)",
     )
-    run.add_argument("--workers", type=int, help="worker processes (default: all cores)")
+    run.add_argument("--workers", type=count(1), help="worker processes (default: all cores)")
     run.add_argument("--retry-failed", action="store_true", help="rerun cases that failed")
     run.set_defaults(run=_run)
 
@@ -63,10 +73,10 @@ def add_parser(sub) -> None:
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("file", type=Path, metavar="FILE", help="study file (TOML)")
+    p.add_argument("file", type=path_arg, metavar="FILE", help="study file (TOML)")
     p.add_argument("--tiny", action="store_true", help="apply the file's [tiny] overrides")
     p.add_argument(
-        "--results", type=Path, default=Path("results"), help="results root (default results)"
+        "--results", type=path_arg, default=Path("results"), help="results root (default results)"
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -74,12 +84,50 @@ def _common(p: argparse.ArgumentParser) -> None:
 def _load(args: argparse.Namespace):
     from ..study import load_study
 
+    if args.results.exists() and not args.results.is_dir():
+        raise StudyError(f"--results {args.results} is a file: give the results folder")
     return load_study(args.file, tiny=args.tiny)
+
+
+def _stored(spec, args: argparse.Namespace) -> None:
+    """Refuse to report or export a study that has no results yet."""
+    from ..study import load_study, store_path
+
+    path = store_path(spec, args.results)
+    if path.exists():
+        return
+    flag = " --tiny" if args.tiny else ""
+    hint = f"run `cbopt study run {args.file}{flag}` first"
+    other = store_path(load_study(args.file, tiny=not args.tiny), args.results)
+    if other.exists():
+        hint += f" (results {'without' if args.tiny else 'with'} --tiny are at {other.parent})"
+    raise StudyError(f"no results at {path}: {hint}")
+
+
+def _check_executor(args: argparse.Namespace) -> None:
+    """The executor options, checked before anything is planned or stored."""
+    if args.scheduler is not None:
+        m = _ADDRESS.fullmatch(args.scheduler.strip())
+        if not m or not 1 <= int(m["port"]) <= 65535:
+            raise StudyError(
+                f"--scheduler {short_text(args.scheduler)} is not a Dask scheduler address: "
+                "write tcp://HOST:PORT, e.g. tcp://127.0.0.1:8786"
+            )
+        if args.executor not in (None, "dask"):
+            raise StudyError("--scheduler joins a Dask cluster: use it with --executor dask")
+    cores = os.cpu_count() or 1
+    if args.workers is not None and not args.scheduler and args.workers > WORKERS_PER_CORE * cores:
+        raise StudyError(
+            f"--workers {args.workers}: this machine has {cores} cores, give at most "
+            f"{WORKERS_PER_CORE * cores} worker processes"
+        )
+    output_folder(args.results, "--results")
 
 
 def _run(args: argparse.Namespace) -> int:
     from ..study import plan_study, run_study, write_report
 
+    _check_executor(args)
     spec = _load(args)
     plan_study(spec)  # every bad value is reported before anything runs
     executor = args.executor or ("dask" if args.scheduler else "process")
@@ -143,7 +191,9 @@ def _status(args: argparse.Namespace) -> int:
 def _report(args: argparse.Namespace) -> int:
     from ..study import write_report
 
-    path = write_report(_load(args), args.results)
+    spec = _load(args)
+    _stored(spec, args)
+    path = write_report(spec, args.results)
     if args.json:
         print_json({"report": str(path)})
     else:
@@ -154,7 +204,9 @@ def _report(args: argparse.Namespace) -> int:
 def _export(args: argparse.Namespace) -> int:
     from ..study import export_study
 
-    paths = export_study(_load(args), args.format, args.results)
+    spec = _load(args)
+    _stored(spec, args)
+    paths = export_study(spec, args.format, args.results)
     if args.json:
         print_json({"files": [str(p) for p in paths]})
     else:

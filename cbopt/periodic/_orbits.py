@@ -288,7 +288,13 @@ def orbit_through(
         raise ParameterError("rtol, atol, max_periods and rho_stop must be > 0, samples >= 2")
     method = IntegratorMethod("cvodes", float(rtol), float(atol), 1_000_000, 1)
     flow = _Flow(system, label, method)
-    e0 = float(conserved_quantity(theta0, rho0, st.alpha_ref, st.sign))
+    with np.errstate(over="ignore", invalid="ignore"):
+        e0 = float(conserved_quantity(theta0, rho0, st.alpha_ref, st.sign))
+    if not math.isfinite(e0):
+        raise ParameterError(
+            f"rho_tilde0 = {rho0:g} is too large: E = rho_tilde (1 +- sin theta) -+ "
+            "rho_tilde^2 sin alpha_ref overflows; give rho_tilde0 below 1e150"
+        )
     kind = _kind_from_energy(e0, st.sigma, separatrix_tol)
     z0 = np.array([theta0, rho0])
     res = _Result(

@@ -22,7 +22,7 @@ from .tasks import SIMULATE_PARAMS, initial_state, sim_options, system_from_para
 
 LOSS_PARAMS: dict[str, Param] = {
     **SIMULATE_PARAMS,
-    "t_final": Param("number", 100.0, positive=True, doc="simulated time"),
+    "t_final": Param("number", 100.0, positive=True, doc="simulated time", maximum=1e6),
     "agent": Param("label", required=True, doc="the agent that is lost"),
     "loss_at": Param("number", 0.5, positive=True, doc="loss time as a fraction of t_final"),
     "retarget": Param("str", "target", choices=("target", "reject"), doc="re-targeting rule"),

@@ -25,7 +25,7 @@ from .records import case_id
 from .registry import Param
 from .spec import PartSpec, StudySpec
 from .sweeps import Row, Value
-from .values import evaluate_scalar
+from .values import check_bounds, evaluate_scalar
 
 
 @dataclass(frozen=True)
@@ -103,7 +103,8 @@ def resolve(part: PartSpec, row: Row, graphs: dict[str, PursuitGraph] | None = N
     for layer in layers:
         for name, value in layer.items():
             if name.startswith("var."):
-                variables[name[4:]] = float(evaluate_scalar("angle", value.raw, value.path, {}))
+                v = float(evaluate_scalar("angle", value.raw, value.path, {}))
+                variables[name[4:]] = _check(name, Param("angle"), v, value.path)
     out: dict = {}
     labels: tuple = ()
     if task.system:
@@ -145,21 +146,21 @@ def _graph(value: Value | None, prefix: str, graphs) -> PursuitGraph:
     return graph
 
 
-def _check(name: str, kind: str, v: float, path: str, positive: bool) -> float:
-    if positive and not v > 0:
-        raise StudyError(f"{path}: {name} must be > 0, got {v:g}")
+def _check(name: str, param: Param, v: float, path: str) -> float:
+    """`v` if it is finite and within `param`'s bounds (StudyError naming `path`)."""
+    problem = check_bounds(param, v, name)
+    if problem:
+        raise StudyError(f"{path}: {problem}")
     return v
 
 
 def _per_agent(name, kind, layers, labels, variables, default, prefix) -> dict[str, float]:
     index = [str(lab) for lab in labels]
     got: dict[str, float] = {}
-    positive = name == "mu"
+    param = Param(kind, positive=name == "mu")
 
     def value(raw, path):
-        return _check(
-            name, kind, float(evaluate_scalar(kind, raw, path, variables)), path, positive
-        )
+        return _check(name, param, float(evaluate_scalar(kind, raw, path, variables)), path)
 
     for layer in layers:
         base = layer.get(name)
@@ -212,9 +213,9 @@ def _scalar(name: str, param: Param, value: Value | None, variables, labels, pre
         return param.default
     v = evaluate_scalar(param.kind, value.raw, value.path, variables)
     if param.kind in ("angle", "number"):
-        return _check(name, param.kind, float(v), value.path, param.positive)
-    if param.kind == "int" and param.positive and not v > 0:
-        raise StudyError(f"{value.path}: {name} must be > 0, got {v}")
+        return _check(name, param, float(v), value.path)
+    if param.kind == "int":
+        return int(_check(name, param, v, value.path))
     if param.kind == "label":
         by_text = {str(lab): lab for lab in labels}
         if str(v) not in by_text:

@@ -39,6 +39,8 @@ class Param:
         Allowed values of a ``str`` parameter.
     positive : bool
         Numbers must be > 0.
+    minimum, maximum : float, optional
+        Inclusive bounds of a number or integer (every number must also be finite).
     doc : str
         One line for ``--help`` texts and reports.
     """
@@ -49,6 +51,8 @@ class Param:
     choices: tuple[str, ...] = ()
     positive: bool = False
     doc: str = ""
+    minimum: float | None = None
+    maximum: float | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in SCALAR_KINDS + VECTOR_KINDS:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import hashlib
 import importlib
 import re
+import stat
 import tomllib
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -24,7 +25,7 @@ from pathlib import Path
 from .errors import StudyError
 from .registry import Param, Task, get_task
 from .sweeps import Sweep, Value, build_sweep, flatten_table
-from .values import check_form, check_var_name, show
+from .values import check_literal, check_var_name, show
 
 TOP_KEYS = ("name", "description", "task", "imports", "chunk_size", "fixed", "sweep")
 TOP_KEYS += ("metrics", "plots", "parts", "report", "tiny")
@@ -38,6 +39,10 @@ PLOT_OPTIONS = {
     "line": {"x": True, "y": True, "xlabel": False, "ylabel": False, "title": False},
 }
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
+MAX_FILE_BYTES = 1_000_000
+"""Largest study file read (studies are a few kB; a larger one is not a study file)."""
+MAX_DEPTH = 32
+"""Deepest nesting of tables and lists in a study file."""
 _VECTOR = frozenset({"alpha", "mu"})
 
 
@@ -168,14 +173,15 @@ def load_study(path: str | Path, tiny: bool = False) -> StudySpec:
     ['fig2b', 'fig2c']
     """
     source = str(path)
-    try:
-        data = Path(path).read_bytes()
-    except OSError as exc:
-        raise StudyError(f"{source}: cannot read: {exc.strerror}") from None
+    data = _read(Path(path), source)
     try:
         doc = tomllib.loads(data.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise StudyError(f"{source}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise StudyError(f"{source}: nested deeper than {MAX_DEPTH} levels") from None
+    if _depth(doc) > MAX_DEPTH:
+        raise StudyError(f"{source}: tables or lists nested deeper than {MAX_DEPTH} levels")
     digest = hashlib.sha256(data).hexdigest()
     overrides = doc.pop("tiny", {})
     with StudySpec(source=source, name="", description="", tiny=False, parts=()).located():
@@ -189,6 +195,44 @@ def load_study(path: str | Path, tiny: bool = False) -> StudySpec:
     merged = _merge(doc, overrides, "", origins)
     small = _build(source, merged, True, digest, frozenset(origins))
     return small if tiny else base
+
+
+def _read(path: Path, source: str) -> bytes:
+    """The bytes of a regular study file of at most `MAX_FILE_BYTES` (never blocks)."""
+    try:
+        info = path.stat()
+    except OSError as exc:
+        raise StudyError(f"{source}: cannot read: {exc.strerror}") from None
+    if not stat.S_ISREG(info.st_mode):
+        what = "a folder" if stat.S_ISDIR(info.st_mode) else "not a regular file"
+        raise StudyError(f"{source}: {what}; give a study file (TOML)")
+    if info.st_size > MAX_FILE_BYTES:
+        raise StudyError(
+            f"{source}: {info.st_size} bytes; a study file is at most {MAX_FILE_BYTES} bytes"
+        )
+    try:
+        with path.open("rb") as fh:
+            data = fh.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:
+        raise StudyError(f"{source}: cannot read: {exc.strerror}") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise StudyError(f"{source}: a study file is at most {MAX_FILE_BYTES} bytes")
+    return data
+
+
+def _depth(doc: object) -> int:
+    """Nesting depth of tables and lists (iterative: any depth is safe to measure)."""
+    deepest, stack = 0, [(doc, 0)]
+    while stack:
+        node, level = stack.pop()
+        if isinstance(node, dict | list):
+            deepest = max(deepest, level + 1)
+            if deepest > MAX_DEPTH:
+                return deepest
+            stack.extend(
+                (v, level + 1) for v in (node.values() if isinstance(node, dict) else node)
+            )
+    return deepest
 
 
 def _merge(base: dict, over: dict, prefix: str, origins: set[str]) -> dict:
@@ -305,7 +349,8 @@ def _part(name: str, body: dict, shared: dict, prefix: str) -> PartSpec:
         for pname, raw in flatten_table(table, _VECTOR).items():
             path = f"{where}.{pname}"
             param = lookup(pname, path)
-            problem = check_form(param.kind, raw, path, param.choices)
+            head = pname.partition(".")[0]
+            problem = check_literal(param, raw, head if head in _VECTOR else pname, path)
             if problem:
                 raise StudyError(f"{path}: {problem}")
             fixed.append((pname, Value(raw, path)))

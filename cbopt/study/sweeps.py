@@ -16,10 +16,9 @@ import numpy as np
 
 from .errors import StudyError
 from .registry import Param
-from .values import check_form, expand_list, parse_distribution, show
+from .values import MAX_CASES, check_bounds, check_literal, expand_list, parse_distribution, show
 
 MODES = ("grid", "zip", "random", "cases")
-MAX_CASES = 5_000_000
 
 
 @dataclass(frozen=True)
@@ -93,8 +92,24 @@ def _axes(table: object, where: str, lookup: ParamLookup) -> list[tuple[str, lis
     for name, raw in flatten_table(table).items():
         path = f"{where}.{name}"
         param = lookup(name, path)
-        out.append((name, expand_list(param.kind, raw, path, param.choices), path))
+        values = expand_list(param.kind, raw, path, param.choices)
+        if param.kind in ("angle", "number", "int"):
+            for i, v in enumerate(values):
+                problem = check_bounds(param, v, _noun(name)) if _is_number(v) else None
+                if problem:
+                    raise StudyError(f"{path}[{i}]: {problem}")
+        out.append((name, values, path))
     return out
+
+
+def _noun(name: str) -> str:
+    """How messages name a parameter: ``mu.2`` is ``mu``."""
+    head, _, _ = name.partition(".")
+    return head if head in ("alpha", "mu") else name
+
+
+def _is_number(v: object) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
 
 
 def _grid(table, where: str, lookup: ParamLookup) -> Sweep:
@@ -169,7 +184,7 @@ def _cases(items, where: str, lookup: ParamLookup, keep: frozenset[str]) -> Swee
         for name, raw in flatten_table(item, keep).items():
             p = f"{path}.{name}"
             param = lookup(name, p)
-            problem = check_form(param.kind, raw, p, param.choices)
+            problem = check_literal(param, raw, _noun(name), p)
             if problem:
                 raise StudyError(f"{p}: {problem}")
             row.append((name, Value(raw, p)))

@@ -14,22 +14,43 @@ from collections.abc import Mapping
 import numpy as np
 
 from ..graph import PursuitGraph
+from ..simulate import RTOL_RANGE
 from ..system import CBSystem
 from .registry import Param, register_task
 
 SIMULATE_PARAMS: dict[str, Param] = {
-    "t_final": Param("number", 200.0, positive=True, doc="simulated time"),
-    "samples": Param("int", None, doc="output samples (default 10 per unit time, >= 200)"),
-    "seed": Param("int", 0, doc="seed of the random start"),
+    "t_final": Param("number", 200.0, positive=True, doc="simulated time", maximum=1e6),
+    "samples": Param(
+        "int",
+        None,
+        doc="output samples (default 10 per unit time, >= 200)",
+        minimum=2,
+        maximum=10_000_000,
+    ),
+    "seed": Param("int", 0, doc="seed of the random start", minimum=0),
     "start": Param("str", "random", choices=("random", "manifold"), doc="kind of start"),
     "method": Param("str", "cvodes", choices=("cvodes", "rk"), doc="integrator"),
-    "rtol": Param("number", 1e-8, positive=True, doc="CVODES relative tolerance"),
-    "atol": Param("number", 1e-10, positive=True, doc="CVODES absolute tolerance"),
+    "rtol": Param(
+        "number",
+        1e-8,
+        doc="CVODES relative tolerance",
+        minimum=RTOL_RANGE[0],
+        maximum=RTOL_RANGE[1],
+    ),
+    "atol": Param(
+        "number",
+        1e-10,
+        doc="CVODES absolute tolerance",
+        minimum=RTOL_RANGE[0],
+        maximum=RTOL_RANGE[1],
+    ),
     "collision_distance": Param("number", 1e-3, positive=True, doc="collision arc length"),
     "classify": Param("bool", True, doc="classify the outcome (cbopt.classify)"),
 }
 STABILITY_PARAMS: dict[str, Param] = {
-    "tol": Param("number", 1e-8, positive=True, doc="real parts within tol of 0 are marginal"),
+    "tol": Param(
+        "number", 1e-8, positive=True, doc="real parts within tol of 0 are marginal", maximum=1.0
+    ),
     "rho_ref": Param("number", 1.0, positive=True, doc="reference length of real-time spectra"),
 }
 

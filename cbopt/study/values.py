@@ -28,9 +28,11 @@ excluded) or ``"choice([v1, v2, ...])"``.
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -38,6 +40,11 @@ from ..angles import parse_angle, parse_number
 from ..errors import ParameterError
 from .errors import StudyError
 
+if TYPE_CHECKING:
+    from .registry import Param
+
+MAX_CASES = 5_000_000
+"""Most cases of one sweep (and values of one axis), checked before any list is built."""
 SCALAR_KINDS = ("angle", "number", "int", "bool", "str", "label", "graph")
 VECTOR_KINDS = ("angles", "numbers")
 _NOUNS = {
@@ -80,10 +87,19 @@ def _is_number(v: object) -> bool:
     return isinstance(v, int | float) and not isinstance(v, bool)
 
 
+def _non_finite(v: object) -> bool:
+    return isinstance(v, float) and not math.isfinite(v)
+
+
 # ------------------------------------------------------------------ forms
 def check_form(kind: str, raw: object, path: str, choices: Sequence[str] = ()) -> str | None:
-    """Why `raw` cannot be a value of `kind` (None if its form is fine)."""
+    """Why `raw` cannot be a value of `kind` (None if its form is fine).
+
+    Numbers must be finite: TOML's ``nan`` and ``inf`` are refused here.
+    """
     expected = f"expected {noun(kind)}, got {show(raw)}"
+    if _non_finite(raw):
+        return f"expected a finite number, got {show(raw)}"
     if kind in ("angle", "number"):
         return None if _is_number(raw) or isinstance(raw, str) else expected
     if kind == "int":
@@ -100,17 +116,43 @@ def check_form(kind: str, raw: object, path: str, choices: Sequence[str] = ()) -
         ok = (isinstance(raw, int) and not isinstance(raw, bool)) or isinstance(raw, str)
         return None if ok else expected
     # per-agent sets
-    if isinstance(raw, list):
-        bad = [i for i, v in enumerate(raw) if not (_is_number(v) or isinstance(v, str))]
-        return (
-            f"entry {bad[0]}: expected a number or string, got {show(raw[bad[0]])}" if bad else None
-        )
-    if isinstance(raw, dict):
-        bad = [k for k, v in raw.items() if not (_is_number(v) or isinstance(v, str))]
-        return (
-            f"agent {bad[0]}: expected a number or string, got {show(raw[bad[0]])}" if bad else None
-        )
+    entries = (
+        enumerate(raw) if isinstance(raw, list) else raw.items() if isinstance(raw, dict) else ()
+    )
+    for key, v in entries:
+        where = f"entry {key}" if isinstance(raw, list) else f"agent {key}"
+        if not (_is_number(v) or isinstance(v, str)):
+            return f"{where}: expected a number or string, got {show(v)}"
+        if _non_finite(v):
+            return f"{where}: expected a finite number, got {show(v)}"
+    if isinstance(raw, list | dict):
+        return None
     return None if _is_number(raw) or isinstance(raw, str) else expected
+
+
+def check_bounds(param: Param, value: float | int, name: str) -> str | None:
+    """Why the number `value` is out of `param`'s range (None if it is fine).
+
+    Every number must be finite; ``positive`` means > 0; `minimum` and `maximum`
+    are inclusive.
+    """
+    if not math.isfinite(value):
+        return f"{name} must be finite, got {value}"
+    if param.positive and not value > 0:
+        return f"{name} must be > 0, got {value:g}"
+    if param.minimum is not None and value < param.minimum:
+        return f"{name} must be >= {param.minimum:g}, got {value:g}"
+    if param.maximum is not None and value > param.maximum:
+        return f"{name} must be <= {param.maximum:g}, got {value:g}"
+    return None
+
+
+def check_literal(param: Param, raw: object, name: str, path: str) -> str | None:
+    """`check_form`, then `check_bounds` for a number written as a number."""
+    problem = check_form(param.kind, raw, path, param.choices)
+    if problem is None and _is_number(raw) and param.kind in ("angle", "number", "int"):
+        problem = check_bounds(param, raw, name)
+    return problem
 
 
 # ------------------------------------------------------------ evaluation
@@ -165,10 +207,9 @@ def _call(raw: object) -> tuple[str, list[str]] | None:
 
 
 def _int_arg(text: str, path: str, what: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise StudyError(f"{path}: {what} must be an integer, got {text!r}") from None
+    if not re.fullmatch(r"[+-]?[0-9]{1,30}", text.strip()):
+        raise StudyError(f"{path}: {what} must be an integer, got {show(text)}")
+    return int(text)
 
 
 def expand_list(kind: str, raw: object, path: str, choices: Sequence[str] = ()) -> list:
@@ -184,8 +225,8 @@ def expand_list(kind: str, raw: object, path: str, choices: Sequence[str] = ()) 
             raise StudyError(f"{path}: linspace takes (start, stop, count), got {raw!r}")
         lo, hi = (evaluate_expr(a, kind, {}, path) for a in args[:2])
         n = _int_arg(args[2], path, "the count of linspace")
-        if n < 1:
-            raise StudyError(f"{path}: linspace count must be >= 1, got {n}")
+        if not 1 <= n <= MAX_CASES:
+            raise StudyError(f"{path}: linspace count must be in 1..{MAX_CASES}, got {n}")
         return np.linspace(lo, hi, n).tolist()
     if call and call[0] == "range":
         if kind != "int":
@@ -193,10 +234,12 @@ def expand_list(kind: str, raw: object, path: str, choices: Sequence[str] = ()) 
         args = [_int_arg(a, path, "range bounds") for a in call[1]]
         if not 1 <= len(args) <= 3 or (len(args) == 3 and args[2] == 0):
             raise StudyError(f"{path}: range takes (stop), (start, stop) or (start, stop, step)")
-        values = list(range(*args))
-        if not values:
-            raise StudyError(f"{path}: {raw!r} is empty")
-        return values
+        span = range(*args)
+        if not span:
+            raise StudyError(f"{path}: {show(raw)} is empty")
+        if len(span) > MAX_CASES:
+            raise StudyError(f"{path}: {show(raw)} has {len(span)} values (at most {MAX_CASES})")
+        return list(span)
     if not isinstance(raw, list):
         forms = " or 'linspace(a, b, n)'" if kind in ("angle", "number") else ""
         forms = " or 'range(a, b)'" if kind == "int" else forms
@@ -249,7 +292,7 @@ def _choice_items(text: str, kind: str, path: str, choices: Sequence[str]) -> tu
     for item in items:
         if len(item) >= 2 and item[0] == item[-1] and item[0] in "'\"":
             value: object = item[1:-1]
-        elif kind in ("int", "label") and re.fullmatch(r"[+-]?\d+", item):
+        elif kind in ("int", "label") and re.fullmatch(r"[+-]?[0-9]+", item):
             value = int(item)
         elif kind == "bool" and item in ("true", "false"):
             value = item == "true"
