@@ -30,11 +30,16 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from numbers import Integral, Real
 
 import casadi as ca
 import numpy as np
 
+from ._method import METHODS as METHODS
+from ._method import MULTISTEP as MULTISTEP
+from ._method import RK4_STABILITY as RK4_STABILITY
+from ._method import RTOL_RANGE as RTOL_RANGE
+from ._method import STIFF_LIMIT as STIFF_LIMIT
+from ._method import check_method as check_method
 from .errors import SimulationError
 from .models import (
     CBModel,
@@ -73,25 +78,10 @@ __all__ = [
     "simulate",
 ]
 
-METHODS = ("cvodes", "rk")
-MULTISTEP = ("auto", "adams", "bdf")
 BDF_MIN_AGENTS = 200
 """``multistep="auto"`` uses BDF from this many agents on, Adams below (see `simulate`)."""
 RESAMPLE_MAX = 4096
 """Most samples an unsafe output sample is re-sampled into before the careful path."""
-RTOL_RANGE = (1e-14, 1e-2)
-"""Accepted ``rtol`` (and ``atol``): tighter is below double precision, looser is no
-longer a solution of the model (an ``rtol`` of 1e10 integrates nothing at all)."""
-RK4_STABILITY = 2.5
-"""Largest ``h * max(mu)`` fixed-step RK4 is run with. The heading relaxes onto its
-bearing at rate ``mu`` (eigenvalue ``-mu`` of the CB law, paper eq. 6) and RK4 is
-stable for ``|h lambda| < 2.785`` on the negative real axis; the margin covers the
-``1/rho`` terms. Beyond it RK4 returns bounded nonsense, never a NaN."""
-STIFF_LIMIT = 1e6
-"""Largest ``max(mu) * duration`` CVODES is run with. Its functional iteration (no
-Jacobian) needs about one step per ``1/mu`` time units, measured ~10 us each for four
-agents: ``mu = 1e4`` over ``t = 100`` (the limit) takes ~10 s, ``mu = 1e6`` over
-``t = 200`` would take over half an hour."""
 SCREEN_STEPS = 500
 """CVODES step budget per output sample of the oversampled first pass. Running
 into a collision costs at most this many steps; a pass that needs more (a close
@@ -229,9 +219,11 @@ def simulate(
         Increasing output times, real time.
     method : {"cvodes", "rk"}
         CVODES (adaptive Adams, default) or fixed-step RK4 with
-        `steps_per_interval` steps between output times.
+        `steps_per_interval` steps between output times. A request the method
+        cannot integrate is refused up front (`check_method`): RK4 beyond its
+        stability limit, CVODES on a problem too stiff to finish.
     rtol, atol : float
-        CVODES tolerances.
+        CVODES tolerances, each in `RTOL_RANGE`.
     collision_distance : float
         The run stops with status ``"collision"`` when any arc's length reaches
         this (same unit as positions).
@@ -250,6 +242,11 @@ def simulate(
     Returns
     -------
     Trajectory
+
+    Raises
+    ------
+    SimulationError
+        On malformed inputs or options, before anything is integrated.
 
     Examples
     --------
@@ -278,74 +275,6 @@ def simulate(
     runner = _Runner(system, how, collision_distance)
     xs, t_out, collided, failure = runner.run(x0, t)
     return _make_trajectory(system, t_out, xs, collided, failure, runner, how)
-
-
-def check_method(
-    mu: Sequence[float],
-    timepts: Sequence[float] | np.ndarray,
-    *,
-    method: str = "cvodes",
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
-    steps_per_interval: int = 20,
-    max_num_steps: int = 200_000,
-    multistep: str = "auto",
-) -> None:
-    """Refuse, before any work, a method that cannot integrate these gains and times.
-
-    Checks the options of `simulate` (names, `RTOL_RANGE`), fixed-step RK4's
-    stability (``h * max(mu) <= RK4_STABILITY`` with ``h`` the longest output
-    interval over `steps_per_interval`) and, for CVODES, the stiffness
-    ``max(mu) * duration <= STIFF_LIMIT``.
-
-    Raises
-    ------
-    SimulationError
-        Saying what to change.
-
-    Examples
-    --------
-    >>> check_method([1.0, 1.0], [0.0, 10.0], method="rk")
-    >>> check_method([1e3, 1.0], [0.0, 10.0], method="rk", steps_per_interval=20)
-    Traceback (most recent call last):
-    ...
-    cbopt.errors.SimulationError: fixed-step RK4 is unstable here: step h = 0.5 times ...
-    """
-    if method not in METHODS:
-        raise SimulationError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
-    if multistep not in MULTISTEP:
-        raise SimulationError(
-            f"unknown multistep {multistep!r}; choose one of {', '.join(MULTISTEP)}"
-        )
-    lo, hi = RTOL_RANGE
-    for name, tol in (("rtol", rtol), ("atol", atol)):
-        if isinstance(tol, bool) or not (isinstance(tol, Real) and lo <= tol <= hi):
-            shown = f"{tol:g}" if isinstance(tol, Real) and not isinstance(tol, bool) else repr(tol)
-            raise SimulationError(f"{name} must be a number in [{lo:g}, {hi:g}], got {shown}")
-    for name, count in (
-        ("steps_per_interval", steps_per_interval),
-        ("max_num_steps", max_num_steps),
-    ):
-        if isinstance(count, bool) or not isinstance(count, Integral) or count < 1:
-            raise SimulationError(f"{name} must be an integer >= 1, got {count!r}")
-    t = np.asarray(timepts, dtype=float).reshape(-1)
-    gain = float(np.max(mu))
-    if method == "rk":
-        h = float(np.max(np.diff(t))) / steps_per_interval
-        if h * gain > RK4_STABILITY:
-            need = math.ceil(h * gain / RK4_STABILITY * steps_per_interval)
-            raise SimulationError(
-                f"fixed-step RK4 is unstable here: step h = {h:.3g} times the largest gain "
-                f"mu = {gain:g} is {h * gain:.3g} > {RK4_STABILITY:g}; use method cvodes, or "
-                f"at least {need} steps per output interval (or more output samples)"
-            )
-    elif gain * (t[-1] - t[0]) > STIFF_LIMIT:
-        raise SimulationError(
-            f"mu = {gain:g} over t = {t[-1] - t[0]:g} is too stiff: CVODES would need about "
-            f"{gain * (t[-1] - t[0]):.2g} steps (at most {STIFF_LIMIT:.0e}); lower mu (a "
-            "heading settles on its bearing in about 1/mu time units, so mu = 1e3 is already "
-            "instant) or shorten the run"
-        )
 
 
 def multistep_for(n: int, multistep: str = "auto") -> str:

@@ -36,7 +36,7 @@ task = "simulate"
 [parts.broken.fixed]
 graph = "1>2,2>1"
 alpha = [1.0, 2.0]
-samples = 1
+collision_distance = 100.0  # every start is within it: the case fails
 
 [parts.stab]
 task = "stability"

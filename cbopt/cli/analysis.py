@@ -12,6 +12,7 @@ from .common import (
     FIGURE_SUFFIXES,
     REPORT_SUFFIXES,
     add_system_args,
+    check_angle,
     count,
     header,
     number,
@@ -217,7 +218,9 @@ def _run_periodic(args: argparse.Namespace) -> int:
     ref = g.components[0].reference
     sign = 1 if math.sin(system.alpha[b]) > 0 else -1
     c = centre(system.alpha[ref], sign)
-    theta0 = math.pi / 2 + 0.3 if args.theta0 is None else parse_angle(args.theta0)
+    theta0 = math.pi / 2 + 0.3
+    if args.theta0 is not None:
+        theta0 = check_angle(parse_angle(args.theta0), "--theta0")
     rho0 = args.rho0 if args.rho0 is not None else (c.rho_tilde if c else 1.0)
     orbit = orbit_through(system, label, theta0, rho0)
     out = header(system) | {
@@ -317,7 +320,7 @@ def _alpha_range(text: str) -> tuple[float, float]:
     parts = text.split(",")
     if len(parts) != 2:
         raise CBoptError(f"--range must be 'lo,hi', got {short_text(text)}")
-    lo, hi = (parse_angle(x) for x in parts)
+    lo, hi = (check_angle(parse_angle(x), "--range") for x in parts)
     if not hi > lo:
         raise CBoptError(f"--range needs lo < hi, got {short_text(text)}")
     if hi - lo > 2 * math.pi * (1 + 1e-12):

@@ -12,8 +12,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import re
+import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -21,7 +21,7 @@ import numpy as np
 
 from .._limits import short_text
 from ..angles import parse_angle_list, parse_number
-from ..errors import CBoptError, OutputError
+from ..errors import CBoptError, OutputError, ParameterError
 from ..graph import PursuitGraph
 from ..system import CBSystem
 
@@ -30,6 +30,9 @@ FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
 """What the figure writers of `cbopt.plotting` accept (``.png`` is added when none)."""
 ANIMATION_SUFFIXES = (".gif",)
 REPORT_SUFFIXES = (".md",)
+MAX_ANGLE = 1e6
+"""Largest ``|angle|`` (radians) the command line takes: 1e6 rad is ~160,000 turns, and
+wrapping keeps ~10 of its digits (at 1e16 none are left)."""
 MAX_MESSAGE = 400
 """Longest error line the command line prints (characters)."""
 _INTEGER = re.compile(r"[+-]?[0-9]+")
@@ -97,15 +100,23 @@ def path_arg(text: str) -> Path:
 
 
 # ---------------------------------------------------------------- outputs
-def _creatable(path: Path, flag: str) -> None:
-    """Refuse `path` unless its nearest existing ancestor is a writable folder."""
-    parent = path.parent
+def _creatable(path: Path, flag: str, start: Path | None = None) -> None:
+    """Refuse `path` unless the nearest existing folder at or above `start` takes files.
+
+    `start` defaults to the parent of `path`; missing folders below it are made later.
+    """
+    parent = path.parent if start is None else start
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
     if not parent.is_dir():
         raise OutputError(f"{flag} {path}: {parent} is a file, not a folder")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise OutputError(f"{flag} {path}: cannot create anything in {parent} (not writable)")
+    try:  # permissions alone do not tell (root, read-only mounts, /proc)
+        with tempfile.TemporaryFile(dir=parent):
+            pass
+    except OSError as exc:
+        raise OutputError(
+            f"{flag} {path}: cannot create anything in {parent} ({exc.strerror})"
+        ) from None
 
 
 def output_file(
@@ -131,8 +142,11 @@ def output_file(
     if path.is_dir():
         raise OutputError(f"{flag} {path} is a folder: give a file name such as {path / 'x'}")
     if path.exists():
-        if not os.access(path, os.W_OK):
-            raise OutputError(f"{flag} {path}: the file is not writable")
+        try:
+            with path.open("ab"):  # opened for writing, not changed
+                pass
+        except OSError as exc:
+            raise OutputError(f"{flag} {path}: cannot write it ({exc.strerror})") from None
         return path
     _creatable(path, flag)
     return path
@@ -142,13 +156,9 @@ def output_folder(path: Path | None, flag: str) -> Path | None:
     """The folder `flag` names, checked before any work (None stays None)."""
     if path is None:
         return None
-    if path.exists():
-        if not path.is_dir():
-            raise OutputError(f"{flag} {path} is a file: give a folder")
-        if not os.access(path, os.W_OK | os.X_OK):
-            raise OutputError(f"{flag} {path}: the folder is not writable")
-        return path
-    _creatable(path, flag)
+    if path.exists() and not path.is_dir():
+        raise OutputError(f"{flag} {path} is a file: give a folder")
+    _creatable(path, flag, start=path)
     return path
 
 
@@ -168,10 +178,22 @@ def add_system_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mu", default="1", help="CB gain: one number for all agents, or '1=0.5,2=1'")
 
 
+def check_angle(value: float, what: str) -> float:
+    """`value` if it is within `MAX_ANGLE` of zero (wrapping a larger one loses all digits)."""
+    if not abs(value) <= MAX_ANGLE:
+        raise ParameterError(
+            f"{what} is {value:g} rad: angles are 2 pi-periodic, give one within "
+            f"{MAX_ANGLE:g} rad of zero"
+        )
+    return value
+
+
 def system_from_args(args: argparse.Namespace) -> CBSystem:
     """Build the `CBSystem` named by ``--graph``, ``--alpha`` and ``--mu``."""
     graph = PursuitGraph.from_string(args.graph)
     alpha = parse_angle_list(args.alpha, graph.labels)
+    for label, value in alpha.items():
+        check_angle(value, f"alpha of agent {label}")
     if "=" in args.mu or "," in args.mu:
         mu = parse_angle_list(args.mu, graph.labels, parse=parse_number, name="mu")
     else:

@@ -9,7 +9,7 @@ from .._limits import check_memory, format_bytes, short_text
 from ..angles import parse_angle, parse_number
 from ..errors import CBoptError, ParameterError, TooLargeError
 from ..graph import Label, parse_label
-from .common import add_system_args, count, header, print_json, system_from_args
+from .common import add_system_args, check_angle, count, header, print_json, system_from_args
 
 MAX_COVERAGE = 10_000
 """Most agents ``--coverage`` places (dense NLP: ~70 s at 10,000, quadratic growth)."""
@@ -62,8 +62,8 @@ def add_parser(sub) -> None:
     p.set_defaults(run=_run_place)
 
 
-def parse_add(text: str) -> tuple[Label, float, Label | None]:
-    """``"4:lag=200deg,behind=2"`` -> ``(4, radians, 2)``."""
+def parse_add(text: str) -> tuple[Label, float, str | None]:
+    """``"4:lag=200deg,behind=2"`` -> ``(4, radians, "2")``."""
     shown = short_text(text)
     label, sep, rest = text.partition(":")
     if not sep or not label.strip() or not rest.strip():
@@ -81,14 +81,16 @@ def parse_add(text: str) -> tuple[Label, float, Label | None]:
         raise ParameterError(f"bad --add {shown}: lag= is required")
     where = f" in --add {shown}"
     behind = fields.get("behind")
+    if behind is not None:
+        parse_label(behind, where)  # the one label grammar; the graph looks the text up
     return (
         parse_label(label, where),
-        parse_angle(fields["lag"]),
-        None if behind is None else parse_label(behind, where),
+        check_angle(parse_angle(fields["lag"]), f"lag in --add {shown}"),
+        behind,
     )
 
 
-def _adds(texts: list[str]) -> list[tuple[Label, float, Label | None]]:
+def _adds(texts: list[str]) -> list[tuple[Label, float, str | None]]:
     adds = [parse_add(text) for text in texts]
     labels = [a[0] for a in adds]
     twice = [lab for i, lab in enumerate(labels) if lab in labels[:i]]

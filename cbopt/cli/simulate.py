@@ -13,6 +13,7 @@ from .common import (
     ANIMATION_SUFFIXES,
     FIGURE_SUFFIXES,
     add_system_args,
+    check_angle,
     count,
     number,
     output_file,
@@ -97,6 +98,8 @@ def _check_request(args: argparse.Namespace, system, events) -> tuple[np.ndarray
     from ..simulate import check_method
 
     joins = [e for e in events if isinstance(e, Join)]
+    for e in joins:
+        check_angle(e.alpha, f"alpha of joining agent {e.agent}")
     timepts = _timepts(args.t_final, args.samples, system.n + len(joins))
     options = {
         "method": args.method,
@@ -212,15 +215,16 @@ def add_demo_parser(sub) -> None:
 
 
 def _run_demo(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from ..demo import FIG2, run_scenario
-    from ..plotting import animate_trajectory, fig2_panel, save_trajectory_figure
 
     output_folder(args.out, "--out")
     names = [f"fig2{sc.key}.png" for sc in FIG2] + ["fig2.png"]
     for name in names + ([] if args.no_animation else ["fig2d.gif"]):
         output_file(args.out / name, "--out", (".png", ".gif"))
+    from tqdm import tqdm
+
+    from ..plotting import animate_trajectory, fig2_panel, save_trajectory_figure
+
     start = time.perf_counter()
     results = []
     for sc in tqdm(FIG2, desc="Fig 2 scenarios", disable=args.json, leave=False):

@@ -84,6 +84,7 @@ def plan_study(spec: StudySpec) -> Plan:
             dropped = 0
             for row in part.sweep.rows:
                 params = resolve(part, row, graphs)
+                _check_simulation(part, params)
                 cid = case_id(part.task.name, part.task.version, params)
                 if cid in seen:
                     dropped += 1
@@ -92,6 +93,31 @@ def plan_study(spec: StudySpec) -> Plan:
                 cases.append(Case(cid, part.name, part.task.name, params))
             duplicates.append((part.name, dropped))
     return Plan(spec, tuple(cases), tuple(duplicates))
+
+
+_SIMULATION_KEYS = frozenset({"t_final", "method", "rtol", "atol"})
+
+
+def _check_simulation(part: PartSpec, params: dict) -> None:
+    """Refuse a case `cbopt.simulate` would refuse (RK4 unstable, too stiff), at planning.
+
+    Applies to system tasks that simulate with the `cbopt.study.tasks` options.
+    """
+    if not (part.task.system and _SIMULATION_KEYS <= params.keys()):
+        return
+    from ..errors import SimulationError
+    from ..simulate import STIFF_LIMIT, check_method
+    from .tasks import timepts
+
+    mu = [v for k, v in params.items() if k.startswith("mu.")]
+    if params["method"] != "rk" and max(mu) * float(params["t_final"]) <= STIFF_LIMIT:
+        return  # the common case, without building the output grid
+    t = timepts(params) if params["method"] == "rk" else [0.0, float(params["t_final"])]
+    try:
+        check_method(mu, t, method=params["method"], rtol=params["rtol"], atol=params["atol"])
+    except SimulationError as exc:
+        where = "fixed" if part.name == "main" else f"parts.{part.name}"
+        raise StudyError(f"{where}: a case with mu up to {max(mu):g}: {exc}") from None
 
 
 def resolve(part: PartSpec, row: Row, graphs: dict[str, PursuitGraph] | None = None) -> dict:

@@ -1,0 +1,102 @@
+"""Which integrations `cbopt.simulate` can carry out: options, RK4 stability, stiffness.
+
+Private module; the names are re-exported by `cbopt.simulate`. `check_method`
+refuses, before anything is integrated, a request whose method cannot produce a
+solution: tolerances outside `RTOL_RANGE`, fixed-step RK4 beyond its stability
+limit (it would return bounded nonsense, never a NaN) and CVODES on a problem so
+stiff it would grind for hours before failing.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from numbers import Integral, Real
+
+import numpy as np
+
+from .errors import SimulationError
+
+METHODS = ("cvodes", "rk")
+MULTISTEP = ("auto", "adams", "bdf")
+RTOL_RANGE = (1e-14, 1e-2)
+"""Accepted ``rtol`` (and ``atol``): tighter is below double precision, looser is no
+longer a solution of the model (an ``rtol`` of 1e10 integrates nothing at all)."""
+RK4_STABILITY = 2.5
+"""Largest ``h * max(mu)`` fixed-step RK4 is run with. The heading relaxes onto its
+bearing at rate ``mu`` (eigenvalue ``-mu`` of the CB law, paper eq. 6) and RK4 is
+stable for ``|h lambda| < 2.785`` on the negative real axis; the margin covers the
+``1/rho`` terms. Beyond it RK4 returns bounded nonsense, never a NaN."""
+STIFF_LIMIT = 1e6
+"""Largest ``max(mu) * duration`` CVODES is run with. Its functional iteration (no
+Jacobian) needs about one step per ``1/mu`` time units, measured ~10 us each for four
+agents: ``mu = 1e4`` over ``t = 100`` (the limit) takes ~10 s, ``mu = 1e6`` over
+``t = 200`` would take over half an hour."""
+
+
+def check_method(
+    mu: Sequence[float],
+    timepts: Sequence[float] | np.ndarray,
+    *,
+    method: str = "cvodes",
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    steps_per_interval: int = 20,
+    max_num_steps: int = 200_000,
+    multistep: str = "auto",
+) -> None:
+    """Refuse, before any work, a method that cannot integrate these gains and times.
+
+    Checks the options of `simulate` (names, `RTOL_RANGE`), fixed-step RK4's
+    stability (``h * max(mu) <= RK4_STABILITY`` with ``h`` the longest output
+    interval over `steps_per_interval`) and, for CVODES, the stiffness
+    ``max(mu) * duration <= STIFF_LIMIT``.
+
+    Raises
+    ------
+    SimulationError
+        Saying what to change.
+
+    Examples
+    --------
+    >>> check_method([1.0, 1.0], [0.0, 10.0], method="rk")
+    >>> check_method([1e3, 1.0], [0.0, 10.0], method="rk", steps_per_interval=20)
+    Traceback (most recent call last):
+    ...
+    cbopt.errors.SimulationError: fixed-step RK4 is unstable here: step h = 0.5 times ...
+    """
+    if method not in METHODS:
+        raise SimulationError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    if multistep not in MULTISTEP:
+        raise SimulationError(
+            f"unknown multistep {multistep!r}; choose one of {', '.join(MULTISTEP)}"
+        )
+    lo, hi = RTOL_RANGE
+    for name, tol in (("rtol", rtol), ("atol", atol)):
+        if isinstance(tol, bool) or not (isinstance(tol, Real) and lo <= tol <= hi):
+            shown = f"{tol:g}" if isinstance(tol, Real) and not isinstance(tol, bool) else repr(tol)
+            raise SimulationError(f"{name} must be > 0, in [{lo:g}, {hi:g}], got {shown}")
+    for name, count in (
+        ("steps_per_interval", steps_per_interval),
+        ("max_num_steps", max_num_steps),
+    ):
+        if isinstance(count, bool) or not isinstance(count, Integral) or count < 1:
+            raise SimulationError(f"{name} must be > 0 (an integer), got {count!r}")
+    t = np.asarray(timepts, dtype=float).reshape(-1)
+    gain = float(np.max(mu))
+    if method == "rk":
+        h = float(np.max(np.diff(t))) / steps_per_interval
+        if h * gain > RK4_STABILITY:
+            need = math.ceil(h * gain / RK4_STABILITY * steps_per_interval)
+            raise SimulationError(
+                f"fixed-step RK4 is unstable here: step h = {h:.3g} times the largest gain "
+                f"mu = {gain:g} is {h * gain:.3g} > {RK4_STABILITY:g}; use method cvodes, or "
+                f"at least {need} steps per output interval (or more output samples)"
+            )
+    elif gain * (t[-1] - t[0]) > STIFF_LIMIT:
+        raise SimulationError(
+            f"mu = {gain:g} over t = {t[-1] - t[0]:g} is too stiff: CVODES would need about "
+            f"{gain * (t[-1] - t[0]):.2g} steps (at most {STIFF_LIMIT:.0e}); lower mu (a "
+            "heading settles on its bearing in about 1/mu time units, so mu = 1e3 is already "
+            "instant) or shorten the run"
+        )
