@@ -76,6 +76,21 @@ def check_memory(nbytes: float, what: str, hint: str) -> None:
         )
 
 
+def trajectory_bytes(samples: int, agents: int) -> float:
+    """Estimated peak memory (bytes) of a simulation with `samples` output samples.
+
+    The states, the shape views and the per-sample rows while integrating hold
+    about twelve copies of the ``(samples, agents, 3)`` float64 output, plus a
+    per-row overhead.
+
+    Examples
+    --------
+    >>> format_bytes(trajectory_bytes(2001, 4))
+    '2.6 MiB'
+    """
+    return float(samples) * (12 * 24 * agents + 200)
+
+
 def short_text(text: str, limit: int = 60) -> str:
     """`repr` of `text`, cut to about `limit` characters with its length noted.
 

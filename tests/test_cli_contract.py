@@ -144,6 +144,14 @@ SIZES = {
     "locus range": (["locus", *SYS, "--agent", "4", "--range=-1e7,1e7"], "2 pi-periodic"),
     "locus two turns": (["locus", *SYS, "--agent", "4", "--range=-2*pi,2*pi"], "one turn"),
     "workers": (["study", "run", "{study}", "--workers", "100000"], "--workers"),
+    "stability of 300 agents": (
+        ["stability", "--graph", "{cycle300}", "--alpha", "{alpha300}"],
+        "302 spectra of 300 agents",
+    ),
+    "locus of 300 agents": (
+        ["locus", "--graph", "{cycle300}", "--alpha", "{alpha300}", "--agent", "1"],
+        "361 spectra",
+    ),
 }
 
 
@@ -153,7 +161,9 @@ def test_requests_too_large_are_refused_with_the_estimate(
 ):
     study = tmp_path / "s.toml"
     study.write_text('name = "s"\ntask = "equilibria"\n[fixed]\ngraph = "1>2,2>1"\nalpha = 1\n')
-    argv = [a.format(study=study) for a in argv]
+    cycle300 = ",".join(f"{i}>{i % 300 + 1}" for i in range(1, 301))
+    alpha300 = ",".join(["1.5"] * 300)
+    argv = [a.format(study=study, cycle300=cycle300, alpha300=alpha300) for a in argv]
     if argv[0] == "study":
         argv = [*argv, "--results", tmp_path / "r"]
     assert_refused(capsys, argv, fragment)

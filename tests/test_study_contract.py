@@ -91,6 +91,16 @@ def test_bad_values_are_refused_before_anything_runs(capsys, tmp_path, no_run, b
     assert not results.exists()  # no store, no manifest
 
 
+def test_cases_too_large_for_memory_are_refused(capsys, tmp_path, no_run, monkeypatch):
+    monkeypatch.setattr("cbopt._limits.memory_budget", lambda: 2**20)  # 1 MiB here
+    path = tmp_path / "s.toml"
+    path.write_text(HEAD + FIXED + "[sweep.grid]\nsamples = [100, 10000]\n")
+    # 10000 samples of 2 agents: 10000 * (12 * 24 * 2 + 200) bytes = 7.4 MiB > 1 MiB
+    argv = ["study", "run", path, "--results", tmp_path / "r"]
+    assert_refused(capsys, argv, "10000 samples needs about 7.4 MiB of memory")
+    assert not (tmp_path / "r").exists()
+
+
 def test_tiny_overrides_are_checked(capsys, tmp_path, no_run):
     path = tmp_path / "s.toml"
     path.write_text(HEAD + FIXED + "[tiny.fixed]\nt_final = 1e9\n")

@@ -24,8 +24,30 @@ from .common import (
 )
 
 MAX_LOCUS_POINTS = 20_000
-"""Most ``locus --points``: each is an equilibrium and its spectrum, ~0.6 ms for 4 agents
-(``points * agents`` is also held to ``5 * MAX_LOCUS_POINTS``)."""
+"""Most ``locus --points`` (each is an equilibrium and its spectrum)."""
+REPORT_LOCUS_POINTS = 181
+"""Alpha values of each branch agent's locus in ``stability --report``."""
+WORK_LIMIT = 600.0
+"""Longest estimated run (seconds) ``stability`` and ``locus`` start; see `_spectrum_seconds`."""
+
+
+def _spectrum_seconds(n: int) -> float:
+    """Estimated time of one equilibrium's spectrum for n agents (`cbopt.stability`).
+
+    Measured on a 2-core machine: 0.6 ms for 4 agents, 0.3 s for 50, 2 s for 100,
+    6.5 s for 200 (about ``n^2.5``).
+    """
+    return 6e-4 * max(1.0, n / 4) ** 2.5
+
+
+def _check_work(spectra: int, n: int, what: str, hint: str) -> None:
+    """Refuse a request of `spectra` spectra of `n` agents estimated over `WORK_LIMIT`."""
+    seconds = spectra * _spectrum_seconds(n)
+    if seconds > WORK_LIMIT:
+        raise TooLargeError(
+            f"{what}: {spectra} spectra of {n} agents would take about {seconds / 60:.0f} min "
+            f"(~{_spectrum_seconds(n):.2g} s each; at most {WORK_LIMIT / 60:.0f} min); {hint}"
+        )
 
 
 # -------------------------------------------------------- equilibria, stability
@@ -139,11 +161,16 @@ def _run_stability(args: argparse.Namespace) -> int:
 
     report = output_file(args.report, "--report", REPORT_SUFFIXES, ".md")
     system = system_from_args(args)
+    g = system.graph
+    spectra = sum(len(c.cycle) + 2 for c in g.components)
+    if report:  # the report adds a locus sweep per branch agent
+        spectra += REPORT_LOCUS_POINTS * sum(t > 0 for t in g.tier)
+    _check_work(spectra, g.n, f"stability of {g.n} agents", "analyse a smaller collective")
     pairs = stability_all(system, tol=args.tol, rho_ref=args.rho_ref)
     if report:
         from ..report import write_stability_report
 
-        write_stability_report(system, pairs, report)
+        write_stability_report(system, pairs, report, locus_points=REPORT_LOCUS_POINTS)
     entries = [r.as_dict() if r is not None else e.as_dict() for e, r in pairs]
     if args.json:
         out = header(system) | {"equilibria": entries}
@@ -343,12 +370,7 @@ def _check_locus(system, label, args) -> None:
             )
     dim = 2 * system.n + 2
     check_memory(args.points * (48 * dim + 4000), f"--points {args.points}", "ask for fewer")
-    if args.points * system.n > 5 * MAX_LOCUS_POINTS:
-        raise TooLargeError(
-            f"--points {args.points} on {system.n} agents: {args.points} spectra of size "
-            f"{dim} (points x agents = {args.points * system.n}, at most "
-            f"{5 * MAX_LOCUS_POINTS}); ask for fewer points"
-        )
+    _check_work(args.points, system.n, f"--points {args.points}", "ask for fewer --points")
 
 
 def _run_locus(args: argparse.Namespace) -> int:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._limits import check_memory
+from .._limits import check_memory, trajectory_bytes
 from .common import (
     ANIMATION_SUFFIXES,
     FIGURE_SUFFIXES,
@@ -83,9 +83,8 @@ def add_parser(sub) -> None:
 def _timepts(t_final: float, samples: int | None, agents: int) -> np.ndarray:
     """The output grid, refused up front if its trajectory cannot fit in memory."""
     k = samples or max(200, round(10 * t_final) + 1)
-    # states, the shape views and the per-sample rows while integrating: ~12 copies
     check_memory(
-        k * (12 * 24 * agents + 200),
+        trajectory_bytes(k, agents),
         f"{k} samples of {agents} agents",
         "ask for fewer --samples (or a shorter --t-final)",
     )

@@ -82,11 +82,15 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def _load(args: argparse.Namespace):
-    from ..study import load_study
+    from ..study import load_study, study_folder
 
     if args.results.exists() and not args.results.is_dir():
         raise StudyError(f"--results {args.results} is a file: give the results folder")
-    return load_study(args.file, tiny=args.tiny)
+    spec = load_study(args.file, tiny=args.tiny)
+    folder = study_folder(spec, args.results)
+    if folder.exists() and not folder.is_dir():
+        raise StudyError(f"{folder} is a file, not the study's results folder: move it away")
+    return spec
 
 
 def _stored(spec, args: argparse.Namespace) -> None:

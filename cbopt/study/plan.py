@@ -95,7 +95,7 @@ def plan_study(spec: StudySpec) -> Plan:
     return Plan(spec, tuple(cases), tuple(duplicates))
 
 
-_SIMULATION_KEYS = frozenset({"t_final", "method", "rtol", "atol"})
+_SIMULATION_KEYS = frozenset({"t_final", "samples", "method", "rtol", "atol"})
 
 
 def _check_simulation(part: PartSpec, params: dict) -> None:
@@ -105,18 +105,25 @@ def _check_simulation(part: PartSpec, params: dict) -> None:
     """
     if not (part.task.system and _SIMULATION_KEYS <= params.keys()):
         return
-    from ..errors import SimulationError
+    from .._limits import check_memory, trajectory_bytes
+    from ..errors import SimulationError, TooLargeError
     from ..simulate import STIFF_LIMIT, check_method
-    from .tasks import timepts
+    from .tasks import sample_count, timepts
 
     mu = [v for k, v in params.items() if k.startswith("mu.")]
-    if params["method"] != "rk" and max(mu) * float(params["t_final"]) <= STIFF_LIMIT:
+    where = "fixed" if part.name == "main" else f"parts.{part.name}"
+    t_final = float(params["t_final"])
+    samples = sample_count(params)
+    try:
+        check_memory(trajectory_bytes(samples, len(mu)), f"{samples} samples", "fewer samples")
+    except TooLargeError as exc:
+        raise StudyError(f"{where}: a case with t_final = {t_final:g}: {exc}") from None
+    if params["method"] != "rk" and max(mu) * t_final <= STIFF_LIMIT:
         return  # the common case, without building the output grid
-    t = timepts(params) if params["method"] == "rk" else [0.0, float(params["t_final"])]
+    t = timepts(params) if params["method"] == "rk" else [0.0, t_final]
     try:
         check_method(mu, t, method=params["method"], rtol=params["rtol"], atol=params["atol"])
     except SimulationError as exc:
-        where = "fixed" if part.name == "main" else f"parts.{part.name}"
         raise StudyError(f"{where}: a case with mu up to {max(mu):g}: {exc}") from None
 
 

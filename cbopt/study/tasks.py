@@ -68,11 +68,14 @@ def system_from_params(params: Mapping[str, object]) -> CBSystem:
     return CBSystem(graph, alpha, mu)
 
 
+def sample_count(params: Mapping[str, object]) -> int:
+    """Output samples of a simulation case: ``samples``, or 10 per unit time (>= 200)."""
+    return int(params["samples"] or max(200, round(10 * float(params["t_final"])) + 1))
+
+
 def timepts(params: Mapping[str, object]) -> np.ndarray:
     """Output times ``linspace(0, t_final, samples)`` of a simulation case."""
-    t_final = float(params["t_final"])
-    samples = params["samples"] or max(200, round(10 * t_final) + 1)
-    return np.linspace(0.0, t_final, int(samples))
+    return np.linspace(0.0, float(params["t_final"]), sample_count(params))
 
 
 def initial_state(system: CBSystem, params: Mapping[str, object]) -> np.ndarray:
