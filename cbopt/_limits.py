@@ -40,13 +40,15 @@ def format_bytes(n: float) -> str:
     --------
     >>> format_bytes(7.28 * 2**40)
     '7.3 TiB'
+    >>> format_bytes(1e30)
+    '9.1e+17 TiB'
     """
     value = float(n)
-    for unit in ("B", "KiB", "MiB", "GiB", "TiB"):
-        if value < 1024 or unit == "TiB":
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if value < 1024:
             return f"{value:.0f} {unit}" if unit == "B" else f"{value:.1f} {unit}"
         value /= 1024
-    raise AssertionError("unreachable")  # pragma: no cover
+    return f"{value:.1f} TiB" if value < 1e4 else f"{value:.2g} TiB"
 
 
 def check_memory(nbytes: float, what: str, hint: str) -> None:

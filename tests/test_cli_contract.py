@@ -210,6 +210,8 @@ NONSENSE = {
     "huge alpha": (["equilibria", "--graph", "1>2,2>1", "--alpha", "1e300,2"], "periodic"),
     "infinite tol": (["stability", *SYS, "--tol", "inf"], "--tol"),
     "negative rho0": (["periodic", "--rho0", "-1"], "--rho0"),
+    "huge margin": (["place", *SYS, "--add", "5:lag=1", "--min-margin", "1e300"], "O(1)"),
+    "huge lag": (["place", *SYS, "--add", "5:lag=1e300"], "periodic"),
 }
 
 

@@ -13,6 +13,9 @@ from .common import add_system_args, check_angle, count, header, print_json, sys
 
 MAX_COVERAGE = 10_000
 """Most agents ``--coverage`` places (dense NLP: ~70 s at 10,000, quadratic growth)."""
+MAX_MARGIN = 1e6
+"""Largest ``|--min-margin|`` (1/tau) taken; a new agent's margin is a real part of its
+own block, of order one, and far larger requirements overflow the NLP."""
 COVERAGE_SECONDS = 70.0  # measured at MAX_COVERAGE new agents on Fig 2b
 
 ADD_HELP = (
@@ -122,7 +125,7 @@ def _check_coverage(system, k: int) -> None:
     if k > MAX_COVERAGE:
         hours = COVERAGE_SECONDS * (k / MAX_COVERAGE) ** 2 / 3600
         raise TooLargeError(
-            f"--coverage {k}: the NLP couples all {k} new agents densely ({format_bytes(8 * k * n)}"
+            f"--coverage {k}: the NLP couples all new agents densely ({format_bytes(8 * k * n)}"
             f" per matrix, about {hours:.2g} hours); at most {MAX_COVERAGE} agents"
         )
     check_memory(8 * 4 * k * n, f"--coverage {k}", "add fewer agents")
@@ -134,6 +137,10 @@ def _run_place(args: argparse.Namespace) -> int:
     system = system_from_args(args)
     margin = None if args.min_margin.strip().lower() in ("none", "off") else args.min_margin
     margin = margin if margin is None else parse_number(margin)
+    if margin is not None and not abs(margin) <= MAX_MARGIN:
+        raise ParameterError(
+            f"--min-margin {margin:g}: margins are O(1) in tau; give one within +-{MAX_MARGIN:g}"
+        )
     sep = parse_angle(args.min_separation)
     if not (math.isfinite(sep) and 0 <= sep < 2 * math.pi):
         raise ParameterError(
