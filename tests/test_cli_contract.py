@@ -204,6 +204,7 @@ NONSENSE = {
         ["locus", *SYS, "--agent", "4", "--kind", "pure_shape", "--k", "3"],
         "k = 0..2",
     ),
+    "k without pure shape": (["locus", *SYS, "--agent", "4", "--k", "1"], "--kind pure_shape"),
     "rk unstable": (["simulate", *SYS, "--method", "rk", "--mu", "1e3"], "RK4"),
     "stiff": (["simulate", *SYS, "--mu", "1e6"], "stiff"),
     "stiff join": ([*SIM, "--event", "2:join 5>4 alpha=1 mu=1e9"], "stiff"),

@@ -358,9 +358,11 @@ def _alpha_range(text: str) -> tuple[float, float]:
     return lo, hi
 
 
-def _check_locus(system, label, args) -> None:
+def _check_locus(system, args) -> None:
     """Refuse a pure-shape index the cycle does not have, or a sweep too large to hold."""
     m = len(system.graph.components[0].cycle)
+    if args.k is not None and args.kind != "pure_shape":
+        raise CBoptError("--k is the pure-shape index: use it with --kind pure_shape")
     if args.kind == "pure_shape":
         if args.k is None:
             raise CBoptError(f"--kind pure_shape needs --k (0..{m - 1} on a {m}-agent cycle)")
@@ -382,7 +384,7 @@ def _run_locus(args: argparse.Namespace) -> int:
     system = system_from_args(args)
     label = system.graph.label(system.graph.index(parse_label(args.agent)))
     lo, hi = _alpha_range(args.range)
-    _check_locus(system, label, args)
+    _check_locus(system, args)
     eps = 1e-6 * (hi - lo)
     locus = sweep_alpha(
         system, label, np.linspace(lo + eps, hi - eps, args.points), kind=args.kind, k=args.k
