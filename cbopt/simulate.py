@@ -36,6 +36,12 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ._method import METHODS as METHODS
+from ._method import MULTISTEP as MULTISTEP
+from ._method import RK4_STABILITY as RK4_STABILITY
+from ._method import RTOL_RANGE as RTOL_RANGE
+from ._method import STIFF_LIMIT as STIFF_LIMIT
+from ._method import check_method as check_method
 from .errors import SimulationError
 from .models import (
     CBModel,
@@ -62,17 +68,19 @@ __all__ = [
     "BDF_MIN_AGENTS",
     "METHODS",
     "MULTISTEP",
+    "RK4_STABILITY",
+    "RTOL_RANGE",
+    "STIFF_LIMIT",
     "Collision",
     "IntegratorMethod",
     "Trajectory",
     "call_integrator",
+    "check_method",
     "integrator_for",
     "multistep_for",
     "simulate",
 ]
 
-METHODS = ("cvodes", "rk")
-MULTISTEP = ("auto", "adams", "bdf")
 BDF_MIN_AGENTS = 200
 """``multistep="auto"`` uses BDF from this many agents on, Adams below (see `simulate`)."""
 RESAMPLE_MAX = 4096
@@ -217,9 +225,11 @@ def simulate(
         Increasing output times, real time.
     method : {"cvodes", "rk"}
         CVODES (adaptive Adams, default) or fixed-step RK4 with
-        `steps_per_interval` steps between output times.
+        `steps_per_interval` steps between output times. A request the method
+        cannot integrate is refused up front (`check_method`): RK4 beyond its
+        stability limit, CVODES on a problem too stiff to finish.
     rtol, atol : float
-        CVODES tolerances.
+        CVODES tolerances, each in `RTOL_RANGE`.
     collision_distance : float
         The run stops with status ``"collision"`` when any arc's length reaches
         this (same unit as positions).
@@ -239,6 +249,11 @@ def simulate(
     -------
     Trajectory
 
+    Raises
+    ------
+    SimulationError
+        On malformed inputs or options, before anything is integrated.
+
     Examples
     --------
     >>> import numpy as np
@@ -249,14 +264,16 @@ def simulate(
     ('collision', (1, 2), 1.218)
     """
     t, x0 = _check_inputs(system, initial_state, timepts, collision_distance)
-    if method not in METHODS:
-        raise SimulationError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
-    if not (rtol > 0 and atol > 0 and steps_per_interval >= 1 and max_num_steps >= 1):
-        raise SimulationError("rtol, atol, steps_per_interval and max_num_steps must be > 0")
-    if multistep not in MULTISTEP:
-        raise SimulationError(
-            f"unknown multistep {multistep!r}; choose one of {', '.join(MULTISTEP)}"
-        )
+    check_method(
+        system.mu,
+        t,
+        method=method,
+        rtol=rtol,
+        atol=atol,
+        steps_per_interval=steps_per_interval,
+        max_num_steps=max_num_steps,
+        multistep=multistep,
+    )
     multistep = multistep_for(system.n, multistep)
     how = IntegratorMethod(
         method, float(rtol), float(atol), int(max_num_steps), int(steps_per_interval), multistep

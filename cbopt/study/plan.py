@@ -29,7 +29,7 @@ from .records import case_id
 from .registry import Param, Task, metrics_selected, usable_metrics
 from .spec import PartSpec, StudySpec
 from .sweeps import Row, Value
-from .values import evaluate_scalar
+from .values import check_bounds, evaluate_scalar
 
 
 @dataclass(frozen=True)
@@ -89,6 +89,7 @@ def plan_study(spec: StudySpec) -> Plan:
             dropped = 0
             for row in part.sweep.rows:
                 params = resolve(part, row, graphs)
+                _check_simulation(part, params)
                 cid = case_id(part.task.name, part.task.version, params)
                 if cid in seen:
                     dropped += 1
@@ -148,6 +149,38 @@ def _metric(task: Task, name: str, path: str, kinds: tuple[str, ...] | None) -> 
             raise StudyError(f"{path}: {name!r} must name one {' or '.join(kinds)} metric; {hint}")
 
 
+_SIMULATION_KEYS = frozenset({"t_final", "samples", "method", "rtol", "atol"})
+
+
+def _check_simulation(part: PartSpec, params: dict) -> None:
+    """Refuse a case `cbopt.simulate` would refuse (RK4 unstable, too stiff), at planning.
+
+    Applies to system tasks that simulate with the `cbopt.study.tasks` options.
+    """
+    if not (part.task.system and _SIMULATION_KEYS <= params.keys()):
+        return
+    from .._limits import check_memory, trajectory_bytes
+    from ..errors import SimulationError, TooLargeError
+    from ..simulate import STIFF_LIMIT, check_method
+    from .tasks import sample_count, timepts
+
+    mu = [v for k, v in params.items() if k.startswith("mu.")]
+    where = "fixed" if part.name == "main" else f"parts.{part.name}"
+    t_final = float(params["t_final"])
+    samples = sample_count(params)
+    try:
+        check_memory(trajectory_bytes(samples, len(mu)), f"{samples} samples", "fewer samples")
+    except TooLargeError as exc:
+        raise StudyError(f"{where}: a case with t_final = {t_final:g}: {exc}") from None
+    if params["method"] != "rk" and max(mu) * t_final <= STIFF_LIMIT:
+        return  # the common case, without building the output grid
+    t = timepts(params) if params["method"] == "rk" else [0.0, t_final]
+    try:
+        check_method(mu, t, method=params["method"], rtol=params["rtol"], atol=params["atol"])
+    except SimulationError as exc:
+        raise StudyError(f"{where}: a case with mu up to {max(mu):g}: {exc}") from None
+
+
 def resolve(part: PartSpec, row: Row, graphs: dict[str, PursuitGraph] | None = None) -> dict:
     """The resolved, flat parameters of one sweep row of `part`."""
     task = part.task
@@ -157,7 +190,8 @@ def resolve(part: PartSpec, row: Row, graphs: dict[str, PursuitGraph] | None = N
     for layer in layers:
         for name, value in layer.items():
             if name.startswith("var."):
-                variables[name[4:]] = float(evaluate_scalar("angle", value.raw, value.path, {}))
+                v = float(evaluate_scalar("angle", value.raw, value.path, {}))
+                variables[name[4:]] = _check(name, Param("angle"), v, value.path)
     out: dict = {}
     labels: tuple = ()
     if task.system:
@@ -199,21 +233,21 @@ def _graph(value: Value | None, prefix: str, graphs) -> PursuitGraph:
     return graph
 
 
-def _check(name: str, kind: str, v: float, path: str, positive: bool) -> float:
-    if positive and not v > 0:
-        raise StudyError(f"{path}: {name} must be > 0, got {v:g}")
+def _check(name: str, param: Param, v: float, path: str) -> float:
+    """`v` if it is finite and within `param`'s bounds (StudyError naming `path`)."""
+    problem = check_bounds(param, v, name)
+    if problem:
+        raise StudyError(f"{path}: {problem}")
     return v
 
 
 def _per_agent(name, kind, layers, labels, variables, default, prefix) -> dict[str, float]:
     index = [str(lab) for lab in labels]
     got: dict[str, float] = {}
-    positive = name == "mu"
+    param = Param(kind, positive=name == "mu")
 
     def value(raw, path):
-        return _check(
-            name, kind, float(evaluate_scalar(kind, raw, path, variables)), path, positive
-        )
+        return _check(name, param, float(evaluate_scalar(kind, raw, path, variables)), path)
 
     for layer in layers:
         base = layer.get(name)
@@ -266,9 +300,9 @@ def _scalar(name: str, param: Param, value: Value | None, variables, labels, pre
         return param.default
     v = evaluate_scalar(param.kind, value.raw, value.path, variables)
     if param.kind in ("angle", "number"):
-        return _check(name, param.kind, float(v), value.path, param.positive)
-    if param.kind == "int" and param.positive and not v > 0:
-        raise StudyError(f"{value.path}: {name} must be > 0, got {v}")
+        return _check(name, param, float(v), value.path)
+    if param.kind == "int":
+        return int(_check(name, param, v, value.path))
     if param.kind == "label":
         by_text = {str(lab): lab for lab in labels}
         if str(v) not in by_text:

@@ -14,13 +14,22 @@ from collections.abc import Mapping
 import numpy as np
 
 from ..graph import PursuitGraph
+from ..simulate import RTOL_RANGE
 from ..system import CBSystem
 from .registry import Metric, Param, register_task
 
 SIMULATE_PARAMS: dict[str, Param] = {
-    "t_final": Param("number", 200.0, positive=True, doc="simulated time (time units)"),
-    "samples": Param("int", None, doc="output samples (automatic: 10 per unit time, >= 200)"),
-    "seed": Param("int", 0, doc="seed of the random start"),
+    "t_final": Param(
+        "number", 200.0, positive=True, doc="simulated time (time units)", maximum=1e6
+    ),
+    "samples": Param(
+        "int",
+        None,
+        doc="output samples (automatic: 10 per unit time, >= 200)",
+        minimum=2,
+        maximum=10_000_000,
+    ),
+    "seed": Param("int", 0, doc="seed of the random start", minimum=0),
     "start": Param(
         "str",
         "random",
@@ -30,8 +39,20 @@ SIMULATE_PARAMS: dict[str, Param] = {
     "method": Param(
         "str", "cvodes", choices=("cvodes", "rk"), doc="CVODES (adaptive) or fixed-step RK4"
     ),
-    "rtol": Param("number", 1e-8, positive=True, doc="CVODES relative tolerance"),
-    "atol": Param("number", 1e-10, positive=True, doc="CVODES absolute tolerance"),
+    "rtol": Param(
+        "number",
+        1e-8,
+        doc="CVODES relative tolerance",
+        minimum=RTOL_RANGE[0],
+        maximum=RTOL_RANGE[1],
+    ),
+    "atol": Param(
+        "number",
+        1e-10,
+        doc="CVODES absolute tolerance",
+        minimum=RTOL_RANGE[0],
+        maximum=RTOL_RANGE[1],
+    ),
     "collision_distance": Param(
         "number", 1e-3, positive=True, doc="an arc this short is a collision (length units)"
     ),
@@ -39,7 +60,11 @@ SIMULATE_PARAMS: dict[str, Param] = {
 }
 STABILITY_PARAMS: dict[str, Param] = {
     "tol": Param(
-        "number", 1e-8, positive=True, doc="real parts within tol of 0 are marginal (1/tau)"
+        "number",
+        1e-8,
+        positive=True,
+        doc="real parts within tol of 0 are marginal (1/tau)",
+        maximum=1.0,
     ),
     "rho_ref": Param("number", 1.0, positive=True, doc="reference arc length of real-time spectra"),
 }
@@ -130,11 +155,14 @@ def system_from_params(params: Mapping[str, object]) -> CBSystem:
     return CBSystem(graph, alpha, mu)
 
 
+def sample_count(params: Mapping[str, object]) -> int:
+    """Output samples of a simulation case: ``samples``, or 10 per unit time (>= 200)."""
+    return int(params["samples"] or max(200, round(10 * float(params["t_final"])) + 1))
+
+
 def timepts(params: Mapping[str, object]) -> np.ndarray:
     """Output times ``linspace(0, t_final, samples)`` of a simulation case."""
-    t_final = float(params["t_final"])
-    samples = params["samples"] or max(200, round(10 * t_final) + 1)
-    return np.linspace(0.0, t_final, int(samples))
+    return np.linspace(0.0, float(params["t_final"]), sample_count(params))
 
 
 def initial_state(system: CBSystem, params: Mapping[str, object]) -> np.ndarray:
