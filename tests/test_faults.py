@@ -140,7 +140,10 @@ def test_a_read_only_store_is_refused_before_any_case_runs(tmp_path, good_store,
     finally:
         locked.chmod(0o755)
     assert proc.returncode == 2, proc.stderr
-    assert "cannot be written" in proc.stderr and "nothing was run" in proc.stderr
+    refused = ("cannot be written" in proc.stderr and "nothing was run" in proc.stderr) or (
+        "cannot create anything in" in proc.stderr  # the --results check, before the study
+    )
+    assert refused, proc.stderr
     assert len(proc.stderr.strip().splitlines()) <= 3 and "Traceback" not in proc.stderr
     assert not (db.parent / "manifest.json").exists()  # refused before the run began
     if where == "results_root":

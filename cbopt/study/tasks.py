@@ -72,6 +72,13 @@ STABILITY_PARAMS: dict[str, Param] = {
 _CLASSIFIER_NUMBERS: dict[str, Metric] = {
     "numbers.manifold_error": Metric("number", "max |kappa - alpha| at the end of the run (rad)"),
     "numbers.tau_horizon": Metric("number", "rescaled time the classifier continued for"),
+    "numbers.tau_horizon_cap_hit": Metric(
+        "bool", "the cap on the continued rescaled time cut the horizon short"
+    ),
+    "numbers.slowest_rate_tau": Metric(
+        "number", "slowest decay rate of the candidate equilibrium (1/tau)"
+    ),
+    "numbers.candidate": Metric("str", "the equilibrium the run approaches (adapted horizon)"),
     "numbers.shape_drift": Metric("number", "max change of the shape over the last quarter"),
     "numbers.lambda_dot": Metric("number", "d ln rho_ref / d tau = d rho_ref / dt (unit-free)"),
     "numbers.heading_spread": Metric("number", "max |x_i - x_ref| of the unit velocities"),
@@ -125,6 +132,10 @@ EQUILIBRIA_METRICS: dict[str, Metric] = {
     "<circling>.turn_rate_tau": Metric("number", "turn rate in rescaled time (rad per tau)"),
     "<circling>.sense": Metric("str", "ccw or cw"),
     "<circling>.winding": Metric("int", "times the cycle polygon winds around the centre"),
+    "<circling>.offset": Metric("number", "sum of the cycle's alphas minus k pi (rad)"),
+    "<circling>.lambda_dot_computed": Metric(
+        "number", "growth rate at that offset (0 when exactly circling)"
+    ),
     "<pure_shape>.same_as_circling": Metric("bool", "tau_k = 0 mod pi: the circling solution"),
 }
 STABILITY_METRICS: dict[str, Metric] = {
