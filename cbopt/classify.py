@@ -1,8 +1,9 @@
 """Outcome classification of a simulated run, on scale-free shape variables.
 
 Expanding spirals converge in the rescaled time tau (paper eq. 12), which grows
-only like log t, so a real-time run alone cannot settle them (ERRATA: Fig 2c's
-deviation decays like t^-0.26). Once a run is on the CB manifold, the
+only like log t, so a real-time run alone cannot settle them (Fig 2c's slowest
+shape mode decays at 0.384 per unit tau, i.e. like t^-0.26 since tau ~ ln(t) / 1.5;
+docs: theory, 'Slow convergence in real time'). Once a run is on the CB manifold, the
 classifier therefore continues it in rescaled time with the similarity-coordinate
 model (`CBModel.similarity_dynamics`, closure by construction), and decides on
 the continued shape: ``(cos theta, sin theta, rho_tilde)`` of every arc.

@@ -2,7 +2,7 @@
 
 Four agents, agents 1-3 in cyclic pursuit and agent 4 pursuing agent 1
 (graph ``1>2,2>3,3>1,4>1``), with the bearing angles of the paper's Fig 2 and
-the outcomes that ERRATA.md verifies.
+the outcome each panel illustrates (docs: theory, 'Equilibria').
 """
 
 from __future__ import annotations
@@ -34,7 +34,9 @@ class Scenario:
     alpha : tuple of float
         Bearing angles of agents 1-4 (radians).
     expected : str
-        Outcome kind per ERRATA.md ("Simulation facts (Fig 2)").
+        Outcome kind the panel illustrates: (a) rectilinear, (b) circling,
+        (c) expanding spiral (pure shape, k = 1), (d) periodic (the cycle
+        circles, agent 4 librates or rotates).
     """
 
     key: str

@@ -1,7 +1,8 @@
 """Special solutions of CB pursuit on any graph: existence, values, stations.
 
 For each weakly connected component (cycle of m >= 2 agents plus branches and
-chains of any depth) this module gives, with ERRATA.md's corrected conditions:
+chains of any depth) this module gives, with the corrected conditions (docs:
+theory, 'Equilibria'):
 
 - the **rectilinear** relative equilibrium (Prop 3.1(1), corrected): all headings
   equal; exists iff some side lengths ``rho_i > 0`` close the cycle,
@@ -258,7 +259,10 @@ def _sign_failure(system: CBSystem, s: np.ndarray, what: str) -> str:
 
 # ----------------------------------------------------------- rectilinear
 def rectilinear(system: CBSystem, component: int = 0) -> Equilibrium:
-    """The rectilinear relative equilibrium of a connected system (ERRATA 3.1(1)).
+    """The rectilinear relative equilibrium of a connected system (corrected Prop 3.1(1)).
+
+    See the theory chapter, 'Rectilinear relative equilibria' (the printed
+    condition ``alpha_i = pi + alpha_(i-1)`` cannot hold for odd m).
 
     Exists iff the unit vectors ``exp(j alpha_i)`` of the cycle do not lie in a
     closed half-plane, or are collinear with both directions present.
@@ -342,7 +346,11 @@ def _closure_lengths(vec: np.ndarray) -> np.ndarray:
 
 # -------------------------------------------------------------- circling
 def circling(system: CBSystem, component: int = 0) -> Equilibrium:
-    """The circling relative equilibrium of a connected system (ERRATA 3.1(2), 3.3).
+    """The circling relative equilibrium of a connected system (corrected Prop 3.1(2)).
+
+    The cycle's alphas sum to ``k pi``, not 0, and every agent trails its
+    target by ``2 |alpha_i|`` (docs: theory, 'Circling relative equilibria'
+    and 'Stations and lags').
 
     Exists iff the sum rule holds (``|tau_c| <= ANGLE_TOL``, module docstring) and
     every ``sin(alpha_i - tau_c)`` has the reference agent's sign. ``details`` adds
@@ -436,7 +444,10 @@ def _lags_behind_reference(graph: PursuitGraph, lag: np.ndarray) -> np.ndarray:
 
 # ------------------------------------------------------------ pure shape
 def pure_shape(system: CBSystem, k: int, component: int = 0) -> Equilibrium:
-    """The pure-shape equilibrium with ``tau_k`` (ERRATA Prop 3.2).
+    """The pure-shape equilibrium with ``tau_k`` (Prop 3.2, for every agent).
+
+    The paper states the branch values for one branch agent; they hold for every
+    branch and chain agent (docs: theory, 'Pure-shape equilibria').
 
     Exists iff every ``|sin(alpha_i - tau_k)| > ANGLE_TOL`` with the reference
     agent's sign. ``details["same_as_circling"]`` applies the sum rule of

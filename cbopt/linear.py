@@ -7,9 +7,9 @@ Coordinates (rescaled time tau)
 The reduced dynamics are the pure-shape dynamics on the CB manifold (paper eqs.
 12-16) with the bearing angles ``alpha`` as inputs. They are first linearised in
 similarity coordinates ``w`` (`cbopt.models`; closure holds by construction, see
-ERRATA "numerical pitfalls"), exactly, by CasADi AD: ``A_w = d w'/d w`` and
-``B_w = d w'/d alpha`` at ``w* = similarity_from_full(eq.full_state())``. The state
-is then changed to
+the theory chapter, 'The unconstrained-closure pitfall'), exactly, by CasADi AD:
+``A_w = d w'/d w`` and ``B_w = d w'/d alpha`` at
+``w* = similarity_from_full(eq.full_state())``. The state is then changed to
 
     z = Phi(w) = (w of the cycle's free agents, in agent order;
                   then (theta_b, rho_tilde_b) of each branch agent b in tier order),
@@ -17,7 +17,7 @@ is then changed to
 with ``T = d Phi/d w`` the exact Jacobian of `CBModel.similarity_shape`, so
 ``A = T A_w T^-1`` and ``B = T B_w``. In these coordinates ``A`` is block
 lower-triangular and each branch agent's 2x2 diagonal block is the paper's
-generalJacobian (Prop 4.1; ERRATA "the general branch block"). The outputs are the
+generalJacobian (Prop 4.1; docs: theory, 'The general branch block'). The outputs are the
 station errors ``(theta_b - theta_b*, rho_tilde_b - rho_tilde_b*)`` of every branch
 agent (rows of the identity); ``D = 0``.
 

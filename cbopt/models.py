@@ -9,8 +9,8 @@ many samples at once (`shape_numeric`, `shape_controls_numeric`,
 `controls_numeric`, `similarity_shape_numeric`) live in the private
 `cbopt._shape_numeric` and are re-exported here.
 
-Conventions (paper, with ERRATA.md)
------------------------------------
+Conventions (paper, as corrected)
+---------------------------------
 - Agent ``i`` pursues ``j = target(i)``; every arc is named by its pursuer.
 - Full state ``x`` (length 3n): agent i's position ``(x[3i], x[3i+1])`` and
   heading ``phi_i = x[3i+2]`` (radians, counter-clockwise from the world x axis).
@@ -26,8 +26,8 @@ Conventions (paper, with ERRATA.md)
   given cycle agent) and reference arc ``ref_c -> target(ref_c)``;
   ``rho_tilde_i = rho_i / rho_ref`` and the rescaled time ``d tau = dt / rho_ref``
   are per component (paper eqs. 12-16).
-- Similarity coordinates ``w`` (closure by construction; ERRATA "numerical
-  pitfalls"): on the CB manifold the state is positions only, and
+- Similarity coordinates ``w`` (closure by construction; docs: theory,
+  'The unconstrained-closure pitfall'): on the CB manifold the state is positions only, and
   ``w_i = (z_i - z_ref) / (z_target(ref) - z_ref)`` in complex notation. ``w`` of
   the reference agent (0) and its target (1) are fixed, so the state holds the
   other ``n - 2C`` agents' ``w`` as a 2 x (n - 2C) array (column major).
@@ -239,7 +239,9 @@ class CBModel:
 
         ``(theta, rho, alpha) -> theta_dot, rho_dot`` with
         ``theta_i' = s_i - s_target(i)``, ``s_i = (sin alpha_i + sin theta_i)/rho_i``.
-        The cycle's closure constraints are not enforced (see ERRATA.md).
+        The cycle's closure constraints are not enforced: its Jacobian has
+        spurious transverse modes, which can be unstable (docs: theory,
+        'The unconstrained-closure pitfall').
         """
         n, tgt = self.n, list(self.structure.targets)
         theta, rho, alpha = (ca.MX.sym(s, n) for s in ("theta", "rho", "alpha"))

@@ -1,4 +1,4 @@
-"""The paper, claim by claim: what it says, what the errata say, what cbopt computes.
+"""The paper, claim by claim: what it says, the correction if any, what cbopt computes.
 
 Each `Claim` is computed afresh (equilibria, stability, simulation, periodic
 orbits); `write_paper_report` writes them with the paper's figures to
@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
 
 from .classify import classify
-from .demo import FIG2, run_scenario
+from .demo import FIG2, FIG2_GRAPH, run_scenario
 from .equilibria import circling, equilibria, pure_shape, rectilinear
 from .initial import manifold_state, state_from_shape
 from .models import model_for
@@ -36,8 +37,10 @@ class Claim:
         Short identifier (``"prop3.1-rectilinear"``).
     paper : str
         What the paper says (printed).
-    errata : str
-        What ERRATA.md says (the corrected statement), or "" if it agrees.
+    correction : str
+        The corrected statement with its reason in one or two sentences, or
+        `HOLDS_AS_PRINTED` (possibly followed by an extension) where the paper is right;
+        for a result beyond the paper, the result itself.
     computed : str
         What cbopt computed, with the numbers.
     holds : bool
@@ -50,27 +53,51 @@ class Claim:
 
     key: str
     paper: str
-    errata: str
+    correction: str
     computed: str
     holds: bool
     numbers: dict = field(default_factory=dict)
     figures: tuple[str, ...] = ()
 
 
+HOLDS_AS_PRINTED = "none: holds as printed"
+"""The correction text of a claim the paper gets right."""
+
+NOT_IN_PAPER = "(not in the paper)"
+"""The paper text of a result beyond the paper."""
+
+FIG2A_NOTE = (
+    f"{HOLDS_AS_PRINTED} (the figure). Its alphas violate the printed rectilinear "
+    "condition of Prop 3.1(1), which cannot hold for a 3-cycle; the corrected condition "
+    "admits them (claim prop3.1-rectilinear)"
+)
+
+
+def _pi_text(rad: float) -> str:
+    """An angle (radians) as a multiple of pi with a small denominator: ``"4pi/3"``."""
+    f = Fraction(rad / PI).limit_denominator(24)
+    if f.numerator == 0:
+        return "0"
+    head = "pi" if abs(f.numerator) == 1 else f"{abs(f.numerator)}pi"
+    return ("-" if f < 0 else "") + head + ("" if f.denominator == 1 else f"/{f.denominator}")
+
+
 def claim_fig2() -> list[Claim]:
-    """Fig 2 a-d: outcomes from seeded generic starts (errata: simulation facts)."""
+    """Fig 2 a-d: outcomes from ten seeded generic random starts each."""
     out = []
     for sc in FIG2:
         kinds = [run_scenario(sc, seed=s).outcome.kind for s in range(10)]
         hits = sum(k == sc.expected for k in kinds)
         collisions = sum(k == "collision" for k in kinds)
+        alpha = ", ".join(_pi_text(a) for a in sc.alpha)
         out.append(
             Claim(
                 f"fig2{sc.key}",
-                f"Fig 2{sc.key}: {sc.title}",
-                "" if sc.key != "a" else "the printed condition is wrong, the outcome holds",
-                f"{hits}/10 seeded generic starts end {sc.expected}; {collisions} collide; "
-                f"others: {sorted(set(kinds) - {sc.expected, 'collision'}) or 'none'}",
+                f"Fig 2{sc.key}, graph {FIG2_GRAPH} with alpha = ({alpha}): {sc.title}",
+                FIG2A_NOTE if sc.key == "a" else HOLDS_AS_PRINTED,
+                f"{hits}/10 generic random starts (seeds 0-9) end {sc.expected}; {collisions} "
+                "collide (a real outcome of some generic starts); others: "
+                f"{sorted(set(kinds) - {sc.expected, 'collision'}) or 'none'}",
                 hits + collisions == 10 and hits >= 7,
                 {"outcomes": kinds},
                 (f"fig2{sc.key}.png",),
@@ -89,14 +116,22 @@ def claim_rectilinear() -> Claim:
     rt = e.rho_tilde[:3]
     return Claim(
         "prop3.1-rectilinear",
-        "a rectilinear equilibrium exists iff alpha_i = pi + alpha_{i-1} on the cycle, "
-        "with arbitrary side lengths",
-        "exists iff some rho_i > 0 close the cycle, sum rho_i exp(j alpha_i) = 0 (gap "
-        "rule); the side lengths form a cone, not arbitrary values",
+        "a rectilinear relative equilibrium (all headings equal, theta_i = pi + alpha_i) "
+        "exists iff alpha_i = pi + alpha_{i-1} for every cycle agent, with arbitrary side "
+        "lengths",
+        "it exists iff some side lengths rho_i > 0 close the cycle, sum over the cycle of "
+        "rho_i exp(j alpha_i) = 0: the directions exp(j alpha_i) do not lie in a closed "
+        "half-plane (largest circular gap < pi), or they are collinear with both senses "
+        "present (the gap rule). The printed condition cannot hold for odd m: once around "
+        "an m-cycle it gives alpha_1 = alpha_1 + m pi, yet Fig 2a is a rectilinear 3-cycle. "
+        "Nor are the side lengths arbitrary: closure leaves a cone of solutions, with m - 3 "
+        "free cycle ratios besides the scale (m - 2 when collinear) and free branch distances",
         f"Fig 2a's cycle (pi/3, 4pi/3, pi/3) violates the printed condition "
         f"({'holds' if printed else 'fails'}) yet cbopt finds the equilibrium "
-        f"(exists = {e.exists}) with rho ratios {rt[0]:.3f} : {rt[1]:.3f} : {rt[2]:.3f} and a "
-        f"continuum of dimension {e.details.get('continuum_dim')}",
+        f"(exists = {e.exists}): collinear directions, rho ratios {rt[0]:.3f} : {rt[1]:.3f} : "
+        f"{rt[2]:.3f} (e^(j pi/3) (1 - 2 + 1) = 0) and a continuum of dimension "
+        f"{e.details.get('continuum_dim')} besides the scale "
+        f"({e.details.get('cycle_continuum_dim')} cycle ratio, agent 4's distance)",
         e.exists and not printed and np.allclose(rt, [1, 2, 1]),
         {"rho_tilde": rt.tolist()},
         ("fig2a.png",),
@@ -116,8 +151,14 @@ def claim_circling() -> list[Claim]:
     return [
         Claim(
             "prop3.1-circling",
-            "a circling equilibrium exists iff all sin(alpha_i) share a sign and sum alpha_i = 0",
-            "sum over the cycle of alpha_i = k pi (k = winding number)",
+            "a circling relative equilibrium (every agent on one circle) exists iff all "
+            "sin(alpha_i) share a sign and sum alpha_i = 0",
+            "the cycle's alphas must sum to k pi for an integer k (|k|: how often the cycle's "
+            "polygon winds around the centre), not to 0: with theta_i = pi - alpha_i the "
+            "heading advances by 2 alpha_i along each arc, so heading closure needs only "
+            "2 sum alpha_i = 0 (mod 2 pi), and with all sin(alpha_i) of one sign and alpha_i in "
+            "(-pi, pi] the sum is never 0 (Fig 2b's alphas sum to pi). The sign condition holds as "
+            "printed, over the cycle and every branch",
             f"Fig 2b's cycle sums to {total / PI:.6f} pi; cbopt: circling exists with k = "
             f"{e.k}; simulation ends {classify(traj).kind}",
             e.exists and e.k == 1,
@@ -126,8 +167,11 @@ def claim_circling() -> list[Claim]:
         ),
         Claim(
             "station",
-            "alpha_n sets the branch agent's position on the circle",
-            "it trails its target by 2|alpha_n| along the motion; lags add along chains",
+            "alpha_n sets the branch agent's position (its station) on the circle",
+            f"{HOLDS_AS_PRINTED}. Made precise: on a circling equilibrium every agent trails "
+            "the agent it pursues by the central angle 2|alpha_i| in the direction of motion "
+            "(polar angle psi_i = psi_target(i) - 2 alpha_i about the centre); along a chain "
+            "the lags add",
             f"Fig 2b agent 4: lag {math.degrees(lag):.6f} deg predicted, "
             f"{math.degrees(measured):.6f} deg measured after t = 300; Fig 2d: "
             f"{math.degrees(lag_d):.3f} deg",
@@ -155,10 +199,13 @@ def claim_pure_shape() -> Claim:
     rate = float(np.polyfit(traj.time, traj.rho[:, 0], 1)[0])
     return Claim(
         "prop3.2",
-        "pure-shape equilibria with tau_k = (sum alpha - k pi)/m and branch values "
+        "pure-shape equilibria (constant shape, size changing at the rate lambda') with "
+        "tau_k = (sum alpha - k pi)/m and, for the branch agent n pursuing agent 1, "
         "theta = pi - alpha_n + 2 tau_k, rho_tilde = sin(alpha_n - tau_k)/sin(alpha_1 - tau_k)",
-        "holds, for every branch and chain agent; lambda' = 2 sin(tau) sin(alpha_1 - tau) = "
-        "d rho_12/dt",
+        f"{HOLDS_AS_PRINTED}, and for every k = 0..m-1 and every branch and chain agent (the "
+        "derivation uses only the target's arc term, the same on every arc at the "
+        "equilibrium). Equilibrium k exists iff every sin(alpha_i - tau_k) has one sign; "
+        "lambda' = 2 sin(tau_k) sin(alpha_1 - tau_k) is also d rho_12/dt in real time",
         f"Fig 2c: tau_1 = {e.tau / PI:.6f} pi, lambda' = {e.lambda_dot:.12f}; simulated "
         f"d rho_12/dt = {rate:.12f}",
         abs(e.tau - PI / 3) < 1e-12 and abs(rate - 1.5) < 1e-8,
@@ -194,10 +241,17 @@ def claim_periodic() -> list[Claim]:
         out.append(
             Claim(
                 f"periodic-alpha1={'+' if a1 > 0 else '-'}pi/3",
-                "E = rho(1 + sin theta) - rho^2 sin alpha_1 is conserved; centre eigenvalues "
-                "+-j sqrt(2) sin(alpha_1); every solution periodic",
-                "eigenvalues +-j sqrt(2) |sin alpha_1|; the E = 0 separatrix ends in collision; "
-                "for sin alpha_1 < 0 every orbit is a rotation",
+                "a branch agent with alpha_n = pi/2 on a circling cycle (premise: the "
+                "circling conditions, including sin(alpha_n) sin(alpha_1) > 0) conserves "
+                "E = rho_tilde (1 + sin theta) - rho_tilde^2 sin alpha_1; centre eigenvalues "
+                "+-j sqrt(2) sin(alpha_1); every solution is periodic",
+                "E is conserved. The centre (pi/2, 1/sin alpha_1) exists only for "
+                "sin alpha_1 > 0, with eigenvalues +-j sqrt(2) |sin alpha_1|; for "
+                "sin alpha_1 < 0 every orbit is a rotation (theta winds). The premise needs "
+                "only a circling cycle: as printed it excludes sin alpha_1 < 0, yet Fig 3a uses "
+                "alpha_1 = -pi/3. Not every solution is periodic: for sin alpha_1 > 0 the level "
+                "E = 0 is an orbit with theta' = -sin alpha_1 that reaches rho_tilde = 0, a "
+                "collision, at tau = ((theta_0 + pi/2) mod 2 pi) / sin alpha_1",
                 f"alpha_1 = {a1 / PI:+.3f} pi: {eig}; E drift along a full-model run (t = 60) "
                 f"{drift:.2e}",
                 ok,
@@ -232,7 +286,10 @@ def claim_prop41(points: int = 41) -> Claim:
         "prop4.1",
         "3 agents (1<->2, 3 pursues 1): det = 2 cos^2(alpha_1 - beta); pure shape stable "
         "iff 2 cos(alpha_1 + alpha_2 - alpha_3) + cos(alpha_3) < 0; circling iff cos alpha_3 > 0",
-        "holds as printed",
+        f"{HOLDS_AS_PRINTED} (on the 2-cycle only k = 1 is admissible). It generalises to "
+        "any branch agent b of any graph: its own 2x2 block has det = 2 sin^2(alpha_1 - tau) "
+        "and is stable iff 2 cos(alpha_b - 2 tau) - cos(alpha_b) > 0 (circling: cos alpha_b "
+        "> 0)",
         f"over {total} grid points (alpha_1 - alpha_2 = 0.6): the exact-Jacobian verdict "
         f"agrees with the sign rule at {agree}; max |det - 2cos^2(alpha_1 - beta)| = "
         f"{det_err:.1e}",
@@ -252,7 +309,8 @@ def claim_rectilinear_remark() -> Claim:
         "remark4.1",
         "at the rectilinear equilibrium the branch eigenvalues are -cos(alpha_3)/rho_tilde "
         "and 0 (a continuum of equilibria)",
-        "holds; the 0 is the free branch distance (a neutral mode)",
+        f"{HOLDS_AS_PRINTED}; the 0 is the free branch distance (a neutral direction along "
+        "the continuum), which attracts iff cos(alpha_3) > 0",
         f"alpha = (0.4, 0.4 + pi, 0.7): eigenvalues {ev[0].real:+.12f}, {ev[1].real:+.1e}",
         bool(np.allclose(ev, want, atol=1e-12)),
     )
@@ -272,14 +330,19 @@ def claim_fig2c_bad_branch() -> Claim:
     fit = abs(slope + p) < 5e-3
     return Claim(
         "fig2c-bad-branch",
-        "(not in the paper)",
-        "Fig 2c's cycle with alpha_4 = -pi/5 has no branch equilibrium; agent 4 settles "
-        "into a tail chase behind agent 1 and closes in, rho_tilde_41 decaying exponentially "
-        "in tau and rho_41 only algebraically in real time (no finite-time collision)",
-        f"no equilibrium for agent 4 (confirmed: {not exists}); agent 4 closes in "
-        f"algebraically, rho_41 ~ t^{slope:.4f} (predicted -tan(pi/5) omega / lambda' = "
-        f"{-p:.4f}), so rho_tilde decays only exponentially in tau; the collision distance "
-        "is reached only eventually and depends on the start",
+        NOT_IN_PAPER,
+        "result beyond the paper: on Fig 2c's expanding spiral (alpha = 2pi/3 on the 3-cycle, "
+        "tau_1 = pi/3, lambda' = 1.5) a branch agent with alpha_4 = -pi/5 has no station, "
+        "since sin(alpha_4 - tau_1) < 0 < sin(alpha_1 - tau_1), and no collision in finite "
+        "rescaled time either. It settles into a tail chase behind agent 1 "
+        "(theta_4 -> pi + alpha_4), where d rho_4/dt = tan(alpha_4) u_1 rho_4 with agent 1 "
+        "turning at u_1 = omega / rho_12, omega = 2 sin(alpha_1 - tau_1) cos(tau_1) = "
+        "sqrt(3)/2, and rho_12 ~ lambda' t: so rho_41 ~ t^-p with p = tan(pi/5) omega / "
+        "lambda' = 0.4195, and rho_tilde_41 decays exponentially in tau. Whether a given "
+        "collision distance is reached within a run depends on the start",
+        f"no equilibrium for agent 4 (confirmed: {not exists}); from a generic start (seed 0) "
+        f"agent 4 closes in algebraically: a fit over t in [200, 2000] gives "
+        f"rho_41 ~ t^{slope:.4f} (predicted -p = {-p:.4f})",
         fit and not exists,
         {
             "slope": slope,
@@ -287,6 +350,48 @@ def claim_fig2c_bad_branch() -> Claim:
             "confirmed_by_fit": fit,
             "no_equilibrium": not exists,
         },
+    )
+
+
+def claim_collinear() -> Claim:
+    """Collinear rectilinear cycles: the trace formula is the eigenvalue only for m = 3."""
+    rows = {}
+    for alpha in ((PI / 3, 4 * PI / 3, PI / 3), (0.3, 0.3 + PI, 0.3, 0.3 + PI, 0.3)):
+        m = len(alpha)
+        eq = rectilinear(cb_system(",".join(f"{i}>{i % m + 1}" for i in range(1, m + 1)), alpha))
+        ev = np.asarray(stability(eq).cycle_eigenvalues_tau)
+        transverse = ev[np.abs(ev) > 1e-9]
+        rows[m] = {
+            "rho_tilde": [round(float(r), 12) for r in eq.rho_tilde],
+            "formula": float(-np.sum(np.cos(alpha) / np.asarray(eq.rho_tilde))),
+            "transverse_sum": float(np.sum(transverse).real),
+            "largest": float(max(transverse.real)),
+            "count": len(transverse),
+        }
+    r3, r5 = rows[3], rows[5]
+    sides = {m: " : ".join(f"{r:g}" for r in row["rho_tilde"]) for m, row in rows.items()}
+    holds = (
+        r3["count"] == 1
+        and abs(r3["largest"] - r3["formula"]) < 1e-9
+        and r5["count"] == 3
+        and abs(r5["transverse_sum"] - r5["formula"]) < 1e-9
+        and r5["formula"] < 0 < r5["largest"]
+    )
+    return Claim(
+        "collinear-rectilinear",
+        NOT_IN_PAPER,
+        "result beyond the paper: a collinear rectilinear cycle is neutral along its family "
+        "of side lengths, and -sum cos(alpha_i)/rho_tilde_i is the trace of its cycle block, "
+        "the sum of its m - 2 transverse eigenvalues. Only for m = 3 is it the transverse "
+        "eigenvalue; from m = 4 on its sign does not decide stability, so cbopt always takes "
+        "the verdict from the exact spectrum",
+        f"Fig 2a's 3-cycle at sides {sides[3]}: transverse eigenvalue {r3['largest']:.6f}, "
+        f"formula {r3['formula']:.6f} (stable); the 5-cycle (a, a+pi, a, a+pi, a), a = 0.3, "
+        f"at sides {sides[5]}: {r5['count']} transverse eigenvalues summing to "
+        f"{r5['transverse_sum']:.6f} (formula {r5['formula']:.6f}), the largest "
+        f"{r5['largest']:+.6f} (a saddle)",
+        holds,
+        {str(m): row for m, row in rows.items()},
     )
 
 
@@ -346,12 +451,17 @@ def claim_pitfall() -> Claim:
     )
     return Claim(
         "pitfall-example",
-        "(not in the paper)",
-        "on the graph 1>2,2>1,3>1 with alpha = (-0.4631, 1.6642, -0.8383) the physical "
-        "eigenvalues are -0.4329 +- 0.5332j while the unconstrained Jacobian adds "
-        "0.8014 +- 0.5489j; on the 3-cycle the same alphas give -0.3469, -1.7262 and "
-        "0.7143 +- 0.5369j",
-        f"cbopt (exact Jacobians): {text}",
+        NOT_IN_PAPER,
+        "result beyond the paper: a cycle's eigenvalues must come from coordinates that "
+        "satisfy the closure constraints. The shape ODE in (theta, rho_tilde) with closure "
+        "dropped has extra transverse eigenvalues, which can be unstable: on the graph "
+        "1>2,2>1,3>1 with alpha = (-0.4631, 1.6642, -0.8383) the physical eigenvalues are "
+        "-0.4329 +- 0.5332j (stable), while the unconstrained Jacobian adds 0.8014 +- 0.5489j, "
+        "so integrated unconstrained a 1e-9 kick grows like exp(0.80 tau); on the 3-cycle "
+        "1>2,2>3,3>1 the same alphas give -0.3469 and -1.7262, with 0.7143 +- 0.5369j added. "
+        "cbopt linearises in similarity coordinates, where closure holds by construction",
+        "exact Jacobians (physical: in similarity coordinates; unconstrained: in "
+        f"(theta, rho_tilde) with rho_tilde_12 = 1 fixed): {text}",
         holds,
         {g: {"physical": fmt(c[1]), "unconstrained": fmt(c[2])} for g, c in cases.items()},
     )
@@ -368,6 +478,7 @@ def all_claims(quick: bool = False) -> list[Claim]:
         claim_rectilinear_remark(),
         claim_fig2c_bad_branch(),
         claim_pitfall(),
+        claim_collinear(),
     ]
     return [*claim_fig2(), *claims] if not quick else claims
 
@@ -427,12 +538,18 @@ def claims_markdown(claims: list[Claim], folder: Path | str) -> list[str]:
     lines = [
         "## The paper, claim by claim",
         "",
-        "Each claim of the paper (K. S. Galloway and B. Dey), what ERRATA.md corrects, and "
-        "what cbopt computes from scratch (equilibria, exact-Jacobian stability, full-state "
-        f"simulation). {held} of {len(claims)} statements (as corrected by the errata) hold "
-        "in cbopt's computation; where one does not "
-        f"({', '.join(failed) or 'none'}), cbopt's result is a new erratum, stated under "
-        "the claim.",
+        "Each claim of K. S. Galloway and B. Dey, *Constant Bearing Pursuit on Branching "
+        "Graphs*: what the paper says (**Paper**), the correction where the printed statement "
+        "needs one, with its reason (**Correction**; a claim whose Paper line reads "
+        f"{NOT_IN_PAPER} is a result beyond the paper), and what cbopt computes from "
+        "scratch (**cbopt**: equilibria, exact-Jacobian stability, full-state simulation). "
+        "Notation: agent i pursues target(i) with the constant bearing angle alpha_i; "
+        "theta_i and rho_i are the angle and the length of the arc from i to its target "
+        "(theta_i from the target's heading to the line of sight back to i); "
+        "rho_tilde_i = rho_i / rho_12; tau is the rescaled time, d tau = dt / rho_12; the "
+        "cycle has m agents, the paper's branch agent is n; lambda' = d ln rho_12 / d tau. "
+        f"{held} of {len(claims)} statements, as corrected, hold in cbopt's computation"
+        f"{'; not: ' + ', '.join(failed) if failed else ''}.",
         "",
         "| claim | holds | figures |",
         "|---|---|---|",
@@ -449,7 +566,7 @@ def claims_markdown(claims: list[Claim], folder: Path | str) -> list[str]:
             f"### {c.key}",
             "",
             f"- **Paper:** {c.paper}",
-            f"- **Errata:** {c.errata or 'agrees with the paper'}",
+            f"- **Correction:** {c.correction}",
             f"- **cbopt:** {c.computed}",
             f"- **Holds:** {'yes' if c.holds else 'no'}",
             "",

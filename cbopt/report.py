@@ -4,8 +4,8 @@ A report states, for every equilibrium of every component: whether it exists
 (and if not, which condition fails for which agent), its values and stations,
 the eigenvalues in rescaled time tau and in real time t (at a stated reference
 length), the neutral modes and why, a damping table, the verdict, and beside the
-numeric eigenvalues of each branch agent the closed-form prediction (ERRATA,
-general branch block). Figures (PNG) are written beside the Markdown file: the
+numeric eigenvalues of each branch agent the closed-form prediction (the
+general branch block, docs: theory). Figures (PNG) are written beside the Markdown file: the
 eigenvalue plane of each existing equilibrium and the alpha-locus of each
 branch agent.
 """

@@ -3,7 +3,7 @@
 The reduced dynamics are the pure-shape dynamics in rescaled time tau. The
 cycle is linearised in similarity coordinates ``w`` (closure holds by
 construction: the unconstrained cycle Jacobian can be transversally unstable,
-ERRATA "numerical pitfalls"), so translation, rotation and scale are already
+docs: theory, 'The unconstrained-closure pitfall'), so translation, rotation and scale are already
 factored out. Every branch agent b adds its own 2x2 block, linearised in the
 paper's coordinates ``(theta_b, rho_tilde_b)``; in tier order the Jacobian is
 block lower-triangular (cycle block first), so its spectrum is the union of the
@@ -281,7 +281,7 @@ def stability_all(system: CBSystem, tol: float = 1e-8, rho_ref: float = 1.0):
 
 
 def closed_form_branch_eigenvalues(equilibrium: Equilibrium, label: Label) -> np.ndarray:
-    """A branch agent's own eigenvalues from the closed forms (ERRATA), rescaled time.
+    """A branch agent's own eigenvalues from the closed forms, rescaled time.
 
     Pure shape (circling: tau = 0), from the general branch block:
     ``det = 2 sin^2(alpha_ref - tau)`` and

@@ -11,7 +11,7 @@ The map is the plane of the paper's Prop 4.1 study (``studies/paper.toml``, the
 so ``alpha_1 = (alpha_sum + alpha_diff)/2`` and ``alpha_2 = (alpha_sum -
 alpha_diff)/2``. Angles may be any finite reals (only their sines and cosines
 enter). At each point the equilibrium is the 2-cycle's pure-shape equilibrium
-(ERRATA Prop 3.2 with k = 1, the only admissible one: ``tau = (alpha_sum -
+(Prop 3.2 with k = 1, the only admissible one: ``tau = (alpha_sum -
 pi)/2``; ``alpha_sum = pi`` is circling), with agent 3 at ``theta_3 = pi -
 alpha_3 + 2 tau``, ``rho_tilde_3 = sin(alpha_3 - tau)/sin(alpha_1 - tau)``. It
 exists iff every ``sin(alpha_i - tau)`` is nonzero (beyond
@@ -23,7 +23,7 @@ the rescaled-time pure-shape Jacobian, exactly the block `cbopt.stability.stabil
 reports: CasADi's algorithmic differentiation of the model's shape dynamics
 (`cbopt.models.CBModel.pure_shape_jacobian`), evaluated symbolically at the
 equilibrium, then the closed-form eigenvalues of a 2x2 matrix (trace,
-determinant, discriminant). ERRATA's closed forms (det = 2 sin^2(alpha_1 - tau),
+determinant, discriminant). The general branch block's closed forms (det = 2 sin^2(alpha_1 - tau),
 the trace formula) are what the tests compare against; they are not used here.
 
 Speed: the scalar expression graph is replayed on MX vectors of `BLOCK` points
@@ -184,7 +184,7 @@ def stability_map(
 
     Notes
     -----
-    ERRATA (Prop 4.1, general branch block): det = 2 cos^2(alpha_1 - beta) with
+    Prop 4.1 (holds as printed; the general branch block): det = 2 cos^2(alpha_1 - beta) with
     beta = alpha_sum/2, and the equilibrium is stable iff
     ``2 cos(alpha_sum - alpha_3) + cos(alpha_3) < 0``; on the circling line
     (alpha_sum = pi) iff ``cos(alpha_3) > 0``.
@@ -299,7 +299,7 @@ def branch_kernel() -> ca.Function:
     alpha = [ca.SX(0.0)] * n
     alpha[one], alpha[two], alpha[b] = (s + d) / 2, (s - d) / 2, ab
     alpha = ca.vertcat(*alpha)
-    tau = (s - math.pi) / 2  # ERRATA Prop 3.2, k = 1
+    tau = (s - math.pi) / 2  # Prop 3.2, k = 1
     sines = ca.sin(alpha - tau)
     rho_tilde = ca.vertcat(*[1.0 if i == ref else sines[i] / sines[ref] for i in range(n)])
     theta = math.pi - alpha + 2 * tau

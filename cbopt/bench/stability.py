@@ -9,15 +9,16 @@ plane), 1000 x 1000 points (quick: 250 x 400). ``n`` is the number of points.
 Benchmarks
 ----------
 ``stability_map``
-    Against `numpy_closed_form`: vectorised numpy of ERRATA's closed forms of the
-    same quantities (both eigenvalues, largest real part, verdict codes, NaN
-    where no equilibrium exists). Target ratio 1 (at least as fast); the note
-    gives both rates in points per second.
+    Against `numpy_closed_form`: vectorised numpy of the general branch block's
+    closed forms (docs: theory, 'The general branch block') of the same quantities
+    (both eigenvalues, largest real part, verdict codes, NaN where no equilibrium
+    exists). Target ratio 1 (at least as fast); the note gives both rates in
+    points per second.
 ``stability_map_loop``
     Against `loop_eigvals`: a plain Python loop that builds agent 3's 2x2 block
-    from ERRATA's closed-form matrix and calls `numpy.linalg.eigvals` per point,
-    timed on `LOOP_POINTS` points spread over the grid and scaled linearly to n
-    (the note says so). Target ratio 150.
+    from its closed-form matrix (the general branch block) and calls
+    `numpy.linalg.eigvals` per point, timed on `LOOP_POINTS` points spread over
+    the grid and scaled linearly to n (the note says so). Target ratio 150.
 
 Before timing, cbopt must agree with both baselines (`BenchmarkError`
 otherwise): eigenvalues to 1e-9 relative, except within a few sqrt(eps) of a
@@ -58,7 +59,7 @@ def grid(shape: tuple[int, int] = GRID) -> tuple[np.ndarray, np.ndarray]:
 def numpy_closed_form(
     alpha_sum: np.ndarray, alpha_branch: np.ndarray, alpha_diff: float = ALPHA_DIFF, tol=1e-8
 ):
-    """ERRATA's branch-block closed forms in vectorised numpy (the baseline).
+    """The general branch block's closed forms in vectorised numpy (the baseline).
 
     With ``tau = (alpha_sum - pi)/2`` (k = 1) and ``sin(alpha_1 - tau) =
     cos(alpha_diff/2)`` (the same at every point): ``det = 2 sin^2(alpha_1 -
@@ -97,7 +98,7 @@ def numpy_closed_form(
 def loop_eigvals(
     alpha_sum: np.ndarray, alpha_branch: np.ndarray, alpha_diff: float = ALPHA_DIFF
 ) -> np.ndarray:
-    """Per point: ERRATA's 2x2 branch block, then `numpy.linalg.eigvals` (the baseline).
+    """Per point: the closed-form 2x2 branch block, then `numpy.linalg.eigvals` (the baseline).
 
     The block is ``[[cos(theta)/rho, -(sin alpha_3 + sin theta)/rho^2], [sin theta, L]]``
     at ``theta = pi - alpha_3 + 2 tau``, ``rho = sin(alpha_3 - tau)/sin(alpha_1 - tau)``,

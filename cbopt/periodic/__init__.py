@@ -1,7 +1,7 @@
 """Periodic orbits of a branch agent with alpha = +-pi/2 on a circling cycle.
 
 The paper's Section "A Special Case: Periodic Orbits in the Pure Shape Space",
-as corrected in ERRATA.md ("Periodic orbits"). A branch agent ``b`` with
+with its corrections (docs: theory, 'Periodic orbits'). A branch agent ``b`` with
 ``alpha_b = +pi/2`` (``sign = +1``) or ``-pi/2`` (``sign = -1``) pursues an agent
 of a component whose cycle sits at its circling equilibrium. Its arc's shape
 ``(theta, rho_tilde)`` (the paper's ``(theta_1n, rho_tilde_n1)``) then obeys, in
@@ -19,9 +19,9 @@ Conventions
 -----------
 - ``alpha_ref`` is the bearing angle of the component's reference agent (the paper's
   alpha_1), wrapped to (-pi, pi]; ``sigma = sign * sin(alpha_ref)``.
-- Conserved quantity (ERRATA): ``E = rho_tilde (1 + sign sin theta) -
+- Conserved quantity: ``E = rho_tilde (1 + sign sin theta) -
   sign rho_tilde^2 sin alpha_ref``; the paper's E for ``sign = +1``, the mirror
-  E- for ``sign = -1``.
+  E- for ``sign = -1`` (docs: theory, 'The mirror case').
 - Reverser ``F(theta, rho_tilde) = (pi - theta, rho_tilde)`` (paper's Lemma, both
   signs); its fixed-point set, the lines ``theta = +-pi/2``, is also the
   ``rho_tilde' = 0`` nullcline.
@@ -34,8 +34,9 @@ Conventions
 - Validation: ``alpha_b`` must be ``+-pi/2`` to 1e-12 and `circling` must hold for the
   cycle plus the chain from b's target to it. Not `circling` of the whole system:
   its sign rule covers every branch, so with ``sin alpha_ref < 0`` it would reject
-  the ``pi/2`` branch itself (Fig 3a), while ERRATA notes the theorem needs only a
-  circling cycle; agents not upstream of b do not enter b's equations.
+  the ``pi/2`` branch itself (Fig 3a), while the theorem needs only a circling
+  cycle: agents not upstream of b do not enter b's equations (docs: theory, 'The
+  premise: a circling cycle is enough').
 
 Modules
 -------

@@ -1,7 +1,7 @@
 """Closed forms and reduced dynamics of eq. halfPiDynamics (`cbopt.periodic`).
 
 Private module: import these names from `cbopt.periodic`, whose docstring holds the
-conventions. It holds the closed forms of ERRATA.md ("Periodic orbits"):
+conventions. It holds the closed forms of the corrected theorem (docs: theory, 'Periodic orbits'):
 `Centre`, `conserved_quantity`, `centre` and the separatrix's collision time; the
 validated set-up of a ``+-pi/2`` branch agent on a circling cycle (``ALPHA_TOL``);
 and `branch_dynamics_2d`, that agent's row of `CBModel.pure_shape_dynamics` with
@@ -30,7 +30,7 @@ ALPHA_TOL = 1e-12  # how close alpha_b must be to +-pi/2 (radians)
 
 # ------------------------------------------------------------------ closed forms
 class Centre(NamedTuple):
-    """The centre of eq. halfPiDynamics (ERRATA: eigenvalues with ``|sin alpha_ref|``).
+    """The centre of eq. halfPiDynamics (eigenvalues with ``|sin alpha_ref|``, corrected).
 
     Attributes
     ----------
@@ -68,7 +68,7 @@ def conserved_quantity(
     """Conserved quantity E (or its mirror E-) of eq. halfPiDynamics.
 
     ``E = rho_tilde (1 + sign sin theta) - sign rho_tilde^2 sin alpha_ref``
-    (paper eq. halfPiDynamics_CONSRVD_qty for ``sign = +1``; ERRATA's mirror
+    (paper eq. halfPiDynamics_CONSRVD_qty for ``sign = +1``; the mirror
     ``E- = rho_tilde (1 - sin theta) + rho_tilde^2 sin alpha_ref`` for ``sign = -1``).
 
     Parameters
@@ -102,7 +102,8 @@ def centre(alpha_ref: float, sign: int = 1) -> Centre | None:
     """The centre of eq. halfPiDynamics, or None when there is none.
 
     Exists iff ``sign sin(alpha_ref) > 0`` (paper: ``sin alpha_1 > 0`` for
-    ``alpha_n = pi/2``); ERRATA corrects the eigenvalues to ``+-j sqrt(2)|sin alpha_1|``.
+    ``alpha_n = pi/2``). The eigenvalues are ``+-j sqrt(2)|sin alpha_1|`` (the paper
+    prints them without the absolute value, which the mirror case ``sign = -1`` needs).
 
     Parameters
     ----------
@@ -142,7 +143,7 @@ def _separatrix_tau(theta0: float, sigma: float, sign: int, rho_tilde: float = 0
     """Tau at which the E = 0 orbit from theta0 reaches `rho_tilde` (0: collision).
 
     On ``E = 0``: ``rho_tilde = (1 + sign sin theta)/sigma`` and ``theta' = -sign sigma``
-    (ERRATA), so collision (``theta = -sign pi/2``) comes at
+    (docs: theory, 'The colliding orbit E = 0'), so collision (``theta = -sign pi/2``) comes at
     ``tau = mod(sign theta0 + pi/2, 2 pi)/sigma``.
     """
     tau_c = math.fmod(sign * theta0 + math.pi / 2 + 4 * math.pi, 2 * math.pi) / sigma
@@ -220,7 +221,7 @@ def _setup(system: CBSystem, label: Label) -> _Setup:
 def branch_dynamics_2d(system: CBSystem, label: Label) -> ca.Function:
     """Reduced dynamics of a +-pi/2 branch agent on a circling cycle (eq. halfPiDynamics).
 
-    Every other arc is frozen at the circling equilibrium (ERRATA Prop 3.1(2))
+    Every other arc is frozen at the circling equilibrium (corrected Prop 3.1(2))
     and agent `label`'s row of `CBModel.pure_shape_dynamics` is kept, so the
     result is the paper's eq. halfPiDynamics with alpha_1 = alpha_ref (mirror
     form for ``alpha_b = -pi/2``). Built once per (system, label).

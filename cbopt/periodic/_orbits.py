@@ -236,7 +236,7 @@ def orbit_through(
     (checked against quadrature and the full model). Orbits passing close to the
     collision (a small ``stats["crossing_rho"]``) are ill-conditioned: near the
     separatrix the period grows like ``log(1/|E|)``, so an error dE costs about
-    ``dE/|E|``. The kind comes from E (ERRATA: librations ``0 < E < E_c``, rotations ``E < 0``, all
+    ``dE/|E|``. The kind comes from E (librations ``0 < E < E_c``, rotations ``E < 0``, all
     rotations when ``sign sin alpha_ref < 0``) and is checked against the motion
     (the two crossings on the same line: libration; on opposite lines: rotation).
     On the separatrix ``|E| <= separatrix_tol`` the closed-form collision time is

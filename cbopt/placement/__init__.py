@@ -11,7 +11,7 @@ Definitions
 - Margin of a placed agent: minus the largest real part of its own 2x2 block's eigenvalues
   in rescaled time tau. Positive = locally asymptotically stable. On a circling equilibrium
   (tau = 0) the block has det = 2 sin^2(alpha_ref) and trace = -(sin alpha_ref / sin alpha_b)
-  cos(alpha_b) (ERRATA general branch block), alpha_ref = the reference agent's alpha.
+  cos(alpha_b) (docs: theory, 'The general branch block'), alpha_ref = the reference agent's alpha.
 - Stations on pure-shape equilibria are (rho_tilde, theta) of the branch arc: theta = pi -
   alpha_b + 2 tau, rho_tilde = sin(alpha_b - tau)/sin(alpha_ref - tau); on rectilinear ones
   the bearing (theta = pi + alpha_b; the distance is neutral — say so instead of pretending

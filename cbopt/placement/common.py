@@ -32,7 +32,7 @@ _OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 fa = format_angle
 
 
-# ------------------------------------------------------------ closed forms (ERRATA)
+# ------------------------------- closed forms (docs: theory, stations, branch block)
 def _sqrt_pos_ca(u):
     return ca.if_else(u > 0, ca.sqrt(ca.fmax(u, 1e-300)), 0)
 

@@ -17,9 +17,9 @@ barrier parameter.
 
 The solution is then checked in closed form with numpy: existence (sin alpha_j has the
 collective's sign), every agent's lag behind the reference propagated along the chains
-(pointer doubling), its error against the request and its margin (ERRATA general branch
-block). Any agent failing any of these makes the result unsuccessful with a message that
-names it; nothing is returned as NaN.
+(pointer doubling), its error against the request and its margin (the general branch
+block's closed form). Any agent failing any of these makes the result unsuccessful with
+a message that names it; nothing is returned as NaN.
 """
 
 from __future__ import annotations
@@ -171,7 +171,7 @@ def check(circ: _Circle, lag_ref_e, parent, alpha, tgt, m: float | None) -> Simp
     """Closed-form check of every placed agent (numpy, vectorised).
 
     Returns the lag behind the parent and behind the reference (rad), the wrapped error
-    against `tgt` (rad), the margin (1/tau, ERRATA general branch block) and boolean
+    against `tgt` (rad), the margin (1/tau, general branch block) and boolean
     masks ``exists``, ``on_station``, ``stable`` and ``ok`` (all three).
     """
     s = circ.sense

@@ -45,7 +45,7 @@ def place_agent(
     min_margin: float | None = 0.0,
     alpha_bounds: tuple[float, float] | None = None,
 ) -> Placement:
-    """Place one new agent at a lag on the circling equilibrium (ERRATA 3.1(2), 3.3).
+    """Place one new agent at a lag on the circling equilibrium (lag = 2 |alpha_b|).
 
     Parameters
     ----------
@@ -230,10 +230,11 @@ def place_pure_shape(
     """Least-squares station ``(rho_tilde, theta)`` on the pure-shape equilibrium tau_k.
 
     Minimises ``(rho_tilde(alpha) - rho_tilde)^2 + 2 w (1 - cos(theta(alpha) - theta))``
-    over alpha_b (ERRATA Prop 3.2: ``theta = pi - alpha_b + 2 tau``, ``rho_tilde =
-    sin(alpha_b - tau)/sin(alpha_ref - tau)``), subject to existence and, if given,
-    ``margin >= min_margin``. One parameter generally cannot meet both values: the
-    residual (square root of the optimum) is reported as ``error``.
+    over alpha_b (Prop 3.2, which holds for every agent: ``theta = pi - alpha_b +
+    2 tau``, ``rho_tilde = sin(alpha_b - tau)/sin(alpha_ref - tau)``), subject to
+    existence and, if given, ``margin >= min_margin``. One parameter generally cannot
+    meet both values: the residual (square root of the optimum) is reported as
+    ``error``.
 
     Parameters
     ----------
@@ -310,7 +311,7 @@ def place_pure_shape(
 def place_rectilinear(system: CBSystem, label: Label, theta: float, parent: Label) -> Placement:
     """Bearing-only station on the rectilinear equilibrium: ``alpha_b = theta - pi``.
 
-    The branch distance is neutral (every distance is an equilibrium, ERRATA 3.1(1)),
+    The branch distance is neutral (every distance is an equilibrium, corrected Prop 3.1(1)),
     so only theta is placed. The margin is reported at ``rho_tilde = 1``: the own
     eigenvalues are ``-cos(alpha_b)/rho_tilde`` and 0.
 

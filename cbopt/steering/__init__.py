@@ -2,10 +2,10 @@
 
 A branch agent ``b`` pursuing ``p`` with constant ``alpha_b`` on a circling
 equilibrium settles (if its margin is > 0) on the circle ``lag = 2 |alpha_b|``
-behind ``p`` in the direction of motion (ERRATA 3.3), so a station at ``lag``
+behind ``p`` in the direction of motion (docs: theory, 'Stations and lags'), so a station at ``lag``
 needs ``alpha* = lag / 2`` (counter-clockwise circling, ``sin alpha_ref > 0``)
 or ``alpha* = -lag / 2`` (clockwise). Its own 2x2 block has margin > 0 iff
-``cos alpha* > 0`` (ERRATA "the general branch block"), so stations more than
+``cos alpha* > 0`` (docs: theory, 'The general branch block'), so stations more than
 180 deg behind the target are unstable at constant alpha.
 
 - `steer_to_station` chooses a piecewise-constant schedule ``alpha_b(t)`` that
