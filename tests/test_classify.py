@@ -1,6 +1,6 @@
 """Tests for cbopt.classify: outcomes of simulated runs and the numbers behind them.
 
-References (ERRATA wins over the printed paper): the four Fig 2 scenarios and their
+References (corrected where the printed paper is wrong): the four Fig 2 scenarios and their
 outcomes; closed forms for the circling turn rate 2 sin(alpha_1), the spiral's
 lambda' = 2 sin(tau_k) sin(alpha_1 - tau_k) and turn rate sin(alpha_1) +
 sin(theta_21) = 2 sin(alpha_1 - tau_k) cos(tau_k), the small-amplitude period
@@ -33,12 +33,12 @@ SCENARIOS = {  # Fig 2 (a)-(d): alphas and the expected outcome
     "d_periodic": ((PI / 3, 7 * PI / 12, PI / 12, PI / 2), "periodic"),
 }
 STARTS = 20
-MAX_COLLISIONS = 4  # "a few generic starts end in a collision" (ERRATA, Simulation facts)
+MAX_COLLISIONS = 4  # a few generic starts end in a collision, a real outcome
 T_RUN = np.linspace(0, 200, 2001)
 
 
 def circling_state(alpha, branch_theta=None, branch_rt=None, rho12=1.0):
-    """Fig 2 graph at the cycle's circling equilibrium (ERRATA Prop 3.1.2).
+    """Fig 2 graph at the cycle's circling equilibrium (corrected Prop 3.1(2)).
 
     theta_i = pi - alpha_i and rho_i = rho12 sin(alpha_i) / sin(alpha_1); the branch
     defaults to its own circling station.
@@ -85,10 +85,10 @@ def test_fig2_scenarios_from_random_starts(name):
         if expected == "rectilinear":
             assert abs(nums["lambda_dot"]) < 1e-6
             assert nums["heading_spread"] < 1e-6
-        elif expected == "circling":  # ERRATA: u = 2 sin(alpha_1) / rho_12
+        elif expected == "circling":  # every agent turns at u = 2 sin(alpha_1) / rho_12
             assert abs(nums["lambda_dot"]) < 1e-6
             assert nums["turn_rate_tau"] == pytest.approx(2 * np.sin(a1), abs=1e-6)
-        elif expected == "pure_shape":  # ERRATA Prop 3.2, k = 1: tau = pi/3
+        elif expected == "pure_shape":  # Prop 3.2, k = 1: tau = pi/3
             tau = (sum(alpha[:3]) - PI) / 3
             assert tau == pytest.approx(PI / 3)
             lam = 2 * np.sin(tau) * np.sin(a1 - tau)
@@ -109,7 +109,7 @@ def test_fig2_scenarios_from_random_starts(name):
 
 
 def test_periodic_branch_small_amplitude_period_and_conserved_energy():
-    """ERRATA: centre (pi/2, 1/sin alpha_1), eigenvalues +-j sqrt(2)|sin alpha_1|."""
+    """Centre (pi/2, 1/sin alpha_1), eigenvalues +-j sqrt(2)|sin alpha_1| (corrected)."""
     alpha, _ = SCENARIOS["d_periodic"]
     a1 = alpha[0]
     x0 = circling_state(alpha, branch_theta=PI / 2 + 0.01, branch_rt=1 / np.sin(a1))
@@ -120,7 +120,7 @@ def test_periodic_branch_small_amplitude_period_and_conserved_energy():
     rt = traj.rho[:, 3] / traj.rho[:, 0]
     energy = rt * (1 + np.sin(traj.theta[:, 3])) - rt**2 * np.sin(a1)
     assert np.ptp(energy) < 1e-8
-    assert 0 < energy[0] < 1 / np.sin(a1)  # a libration (ERRATA)
+    assert 0 < energy[0] < 1 / np.sin(a1)  # a libration: 0 < E < E_c = 1 / sin(alpha_1)
     outcome = classify(traj)
     assert outcome.kind == "periodic", outcome.message
     nums = outcome.numbers
@@ -161,7 +161,7 @@ def test_stable_branch_settles_at_its_station():
 @pytest.mark.parametrize("start", ["station", "near station", "generic 0", "generic 1"])
 def test_unstable_branch_does_not_settle_at_its_station(start):
     """Fig 2b's cycle with alpha_4 = 2 pi/3: cos(alpha_4) < 0, the station is unstable
-    (ERRATA general branch block; trace = -(sin a1 / sin a4) cos a4 > 0)."""
+    (general branch block; trace = -(sin a1 / sin a4) cos a4 > 0)."""
     alpha = (*SCENARIOS["b_circling"][0][:3], 2 * PI / 3)
     system = cb_system(FIG2, alpha)
     if start.startswith("generic"):
@@ -192,7 +192,7 @@ def mutual_pursuit(a1, a2, rho0=2.0):
 
 
 def test_contracting_mutual_pursuit_spiral_reports_collision():
-    """ERRATA: cos a1 + cos a2 > 0 contracts; 1 and 2 collide at rho_12(0) / (cos + cos)."""
+    """cos a1 + cos a2 > 0 contracts: 1 and 2 collide at rho_12(0) / (cos + cos)."""
     a1, a2, rho0, d_c = 0.3, 0.5, 2.0, 1e-3
     system, x0 = mutual_pursuit(a1, a2, rho0)
     speed = np.cos(a1) + np.cos(a2)

@@ -1,7 +1,7 @@
 """Tests for the ``cbopt`` command line, called in-process through `cbopt.cli.main`.
 
 The flags and the JSON keys checked here are the CLI's public contract. Values are
-compared, best first, with the closed forms of ERRATA.md, recomputed here from the
+compared, best first, with the corrected closed forms (docs: theory), recomputed here from the
 alphas alone (circling: theta_i = pi - alpha_i, rho_tilde_i = sin alpha_i / sin alpha_ref,
 lag 2 |alpha_i|; pure shape: tau_k, theta_i = pi - alpha_i + 2 tau_k, rho_tilde from
 sin(alpha_i - tau_k); rectilinear: theta_i = pi + alpha_i and cycle closure; the general
@@ -35,7 +35,7 @@ FIG2A = "1=pi/3,2=4*pi/3,3=pi/3,4=pi/6"
 FIG2B = "1=pi/3,2=pi/4,3=5*pi/12,4=30deg"  # the 30deg form on purpose
 FIG2B_ALPHA = {1: PI / 3, 2: PI / 4, 3: 5 * PI / 12, 4: PI / 6}
 TOL = 1e-9  # closed forms vs cbopt's numbers: round-off only
-SHAPE_TOL = 1e-6  # long-run shape checks (ERRATA: ~1e-8 round-off by t ~ 300)
+SHAPE_TOL = 1e-6  # long-run shape checks (absolute coordinates: ~1e-8 round-off by t ~ 300)
 HYPO = settings(
     max_examples=100,
     deadline=None,
@@ -98,7 +98,7 @@ def same_angle(a, b, tol=TOL):
 
 
 def branch_eigenvalues(a_ref, a_b, tau=0.0):
-    """ERRATA general branch block: roots of l^2 - tr l + det."""
+    """General branch block: roots of l^2 - tr l + det."""
     det = 2 * math.sin(a_ref - tau) ** 2
     tr = -(math.sin(a_ref - tau) / math.sin(a_b - tau)) * (
         2 * math.cos(a_b - 2 * tau) - math.cos(a_b)
@@ -230,7 +230,7 @@ def test_simulate_fig2a_is_rectilinear(capsys):
     assert out["collision"] is None
     alpha = {1: PI / 3, 2: 4 * PI / 3, 3: PI / 3, 4: PI / 6}
     shape = out["shape"]
-    for lab, a in alpha.items():  # ERRATA 3.1(1): theta_i = pi + alpha_i on every arc
+    for lab, a in alpha.items():  # corrected Prop 3.1(1): theta_i = pi + alpha_i on every arc
         assert same_angle(shape[str(lab)]["theta"], PI + a, SHAPE_TOL)
         assert same_angle(shape[str(lab)]["kappa"], a, SHAPE_TOL)  # on the CB manifold
     closure = sum(shape[str(i)]["rho"] * np.exp(1j * alpha[i]) for i in (1, 2, 3))
@@ -253,7 +253,7 @@ def test_simulate_fig2b_is_circling(capsys):
     assert out["alpha"]["4"] == pytest.approx(PI / 6, rel=1e-15)  # "30deg"
     shape = out["shape"]
     rho_1 = shape["1"]["rho"]
-    for lab, a in FIG2B_ALPHA.items():  # ERRATA 3.1(2)
+    for lab, a in FIG2B_ALPHA.items():  # corrected Prop 3.1(2)
         assert same_angle(shape[str(lab)]["theta"], PI - a, SHAPE_TOL)
         rt = shape[str(lab)]["rho"] / rho_1
         assert rt == pytest.approx(math.sin(a) / math.sin(PI / 3), rel=SHAPE_TOL)
@@ -308,7 +308,7 @@ def test_simulate_join_and_loss_events(capsys):
     assert out["graph"] == "1>3,3>1,4>1,5>4"
     assert out["alpha"]["5"] == pytest.approx(PI / 6)
     assert "2" not in out["alpha"]
-    # ERRATA Prop 4.1: the 2-cycle left has cos(pi/3) + cos(5pi/12) > 0, so it contracts
+    # Prop 4.1: the 2-cycle left has cos(pi/3) + cos(5pi/12) > 0, so it contracts
     # and 1 and 3 collide
     assert out["outcome"] == "collision"
     assert out["collision"]["time"] > 60
@@ -320,7 +320,7 @@ def test_simulate_join_makes_a_stable_chain(capsys):
     argv = ["simulate", "--graph", FIG2, "--alpha", FIG2B, "--json"]
     out = run_json(capsys, *argv, "--event", "40:join 5>4 alpha=pi/6")
     assert out["graph"] == "1>2,2>3,3>1,4>1,5>4"
-    # ERRATA general branch block: on a circling cycle a chain agent is stable iff
+    # general branch block: on a circling cycle a chain agent is stable iff
     # cos(alpha) > 0; it then holds theta = pi - alpha, rho_tilde = sin(alpha)/sin(alpha_1)
     assert out["outcome"] == "circling"
     five = out["shape"]["5"]
@@ -470,14 +470,14 @@ def test_fig2b_equilibria_values(capsys):
         assert same_angle(st_["theta"], PI - a)
         assert st_["rho_tilde"] == pytest.approx(math.sin(a) / math.sin(PI / 3), rel=TOL)
         assert same_angle(st_["lag"], 2 * a)
-    four = agents["4"]  # ERRATA 3.3: agent 4 trails agent 1 by 60 deg
+    four = agents["4"]  # station: agent 4 trails agent 1 by 60 deg
     assert four["lag"] == pytest.approx(PI / 3, rel=TOL)
     assert four["theta"] == pytest.approx(5 * PI / 6, rel=TOL)
     assert four["rho_tilde"] == pytest.approx(1 / math.sqrt(3), rel=TOL)
     for e in eqs:  # lag only on circling equilibria
         if e["kind"] != "circling":
             assert all("lag" not in a for a in e["agents"].values())
-    spiral = entry(eqs, "pure_shape", 2)  # ERRATA Prop 3.2, tau_2 = (pi - 2 pi)/3
+    spiral = entry(eqs, "pure_shape", 2)  # Prop 3.2, tau_2 = (pi - 2 pi)/3
     tau = -PI / 3
     assert spiral["exists"]
     assert spiral["tau"] == pytest.approx(tau, rel=TOL)
@@ -534,7 +534,7 @@ def test_fig2a_rectilinear_stability(capsys):
     assert abs(sum(rt[i] * np.exp(1j * alpha[i]) for i in (1, 2, 3))) <= TOL
     for lab, a in alpha.items():
         assert same_angle(agents[str(lab)]["theta"], PI + a)
-    # ERRATA: transverse eigenvalue -sum cos(alpha_i)/rho_tilde_i, and 0 along the family
+    # collinear 3-cycle: transverse eigenvalue -sum cos(alpha_i)/rho_tilde_i, 0 along the family
     transverse = -sum(math.cos(alpha[i]) / rt[i] for i in (1, 2, 3))
     assert_spectrum(agents["1"]["eigenvalues_tau"], [0.0, transverse])
     assert_spectrum(agents["4"]["eigenvalues_tau"], [0.0, -math.cos(alpha[4]) / rt[4]])
@@ -572,7 +572,7 @@ def test_named_labels_are_kept(capsys, alpha_c, verdict):
     circ = entry(out["equilibria"], "circling")
     assert list(circ["agents"]) == ["a", "b", "c"]
     assert [circ["agents"][x]["pursues"] for x in "abc"] == ["b", "a", "a"]
-    # ERRATA Prop 4.1(a): circling stable iff cos(alpha_3) > 0
+    # Prop 4.1(a): circling stable iff cos(alpha_3) > 0
     assert circ["verdict"] == verdict
     assert_spectrum(circ["agents"]["c"]["eigenvalues_tau"], branch_eigenvalues(PI / 3, alpha_c))
     assert circ["agents"]["c"]["rho_tilde"] == pytest.approx(math.sin(alpha_c) / math.sin(PI / 3))
@@ -593,7 +593,7 @@ def test_verify_confirms_fig2b(capsys):
 
 
 def oracle(arcs, alpha):
-    """ERRATA's existence rules and values for a connected graph, from scratch.
+    """The corrected existence rules and values for a connected graph, from scratch.
 
     Returns (reference agent, cycle, [(kind, k, exists, tau, values)]), where values maps
     label -> (theta, rho_tilde, lag or None), in cbopt's order of equilibria.
@@ -665,7 +665,7 @@ def cases(draw):
 
 @HYPO
 @given(cases())
-def test_random_graphs_match_the_errata(capsys, case):
+def test_random_graphs_match_the_corrected_conditions(capsys, case):
     arcs, alpha = case
     ref, cycle, expected = generic(*oracle(arcs, alpha), alpha)
     graph = ",".join(f"{p}>{t}" for p, t in arcs)
@@ -712,7 +712,7 @@ def test_random_graphs_match_the_errata(capsys, case):
             own = branch_eigenvalues(a_ref, wrap(alpha[b]), tau)
             assert_spectrum(e["agents"][str(b)]["eigenvalues_tau"], own)
         if kind == "circling" and m == 2 and branches:
-            # ERRATA: a 2-cycle has no cycle modes; branch b is stable iff cos(alpha_b) > 0
+            # a 2-cycle has no cycle modes; branch b is stable iff cos(alpha_b) > 0
             assume(all(abs(math.cos(alpha[b])) > 1e-3 for b in branches))
             stable = all(math.cos(alpha[b]) > 0 for b in branches)
             assert e["verdict"] == ("stable" if stable else "unstable")

@@ -14,13 +14,13 @@ def run_json(capsys, argv):
     return json.loads(capsys.readouterr().out)
 
 
-def test_periodic_centre_and_orbit_match_errata(capsys):
+def test_periodic_centre_and_orbit_match_the_closed_forms(capsys):
     out = run_json(capsys, ["periodic", "--theta0", "pi/2+0.01"])
     a1 = math.pi / 3
     c = out["centre"]
     assert c["theta"] == pytest.approx(math.pi / 2)
     assert c["rho_tilde"] == pytest.approx(1 / math.sin(a1))
-    # ERRATA: eigenvalues +-j sqrt(2) |sin alpha_1|
+    # eigenvalues +-j sqrt(2) |sin alpha_1| (the paper omits the absolute value)
     assert sorted(v[1] for v in c["eigenvalues_tau"]) == pytest.approx(
         [-math.sqrt(2) * math.sin(a1), math.sqrt(2) * math.sin(a1)]
     )
@@ -78,7 +78,7 @@ def test_locus_finds_cos_alpha_zero_on_a_circling_cycle(tmp_path, capsys):
         ],
     )
     events = [e for e in out["locus"]["events"] if e["kind"] == "stability_change"]
-    # ERRATA: a branch on a circling cycle is stable iff cos(alpha_b) > 0
+    # general branch block: a branch on a circling cycle is stable iff cos(alpha_b) > 0
     assert [e["alpha"] for e in events] == pytest.approx([math.pi / 2], abs=1e-8)
     assert png.exists()
 

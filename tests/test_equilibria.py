@@ -1,6 +1,6 @@
-"""Tests for cbopt.equilibria against the paper as corrected by ERRATA.md.
+"""Tests for cbopt.equilibria against the paper, corrected where it is wrong (docs: theory).
 
-Reference values come from closed forms (ERRATA Prop 3.1 / 3.2 / 3.3), from
+Reference values come from closed forms (corrected Prop 3.1, Prop 3.2, stations), from
 computations written here independently of cbopt (cycle closure from theta, rho
 and alpha; circle centres from the full state; a linear program for rectilinear
 existence) and from full-state nonlinear simulation.
@@ -195,7 +195,7 @@ def test_fig2b_circling_k1_agent4_lags_60_degrees():
     assert math.degrees(st4.lag) == pytest.approx(60.0, abs=1e-9)
     assert math.degrees(st4.lag_ref) == pytest.approx(60.0, abs=1e-9)
     assert eq.details["radius_tilde"] == pytest.approx(1 / (2 * math.sin(PI / 3)))
-    # the alphas sum to pi, not 0 (ERRATA 3.1(2)): no rectilinear, plus a
+    # the alphas sum to pi, not 0 (corrected Prop 3.1(2)): no rectilinear, plus a
     # contracting k = 2 spiral (tau = -pi/3, lambda' = 2 sin(tau) sin(alpha_1 - tau))
     assert not rectilinear(s).exists and "half-plane" in rectilinear(s).reason
     assert kinds(s) == {("circling", 1), ("pure_shape", 1), ("pure_shape", 2)}
@@ -219,7 +219,7 @@ def test_fig2c_expanding_spiral_and_circling_k2():
         spiral.rho_tilde, np.sin(alpha - tau) / np.sin(alpha[0] - tau), rtol=1e-12
     )
     assert pure_shape(s, 2).details["same_as_circling"]
-    # lambda' = d rho_12 / dt in real time (ERRATA Prop 3.2): measure it
+    # lambda' = d rho_12 / dt in real time (Prop 3.2): measure it
     traj = simulate(s, spiral.full_state(), np.linspace(0, 4, 9), rtol=1e-12, atol=1e-12)
     slope = np.diff(traj.rho[:, 0]) / np.diff(traj.time)
     np.testing.assert_allclose(slope, 1.5, atol=1e-9)
@@ -300,7 +300,7 @@ def test_random_circling_equilibrium_confirmed_by_simulation(case):
     assert eq.k == big_k
     assert eq.details["sense"] == ("ccw" if sign > 0 else "cw")
     traj = assert_stays_at_equilibrium(eq)
-    # every agent turns at u = 2 sin(alpha_ref) / rho_ref (ERRATA 3.1(2))
+    # every agent turns at u = 2 sin(alpha_ref) / rho_ref (corrected Prop 3.1(2))
     u_expected = 2 * math.sin(system.alpha[0]) / traj.rho[:, [0]]
     np.testing.assert_allclose(
         traj.controls, np.broadcast_to(u_expected, traj.controls.shape), atol=1e-9
@@ -467,7 +467,7 @@ def check_circling_stations(eq):
     ref = g.components[0].reference
     for i, lab in enumerate(g.labels):
         j = g.targets[i]
-        # psi_i = psi_target - 2 alpha_i (ERRATA 3.3)
+        # psi_i = psi_target - 2 alpha_i (station: lag 2 |alpha_i|)
         assert abs(angle_diff(psi[i], psi[j] - 2 * alpha[i])) < 1e-9, lab
         st_i = eq.stations[lab]
         assert st_i.lag == pytest.approx(2 * abs(angle_diff(alpha[i], 0.0)), abs=1e-9)
@@ -510,7 +510,7 @@ def test_random_circling_stations_on_one_circle(case):
 
 
 def test_chain_lags_add_two_links_of_0_4_pi():
-    """ERRATA: two links of 0.4 pi hold an agent 1.6 pi behind agent 1."""
+    """Lags add along chains: two links of 0.4 pi hold an agent 1.6 pi behind agent 1."""
     s = cb_system("1>2,2>1,3>1,4>3", (PI / 3, 2 * PI / 3, 0.4 * PI, 0.4 * PI))
     eq = circling(s)
     assert eq.stations[4].lag_ref == pytest.approx(1.6 * PI, abs=1e-12)
@@ -542,8 +542,12 @@ def test_shifting_alphas_by_2pi_keeps_the_equilibria(case, data):
         assert twin.lambda_dot == pytest.approx(e.lambda_dot, abs=1e-9)
 
 
-def test_expected_tau_set_from_the_errata_rule():
-    """The set of existing tau (mod pi) equals the ERRATA rule evaluated here."""
+def test_expected_tau_set_from_the_sign_rule():
+    """The set of existing tau (mod pi) equals the sign rule of Prop 3.2 evaluated here.
+
+    tau_k = (sum_cycle alpha - k pi)/m exists iff every sin(alpha_i - tau_k), cycle and
+    branches, has one sign.
+    """
     rng = np.random.default_rng(7)
     circling_count = 0
     for _ in range(300):

@@ -246,7 +246,7 @@ def slow_spiral():
 
 
 def branch_rate(s, eq) -> float:
-    """Slowest decay rate of the branch block (ERRATA's closed form, written here)."""
+    """Slowest decay rate of the branch block (its closed form, written here)."""
     a1, a3 = s.alpha[0], s.alpha[2]
     tau = eq.tau
     trace = -(math.sin(a1 - tau) / math.sin(a3 - tau)) * (2 * math.cos(a3 - 2 * tau) - math.cos(a3))
@@ -353,7 +353,7 @@ def test_forced_parent_compromise_is_the_non_degenerate_one():
     p = place_agent(fig2b_cycle(), 4, math.radians(300), parents=[1])
     assert not p.success
     assert p.alpha == pytest.approx(PI / 2, abs=1e-6)  # the stable end away from alpha = 0
-    assert math.cos(p.alpha) >= -1e-8  # margin >= 0 (ERRATA: stable iff cos alpha_b > 0)
+    assert math.cos(p.alpha) >= -1e-8  # margin >= 0 (stable iff cos alpha_b > 0)
     assert p.error == pytest.approx(math.radians(120), abs=1e-6)
     assert "down to 60 deg off" in p.message and "degenerate" in p.message
 

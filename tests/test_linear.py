@@ -1,7 +1,7 @@
 """Tests for cbopt.linear: linear models at equilibria as python-control systems.
 
 References, best first: closed forms (the paper's generalJacobian at Prop 4.1 and
-ERRATA's general branch block; d/d alpha_b of paper eqs. 13-14), independent
+the general branch block; d/d alpha_b of paper eqs. 13-14), independent
 computations (central finite differences of the pure-shape dynamics and of the
 similarity shape map, scipy's expm and solve_ivp, -C A^-1 B), then agreement with
 `cbopt.stability`.
@@ -75,7 +75,7 @@ def assert_same_multiset(got, want, tol):
 
 
 def branch_block_closed_form(alpha_b, alpha_1, tau):
-    """ERRATA "the general branch block" (paper generalJacobian, eq. at Prop 4.1)."""
+    """The general branch block (paper generalJacobian, eq. at Prop 4.1)."""
     th = PI - alpha_b + 2 * tau
     rt = math.sin(alpha_b - tau) / math.sin(alpha_1 - tau)
     big_l = -2 * math.sin(tau) * math.sin(alpha_1 - tau)

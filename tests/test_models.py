@@ -3,7 +3,7 @@
 References, best first: an independent numpy implementation of paper eqs. 1, 3 and 6
 (rotation-matrix definitions of kappa and theta, via atan2); closed forms (the CB
 law's kappa' = -mu sin(kappa - alpha), integrated exactly; Prop 4.1's determinant
-and ERRATA's general branch-block trace); sympy derivations of paper eqs. 13-14 and
+and the general branch block's trace); sympy derivations of paper eqs. 13-14 and
 eq. generalJacobian; central finite differences of full-state simulations (the
 acceptance test); invariants (SE(2) symmetry, invariance of the CB manifold).
 """
@@ -337,7 +337,7 @@ def test_full_from_shape_inverts_shape(spec, seed):
 
 
 def test_state_from_shape_at_circling_equilibrium_is_on_the_circle():
-    """ERRATA Prop 3.1.2-3: every agent on one circle of radius rho_12 / (2 |sin alpha_1|)."""
+    """Corrected Prop 3.1(2): every agent on one circle of radius rho_12 / (2 |sin alpha_1|)."""
     system = cb_system(FIG2, FIG2B)
     alpha = np.asarray(FIG2B)
     rho = np.sin(alpha) / np.sin(alpha[0])
@@ -496,7 +496,7 @@ def test_casadi_pure_shape_jacobian_matches_sympy():
 
 
 def test_pure_shape_equilibrium_of_prop41_det_and_trace():
-    """Prop 4.1 (b): det = 2 cos^2(alpha_1 - beta); ERRATA's general trace formula."""
+    """Prop 4.1 (b): det = 2 cos^2(alpha_1 - beta); the general branch block's trace."""
     branch = casadi_branch_jacobian()
     rng = np.random.default_rng(3)
     checked = 0

@@ -6,7 +6,7 @@ import pytest
 
 from cbopt.paper import all_claims, claim_fig2c_bad_branch, claim_pitfall, write_paper_report
 
-NEW_FINDINGS = {"fig2c-bad-branch", "pitfall-example"}  # not in the paper, checked by cbopt
+NEW_FINDINGS = {"fig2c-bad-branch", "pitfall-example", "collinear-rectilinear"}  # beyond the paper
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,7 @@
 """Tests for cbopt.periodic: the alpha_b = +-pi/2 branch on a circling cycle.
 
-References, independent of the module under test: the closed forms of ERRATA.md
-("Periodic orbits"), the FULL unicycle model (`cbopt.simulate`, CasADi AD of
+References, independent of the module under test: the closed forms of the corrected
+theorem (docs: theory, 'Periodic orbits'), the FULL unicycle model (`cbopt.simulate`, CasADi AD of
 `CBModel.shape` along `CBModel.dynamics`), and numpy evaluations of eq. halfPiDynamics.
 """
 

@@ -1,7 +1,7 @@
 """Tests for cbopt.placement: station placement on circling and pure-shape equilibria.
 
-References, best first: closed forms (ERRATA "Station on the circle" and "The general
-branch block"); cbopt.equilibria's stations and cbopt.stability's exact Jacobian margins
+References, best first: closed forms (docs: theory, 'Stations and lags' and 'The general
+branch block'); cbopt.equilibria's stations and cbopt.stability's exact Jacobian margins
 (independent of placement's own closed forms); central finite differences; and full-state
 simulation. Every placement returned is simulated: the collective starts on its circling
 equilibrium with the new agent's position kicked by 1e-3 of its arc length (heading put

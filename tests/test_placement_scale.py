@@ -1,10 +1,10 @@
 """Tests for many-agent placement with fixed parents (the separable NLP) at scale.
 
-References, best first: the closed form of the circling station (ERRATA 3.1(2): a branch
+References, best first: the closed form of the circling station (corrected Prop 3.1(2): a branch
 agent with bearing alpha_b lags its parent by 2 sense alpha_b, lags add along chains),
 cbopt.equilibria's stations of the returned system, the eigenvalues of each agent's 2x2
 block computed by numpy (det = 2 sin^2 alpha_ref, trace = -(sin alpha_ref/sin alpha_b)
-cos alpha_b, ERRATA general branch block) and cbopt.stability's exact-Jacobian margins,
+cos alpha_b, the general branch block) and cbopt.stability's exact-Jacobian margins,
 and agreement with the joint NLP. No timings are asserted (they belong in `cbopt bench`).
 """
 

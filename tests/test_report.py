@@ -3,7 +3,7 @@
 The report is read back as a user would: its summary table and sections are matched
 against the same run's ``--json`` answer, its figures are opened with PIL, and the
 branch eigenvalues it prints are compared, at the printed precision, with the numeric
-ones beside them and with ERRATA's general branch block recomputed here (circling
+ones beside them and with the general branch block recomputed here (circling
 and pure shape: roots of l^2 - tr l + det; rectilinear: -cos(alpha_b)/rho_tilde_b and 0).
 """
 
@@ -108,7 +108,7 @@ def eigenvalue_rows(body: list[str]) -> list[tuple[str, complex, complex, comple
 
 
 def branch_eigenvalues(a_ref, a_b, tau=0.0):
-    """ERRATA general branch block: roots of l^2 - tr l + det."""
+    """General branch block: roots of l^2 - tr l + det."""
     det = 2 * math.sin(a_ref - tau) ** 2
     tr = -(math.sin(a_ref - tau) / math.sin(a_b - tau)) * (
         2 * math.cos(a_b - 2 * tau) - math.cos(a_b)
@@ -199,7 +199,7 @@ def test_fig2b_report_gives_the_circle(fig2b):
     _, markdown, _ = fig2b
     (body,) = sections(markdown)["circling (k = 1)"]
     text = "\n".join(body)
-    radius = 1 / (2 * math.sin(PI / 3))  # ERRATA 3.1(2): R = rho_12 / (2 |sin alpha_1|)
+    radius = 1 / (2 * math.sin(PI / 3))  # circling: R = rho_12 / (2 |sin alpha_1|)
     assert f"radius {radius:.6f} rho_ref" in text
     rows = {row[0]: row for row in table_rows(body)}
     assert float(rows["4"][4]) == pytest.approx(60.0, abs=1e-3)  # lag of agent 4, deg
@@ -231,9 +231,9 @@ def test_fig2a_rectilinear_eigenvalues(fig2a):
     agent4 = [tau for block, tau, _, _ in table if block == "agent 4"]
     closed = [cf for block, _, _, cf in table if block == "agent 4"]
     assert_close_multiset(agent4, closed, PRINTED * 1.01)
-    # ERRATA: branch eigenvalues -cos(alpha_4)/rho_tilde_4 and 0
+    # remark after Prop 4.1: branch eigenvalues -cos(alpha_4)/rho_tilde_4 and 0
     assert_close_multiset(agent4, [-math.cos(PI / 6) / rt4, 0.0], PRINTED)
-    # ERRATA: the collinear family's transverse eigenvalue -sum cos(alpha_i)/rho_tilde_i
+    # collinear 3-cycle: transverse eigenvalue -sum cos(alpha_i)/rho_tilde_i
     alpha = {"1": PI / 3, "2": 4 * PI / 3, "3": PI / 3}
     transverse = -sum(math.cos(a) / rect["agents"][i]["rho_tilde"] for i, a in alpha.items())
     cycle = [tau for block, tau, _, _ in table if block == "cycle"]

@@ -1,7 +1,7 @@
 """Tests for cbopt.simulate: input checks, accuracy, collisions, determinism.
 
 References, best first: closed forms (mutual pursuit on the CB manifold has
-rho' = -(cos alpha_1 + cos alpha_2) exactly, so the collision time is known, ERRATA
+rho' = -(cos alpha_1 + cos alpha_2) exactly, so the collision time is known,
 Prop 4.1); an independent numpy right-hand side integrated by
 `scipy.integrate.solve_ivp` (DOP853, rtol 1e-12); agreement of cvodes and rk.
 """
@@ -19,7 +19,7 @@ from cbopt.errors import ParameterError, SimulationError
 PI = math.pi
 FIG2 = "1>2,2>3,3>1,4>1"
 FIG2B = (PI / 3, PI / 4, 5 * PI / 12, PI / 6)
-FIG2C_BAD_BRANCH = (2 * PI / 3,) * 3 + (-PI / 5,)  # ERRATA: agent 4 collides with agent 1
+FIG2C_BAD_BRANCH = (2 * PI / 3,) * 3 + (-PI / 5,)  # agent 4 closes in on agent 1
 
 
 def numpy_rhs(t, x, targets, alpha, mu):
@@ -227,7 +227,7 @@ def assert_no_nan(traj):
 
 
 def test_mutual_pursuit_rho_is_linear_on_the_manifold():
-    """ERRATA / Prop 4.1: rho_12' = -(cos a1 + cos a2) exactly on the CB manifold."""
+    """Prop 4.1: rho_12' = -(cos a1 + cos a2) exactly on the CB manifold."""
     a1, a2, rho0 = 0.3, 1.1, 2.0
     system, x0 = mutual_pursuit(a1, a2, rho0)
     t = np.linspace(0, 0.8, 41)
@@ -259,7 +259,7 @@ def check_mutual_pursuit_collision(traj, timepts, t_star, d_c, tol):
 
 @pytest.mark.parametrize("grid", GRIDS)
 def test_mutual_pursuit_collision_time_closed_form(grid):
-    """ERRATA: t* = rho_12(0) / (cos a1 + cos a2); the run stops at rho = d_c."""
+    """Collision at t* = rho_12(0) / (cos a1 + cos a2); the run stops at rho = d_c."""
     a1 = a2 = 0.3
     rho0, d_c = 2.0, 1e-3
     system, x0 = mutual_pursuit(a1, a2, rho0)
@@ -298,12 +298,12 @@ def test_head_on_branch_collision_closed_form(grid):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("kind,seed", [("manifold", 0), ("manifold", 4), ("generic", 4)])
-def test_fig2c_cycle_with_bad_branch_ends_in_collision(kind, seed):
-    """ERRATA Prop 3.2: cycle 2pi/3 x 3 with alpha_4 = -pi/5 has no branch equilibrium.
+def test_fig2c_cycle_with_bad_branch_collides_or_closes_in(kind, seed):
+    """Prop 3.2: cycle 2pi/3 x 3 with alpha_4 = -pi/5 has no branch equilibrium.
 
-    Agent 4 closes in on agent 1. ERRATA says it collides "in finite rescaled time";
-    that is not exact (see the next test): rho_41 ~ t^-0.42 only, so it reaches the
-    collision distance within the run for some starts and not for others. The
+    Agent 4 closes in on agent 1, but not in finite rescaled time (see the next test;
+    docs: theory, 'Fig 2c's cycle with alpha_4 = -pi/5'): rho_41 ~ t^-0.42 only, so it
+    reaches the collision distance within the run for some starts and not for others. The
     simulation reports the collision where it happens; otherwise the classifier says
     the arc 4 -> 1 closes in (undetermined: no equilibrium for it, no collision yet).
     An arc that closes in slowly on the collision distance must not end the run as

@@ -1,6 +1,6 @@
-"""Tests for cbopt.stability against the paper as corrected by ERRATA.md.
+"""Tests for cbopt.stability against the paper, corrected where it is wrong (docs: theory).
 
-References, best first: the paper's Prop 4.1 and ERRATA's general branch block
+References, best first: the paper's Prop 4.1 and the general branch block
 (closed forms); a sympy Jacobian of the paper's eqs 13-14; central finite
 differences of the similarity-coordinate dynamics, both cbopt's and an
 independent numpy implementation written here; nonlinear full-state simulation.
@@ -27,7 +27,7 @@ from _helpers import DELTA, FIG2, FIG2_GRAPH, angle_diff, hypothesis_settings, p
 
 PI = math.pi
 PROP41 = "1>2,2>1,3>1"
-PITFALL = (-0.4631, 1.6642, -0.8383)  # ERRATA "numerical pitfalls"
+PITFALL = (-0.4631, 1.6642, -0.8383)  # docs: theory, 'The unconstrained-closure pitfall'
 JAC_TOL = 1e-9  # AD Jacobians vs closed forms: round-off only
 FD_STEP, FD_TOL = 1e-6, 1e-6  # central differences: O(h^2) truncation, O(eps/h) round-off
 MARGINAL = 0.02  # |max real| below this is near-marginal in the simulation acceptance
@@ -73,8 +73,8 @@ def paper_general_jacobian(theta13, rho31, a1, a2, a3):
     )
 
 
-def errata_branch_block(a_b, a_1, tau):
-    """ERRATA "The general branch block"."""
+def closed_form_branch_block(a_b, a_1, tau):
+    """The general branch block (docs: theory), any branch agent at a pure-shape tau."""
     th = PI - a_b + 2 * tau
     rt = math.sin(a_b - tau) / math.sin(a_1 - tau)
     big_l = -2 * math.sin(tau) * math.sin(a_1 - tau)
@@ -151,7 +151,7 @@ def prop41_pure_shape_alphas(draw):
 def test_prop41_branch_block_is_the_papers_jacobian(alphas):
     a1, a2, a3 = alphas
     s = cb_system(PROP41, alphas)
-    assert not pure_shape(s, 0).exists  # ERRATA: for the 2-cycle only k = 1
+    assert not pure_shape(s, 0).exists  # for the 2-cycle only k = 1 is admissible
     eq = pure_shape(s, 1)
     assert eq.exists, eq.reason
     beta = (a1 + a2) / 2
@@ -247,7 +247,7 @@ def trig_zero(expr) -> bool:
 
 
 def test_prop41_identities_hold_symbolically():
-    """ERRATA: the equilibrium, det = 2 cos^2(a1 - beta) and the trace formula are exact."""
+    """Prop 4.1: the equilibrium, det = 2 cos^2(a1 - beta) and the trace formula are exact."""
     assert all(trig_zero(e) for e in SYMPY_F_STAR)
     assert trig_zero(SYMPY_JAC_STAR.det() - 2 * sp.cos(A1 - BETA) ** 2)
     # trace = (cos(a1 - beta)/cos(a3 - beta)) (2 cos(a1 + a2 - a3) + cos a3)
@@ -283,7 +283,7 @@ def test_general_branch_block_on_random_graphs_with_chains(case):
     for b in branches:
         a_b = system.alpha[b]
         modes = rep.agents[g.label(b)]
-        expected = errata_branch_block(a_b, a_1, tau)
+        expected = closed_form_branch_block(a_b, a_1, tau)
         np.testing.assert_allclose(modes.block, expected, rtol=JAC_TOL, atol=JAC_TOL)
         assert np.linalg.det(modes.block) == pytest.approx(2 * math.sin(a_1 - tau) ** 2, rel=1e-9)
         trace = -(math.sin(a_1 - tau) / math.sin(a_b - tau)) * (
@@ -314,7 +314,7 @@ def test_branch_block_reduces_to_prop41_at_the_2cycle_tau():
     tau = beta - PI / 2  # Prop 4.1 proof
     rho = math.cos(a3 - beta) / math.cos(a1 - beta)
     np.testing.assert_allclose(
-        errata_branch_block(a3, a1, tau),
+        closed_form_branch_block(a3, a1, tau),
         paper_general_jacobian(a1 + a2 - a3, rho, a1, a2, a3),
         rtol=1e-12,
         atol=1e-12,
@@ -386,7 +386,7 @@ def test_equilateral_rectilinear_3cycle_is_a_saddle():
 @HYPO
 @given(st.lists(angles(), min_size=3, max_size=4))
 def test_noncollinear_rectilinear_cycles_are_saddles(alpha):
-    """ERRATA (observed, not in the paper): 748/748 3-cycles, 249/249 4-cycles."""
+    """Observed on samples, not a theorem (not in the paper): every one is a saddle."""
     ang = np.sort(np.mod(alpha, 2 * PI))
     assume(np.max(np.diff(np.concatenate([ang, [ang[0] + 2 * PI]]))) < PI - DELTA)
     m = len(alpha)
@@ -423,7 +423,7 @@ def test_fig2d_branch_is_a_centre_and_the_verdict_marginal():
 
 
 def test_half_pi_branch_conserves_E_in_simulation():
-    """ERRATA: E = rho~ (1 + sin theta) - rho~^2 sin a1 is conserved.
+    """E = rho~ (1 + sin theta) - rho~^2 sin a1 is conserved.
 
     Small librations have the rescaled-time period 2 pi / (sqrt 2 sin a1).
     """
@@ -446,7 +446,7 @@ def test_half_pi_branch_conserves_E_in_simulation():
     assert period == pytest.approx(2 * PI / (math.sqrt(2) * math.sin(a1)), rel=2e-3)
 
 
-# ================================================== ERRATA numerical pitfall
+# ================================================== the unconstrained-closure pitfall
 def test_pitfall_cycle_is_the_k1_spiral_with_unstable_unconstrained_transverse_modes():
     s = cb_system("1>2,2>3,3>1", PITFALL)
     found = [(e.kind, e.k) for e in equilibria(s) if e.exists]
@@ -535,8 +535,8 @@ def unconstrained_spectrum(eq, step=FD_STEP):
     ],
     ids=["2-cycle+branch", "3-cycle"],
 )
-def test_pitfall_errata_eigenvalues(graph, physical, transverse):
-    """The corrected pitfall: physical eigenvalues stable, unconstrained ones not."""
+def test_pitfall_physical_eigenvalues_stable_unconstrained_unstable(graph, physical, transverse):
+    """The pitfall: physical eigenvalues stable, unconstrained (closure dropped) ones not."""
     s = cb_system(graph, PITFALL)
     found = [e for e in equilibria(s) if e.exists]
     assert [(e.kind, e.k) for e in found] == [("pure_shape", 1)]
@@ -563,8 +563,8 @@ def test_pitfall_unconstrained_integration_leaves_the_equilibrium():
     s = cb_system(PROP41, PITFALL)
     eq = pure_shape(s, 1)
     targets, alpha = np.asarray(s.graph.targets), np.asarray(s.alpha)
-    # the physical modes are the branch block's (ERRATA's closed form, written here)
-    block = errata_branch_block(alpha[2], alpha[0], eq.tau)
+    # the physical modes are the branch block's (its closed form, written here)
+    block = closed_form_branch_block(alpha[2], alpha[0], eq.tau)
     assert same_spectrum(np.linalg.eigvals(block), stability(eq).eigenvalues_tau, 1e-12)
 
     def rhs(_, y):

@@ -105,7 +105,7 @@ def test_map_matches_eigvals_of_a_finite_difference_jacobian(s, a3, d):
 
 
 def test_prop41_closed_forms_on_a_grid():
-    """ERRATA Prop 4.1: det = 2cos^2(alpha_1 - beta), the sign rule, circling."""
+    """Prop 4.1: det = 2cos^2(alpha_1 - beta), the sign rule, circling."""
     d = 0.6
     s, a3 = np.meshgrid(np.linspace(0.1, 2 * PI - 0.1, 61), np.linspace(-PI + 0.05, PI - 0.05, 59))
     m = stability_map(s, a3, alpha_diff=d)

@@ -1,6 +1,6 @@
 """Tests for cbopt.steering: transient station placement and feedback station holding.
 
-References, best first: closed forms (ERRATA 3.3 stations and lags, the general
+References, best first: closed forms (stations and lags, the general
 branch block and its d/d alpha_b column, the branch eigenvalues), independent
 computations (a numpy model of paper eqs. 1 and 6 integrated by scipy's
 solve_ivp, station errors and lags recomputed from positions, numpy eigenvalues,
@@ -79,7 +79,7 @@ def test_station_alpha_lag_and_margin_follow_the_closed_forms():
     assert st.alpha == pytest.approx(ab, abs=1e-15)
     assert st.theta == pytest.approx(PI - ab, abs=1e-12)
     assert st.rho_tilde == pytest.approx(math.sin(ab) / math.sin(a1), abs=1e-12)
-    # ERRATA general branch block (tau = 0): complex pair with real part trace/2
+    # general branch block (tau = 0): complex pair with real part trace/2
     trace = -(math.sin(a1) / math.sin(ab)) * math.cos(ab)
     assert st.margin == pytest.approx(-trace / 2, abs=1e-9)
     assert st.margin == pytest.approx(-0.0764, abs=5e-5)
