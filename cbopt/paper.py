@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._paper_text import FIG2A_CORRECTION, HOLDS_AS_PRINTED, NOT_IN_PAPER, STATEMENTS
 from .classify import classify
 from .demo import FIG2, FIG2_GRAPH, run_scenario
 from .equilibria import circling, equilibria, pure_shape, rectilinear
@@ -39,7 +40,7 @@ class Claim:
         What the paper says (printed).
     correction : str
         The corrected statement with its reason in one or two sentences, or
-        `HOLDS_AS_PRINTED` (possibly followed by an extension) where the paper is right;
+        ``"none: holds as printed"`` (possibly followed by an extension) where the paper is right;
         for a result beyond the paper, the result itself.
     computed : str
         What cbopt computed, with the numbers.
@@ -58,19 +59,6 @@ class Claim:
     holds: bool
     numbers: dict = field(default_factory=dict)
     figures: tuple[str, ...] = ()
-
-
-HOLDS_AS_PRINTED = "none: holds as printed"
-"""The correction text of a claim the paper gets right."""
-
-NOT_IN_PAPER = "(not in the paper)"
-"""The paper text of a result beyond the paper."""
-
-FIG2A_NOTE = (
-    f"{HOLDS_AS_PRINTED} (the figure). Its alphas violate the printed rectilinear "
-    "condition of Prop 3.1(1), which cannot hold for a 3-cycle; the corrected condition "
-    "admits them (claim prop3.1-rectilinear)"
-)
 
 
 def _pi_text(rad: float) -> str:
@@ -94,9 +82,9 @@ def claim_fig2() -> list[Claim]:
             Claim(
                 f"fig2{sc.key}",
                 f"Fig 2{sc.key}, graph {FIG2_GRAPH} with alpha = ({alpha}): {sc.title}",
-                FIG2A_NOTE if sc.key == "a" else HOLDS_AS_PRINTED,
-                f"{hits}/10 generic random starts (seeds 0-9) end {sc.expected}; {collisions} "
-                "collide (a real outcome of some generic starts); others: "
+                FIG2A_CORRECTION if sc.key == "a" else HOLDS_AS_PRINTED,
+                f"{hits}/10 generic random starts (seeds 0-9) end {sc.expected}, {collisions} "
+                "in a collision (a real outcome, counted as such); others: "
                 f"{sorted(set(kinds) - {sc.expected, 'collision'}) or 'none'}",
                 hits + collisions == 10 and hits >= 7,
                 {"outcomes": kinds},
@@ -116,16 +104,7 @@ def claim_rectilinear() -> Claim:
     rt = e.rho_tilde[:3]
     return Claim(
         "prop3.1-rectilinear",
-        "a rectilinear relative equilibrium (all headings equal, theta_i = pi + alpha_i) "
-        "exists iff alpha_i = pi + alpha_{i-1} for every cycle agent, with arbitrary side "
-        "lengths",
-        "it exists iff some side lengths rho_i > 0 close the cycle, sum over the cycle of "
-        "rho_i exp(j alpha_i) = 0: the directions exp(j alpha_i) do not lie in a closed "
-        "half-plane (largest circular gap < pi), or they are collinear with both senses "
-        "present (the gap rule). The printed condition cannot hold for odd m: once around "
-        "an m-cycle it gives alpha_1 = alpha_1 + m pi, yet Fig 2a is a rectilinear 3-cycle. "
-        "Nor are the side lengths arbitrary: closure leaves a cone of solutions, with m - 3 "
-        "free cycle ratios besides the scale (m - 2 when collinear) and free branch distances",
+        *STATEMENTS["prop3.1-rectilinear"],
         f"Fig 2a's cycle (pi/3, 4pi/3, pi/3) violates the printed condition "
         f"({'holds' if printed else 'fails'}) yet cbopt finds the equilibrium "
         f"(exists = {e.exists}): collinear directions, rho ratios {rt[0]:.3f} : {rt[1]:.3f} : "
@@ -151,14 +130,7 @@ def claim_circling() -> list[Claim]:
     return [
         Claim(
             "prop3.1-circling",
-            "a circling relative equilibrium (every agent on one circle) exists iff all "
-            "sin(alpha_i) share a sign and sum alpha_i = 0",
-            "the cycle's alphas must sum to k pi for an integer k (|k|: how often the cycle's "
-            "polygon winds around the centre), not to 0: with theta_i = pi - alpha_i the "
-            "heading advances by 2 alpha_i along each arc, so heading closure needs only "
-            "2 sum alpha_i = 0 (mod 2 pi), and with all sin(alpha_i) of one sign and alpha_i in "
-            "(-pi, pi] the sum is never 0 (Fig 2b's alphas sum to pi). The sign condition holds as "
-            "printed, over the cycle and every branch",
+            *STATEMENTS["prop3.1-circling"],
             f"Fig 2b's cycle sums to {total / PI:.6f} pi; cbopt: circling exists with k = "
             f"{e.k}; simulation ends {classify(traj).kind}",
             e.exists and e.k == 1,
@@ -167,11 +139,7 @@ def claim_circling() -> list[Claim]:
         ),
         Claim(
             "station",
-            "alpha_n sets the branch agent's position (its station) on the circle",
-            f"{HOLDS_AS_PRINTED}. Made precise: on a circling equilibrium every agent trails "
-            "the agent it pursues by the central angle 2|alpha_i| in the direction of motion "
-            "(polar angle psi_i = psi_target(i) - 2 alpha_i about the centre); along a chain "
-            "the lags add",
+            *STATEMENTS["station"],
             f"Fig 2b agent 4: lag {math.degrees(lag):.6f} deg predicted, "
             f"{math.degrees(measured):.6f} deg measured after t = 300; Fig 2d: "
             f"{math.degrees(lag_d):.3f} deg",
@@ -199,13 +167,7 @@ def claim_pure_shape() -> Claim:
     rate = float(np.polyfit(traj.time, traj.rho[:, 0], 1)[0])
     return Claim(
         "prop3.2",
-        "pure-shape equilibria (constant shape, size changing at the rate lambda') with "
-        "tau_k = (sum alpha - k pi)/m and, for the branch agent n pursuing agent 1, "
-        "theta = pi - alpha_n + 2 tau_k, rho_tilde = sin(alpha_n - tau_k)/sin(alpha_1 - tau_k)",
-        f"{HOLDS_AS_PRINTED}, and for every k = 0..m-1 and every branch and chain agent (the "
-        "derivation uses only the target's arc term, the same on every arc at the "
-        "equilibrium). Equilibrium k exists iff every sin(alpha_i - tau_k) has one sign; "
-        "lambda' = 2 sin(tau_k) sin(alpha_1 - tau_k) is also d rho_12/dt in real time",
+        *STATEMENTS["prop3.2"],
         f"Fig 2c: tau_1 = {e.tau / PI:.6f} pi, lambda' = {e.lambda_dot:.12f}; simulated "
         f"d rho_12/dt = {rate:.12f}",
         abs(e.tau - PI / 3) < 1e-12 and abs(rate - 1.5) < 1e-8,
@@ -241,17 +203,7 @@ def claim_periodic() -> list[Claim]:
         out.append(
             Claim(
                 f"periodic-alpha1={'+' if a1 > 0 else '-'}pi/3",
-                "a branch agent with alpha_n = pi/2 on a circling cycle (premise: the "
-                "circling conditions, including sin(alpha_n) sin(alpha_1) > 0) conserves "
-                "E = rho_tilde (1 + sin theta) - rho_tilde^2 sin alpha_1; centre eigenvalues "
-                "+-j sqrt(2) sin(alpha_1); every solution is periodic",
-                "E is conserved. The centre (pi/2, 1/sin alpha_1) exists only for "
-                "sin alpha_1 > 0, with eigenvalues +-j sqrt(2) |sin alpha_1|; for "
-                "sin alpha_1 < 0 every orbit is a rotation (theta winds). The premise needs "
-                "only a circling cycle: as printed it excludes sin alpha_1 < 0, yet Fig 3a uses "
-                "alpha_1 = -pi/3. Not every solution is periodic: for sin alpha_1 > 0 the level "
-                "E = 0 is an orbit with theta' = -sin alpha_1 that reaches rho_tilde = 0, a "
-                "collision, at tau = ((theta_0 + pi/2) mod 2 pi) / sin alpha_1",
+                *STATEMENTS["periodic"],
                 f"alpha_1 = {a1 / PI:+.3f} pi: {eig}; E drift along a full-model run (t = 60) "
                 f"{drift:.2e}",
                 ok,
@@ -284,12 +236,7 @@ def claim_prop41(points: int = 41) -> Claim:
             agree += (r.agents[3].margin > 0) == (rule < 0)
     return Claim(
         "prop4.1",
-        "3 agents (1<->2, 3 pursues 1): det = 2 cos^2(alpha_1 - beta); pure shape stable "
-        "iff 2 cos(alpha_1 + alpha_2 - alpha_3) + cos(alpha_3) < 0; circling iff cos alpha_3 > 0",
-        f"{HOLDS_AS_PRINTED} (on the 2-cycle only k = 1 is admissible). It generalises to "
-        "any branch agent b of any graph: its own 2x2 block has det = 2 sin^2(alpha_1 - tau) "
-        "and is stable iff 2 cos(alpha_b - 2 tau) - cos(alpha_b) > 0 (circling: cos alpha_b "
-        "> 0)",
+        *STATEMENTS["prop4.1"],
         f"over {total} grid points (alpha_1 - alpha_2 = 0.6): the exact-Jacobian verdict "
         f"agrees with the sign rule at {agree}; max |det - 2cos^2(alpha_1 - beta)| = "
         f"{det_err:.1e}",
@@ -307,11 +254,9 @@ def claim_rectilinear_remark() -> Claim:
     want = np.sort_complex(np.array([-math.cos(0.7) / e.rho_tilde[2], 0.0]))
     return Claim(
         "remark4.1",
-        "at the rectilinear equilibrium the branch eigenvalues are -cos(alpha_3)/rho_tilde "
-        "and 0 (a continuum of equilibria)",
-        f"{HOLDS_AS_PRINTED}; the 0 is the free branch distance (a neutral direction along "
-        "the continuum), which attracts iff cos(alpha_3) > 0",
-        f"alpha = (0.4, 0.4 + pi, 0.7): eigenvalues {ev[0].real:+.12f}, {ev[1].real:+.1e}",
+        *STATEMENTS["remark4.1"],
+        f"alpha = (0.4, 0.4 + pi, 0.7): eigenvalues {ev[0].real:+.12f}, {ev[1].real:+.1e} "
+        f"(-cos(alpha_3)/rho_tilde_3 = {want[0].real:+.12f})",
         bool(np.allclose(ev, want, atol=1e-12)),
     )
 
@@ -330,16 +275,7 @@ def claim_fig2c_bad_branch() -> Claim:
     fit = abs(slope + p) < 5e-3
     return Claim(
         "fig2c-bad-branch",
-        NOT_IN_PAPER,
-        "result beyond the paper: on Fig 2c's expanding spiral (alpha = 2pi/3 on the 3-cycle, "
-        "tau_1 = pi/3, lambda' = 1.5) a branch agent with alpha_4 = -pi/5 has no station, "
-        "since sin(alpha_4 - tau_1) < 0 < sin(alpha_1 - tau_1), and no collision in finite "
-        "rescaled time either. It settles into a tail chase behind agent 1 "
-        "(theta_4 -> pi + alpha_4), where d rho_4/dt = tan(alpha_4) u_1 rho_4 with agent 1 "
-        "turning at u_1 = omega / rho_12, omega = 2 sin(alpha_1 - tau_1) cos(tau_1) = "
-        "sqrt(3)/2, and rho_12 ~ lambda' t: so rho_41 ~ t^-p with p = tan(pi/5) omega / "
-        "lambda' = 0.4195, and rho_tilde_41 decays exponentially in tau. Whether a given "
-        "collision distance is reached within a run depends on the start",
+        *STATEMENTS["fig2c-bad-branch"],
         f"no equilibrium for agent 4 (confirmed: {not exists}); from a generic start (seed 0) "
         f"agent 4 closes in algebraically: a fit over t in [200, 2000] gives "
         f"rho_41 ~ t^{slope:.4f} (predicted -p = {-p:.4f})",
@@ -379,12 +315,7 @@ def claim_collinear() -> Claim:
     )
     return Claim(
         "collinear-rectilinear",
-        NOT_IN_PAPER,
-        "result beyond the paper: a collinear rectilinear cycle is neutral along its family "
-        "of side lengths, and -sum cos(alpha_i)/rho_tilde_i is the trace of its cycle block, "
-        "the sum of its m - 2 transverse eigenvalues. Only for m = 3 is it the transverse "
-        "eigenvalue; from m = 4 on its sign does not decide stability, so cbopt always takes "
-        "the verdict from the exact spectrum",
+        *STATEMENTS["collinear-rectilinear"],
         f"Fig 2a's 3-cycle at sides {sides[3]}: transverse eigenvalue {r3['largest']:.6f}, "
         f"formula {r3['formula']:.6f} (stable); the 5-cycle (a, a+pi, a, a+pi, a), a = 0.3, "
         f"at sides {sides[5]}: {r5['count']} transverse eigenvalues summing to "
@@ -451,15 +382,7 @@ def claim_pitfall() -> Claim:
     )
     return Claim(
         "pitfall-example",
-        NOT_IN_PAPER,
-        "result beyond the paper: a cycle's eigenvalues must come from coordinates that "
-        "satisfy the closure constraints. The shape ODE in (theta, rho_tilde) with closure "
-        "dropped has extra transverse eigenvalues, which can be unstable: on the graph "
-        "1>2,2>1,3>1 with alpha = (-0.4631, 1.6642, -0.8383) the physical eigenvalues are "
-        "-0.4329 +- 0.5332j (stable), while the unconstrained Jacobian adds 0.8014 +- 0.5489j, "
-        "so integrated unconstrained a 1e-9 kick grows like exp(0.80 tau); on the 3-cycle "
-        "1>2,2>3,3>1 the same alphas give -0.3469 and -1.7262, with 0.7143 +- 0.5369j added. "
-        "cbopt linearises in similarity coordinates, where closure holds by construction",
+        *STATEMENTS["pitfall-example"],
         "exact Jacobians (physical: in similarity coordinates; unconstrained: in "
         f"(theta, rho_tilde) with rho_tilde_12 = 1 fixed): {text}",
         holds,
