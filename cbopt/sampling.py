@@ -128,7 +128,7 @@ def safe_steps(
     the line-of-sight rate, ``v_i = sin kappa_i + sin theta_i``), an arc obeys
     ``rho' = -cos kappa - cos theta``, ``kappa' = -mu sin(kappa - alpha)`` and
     ``theta_i' = w_i - u_j``, so ``|rho_i''| <= K_i + |w_i| + U_j`` with
-    ``K_i = mu_i |sin(kappa_i - alpha_i)|`` (|kappa - alpha| only shrinks; ``K = mu``
+    ``K_i = mu_i |sin(kappa_i - alpha_i)|`` (``|kappa - alpha|`` only shrinks; ``K = mu``
     beyond 90 deg) and ``U_j = K_j + 2 / f_j`` while every arc k stays above a
     floor ``f_k``. Then ``rho_i(t + h) >= rho_i + rho_i' h - M_i h^2 / 2``, and a step
     for which every such bound stays above its floor keeps every arc there (the

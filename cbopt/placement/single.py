@@ -45,7 +45,7 @@ def place_agent(
     min_margin: float | None = 0.0,
     alpha_bounds: tuple[float, float] | None = None,
 ) -> Placement:
-    """Place one new agent at a lag on the circling equilibrium (lag = 2 |alpha_b|).
+    """Place one new agent at a lag on the circling equilibrium (``lag = 2 |alpha_b|``).
 
     Parameters
     ----------
