@@ -1,4 +1,4 @@
-"""The paper, claim by claim: what it says, what the errata say, what cbopt computes.
+"""The paper, claim by claim: what it says, the correction if any, what cbopt computes.
 
 Each `Claim` is computed afresh (equilibria, stability, simulation, periodic
 orbits); `write_paper_report` writes them with the paper's figures to
@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
 
+from ._paper_text import FIG2A_CORRECTION, HOLDS_AS_PRINTED, NOT_IN_PAPER, STATEMENTS
 from .classify import classify
-from .demo import FIG2, run_scenario
+from .demo import FIG2, FIG2_GRAPH, run_scenario
 from .equilibria import circling, equilibria, pure_shape, rectilinear
 from .initial import manifold_state, state_from_shape
 from .models import model_for
@@ -36,8 +38,10 @@ class Claim:
         Short identifier (``"prop3.1-rectilinear"``).
     paper : str
         What the paper says (printed).
-    errata : str
-        What ERRATA.md says (the corrected statement), or "" if it agrees.
+    correction : str
+        The corrected statement with its reason in one or two sentences, or
+        ``"none: holds as printed"`` (possibly followed by an extension) where the paper is right;
+        for a result beyond the paper, the result itself.
     computed : str
         What cbopt computed, with the numbers.
     holds : bool
@@ -50,27 +54,38 @@ class Claim:
 
     key: str
     paper: str
-    errata: str
+    correction: str
     computed: str
     holds: bool
     numbers: dict = field(default_factory=dict)
     figures: tuple[str, ...] = ()
 
 
+def _pi_text(rad: float) -> str:
+    """An angle (radians) as a multiple of pi with a small denominator: ``"4pi/3"``."""
+    f = Fraction(rad / PI).limit_denominator(24)
+    if f.numerator == 0:
+        return "0"
+    head = "pi" if abs(f.numerator) == 1 else f"{abs(f.numerator)}pi"
+    return ("-" if f < 0 else "") + head + ("" if f.denominator == 1 else f"/{f.denominator}")
+
+
 def claim_fig2() -> list[Claim]:
-    """Fig 2 a-d: outcomes from seeded generic starts (errata: simulation facts)."""
+    """Fig 2 a-d: outcomes from ten seeded generic random starts each."""
     out = []
     for sc in FIG2:
         kinds = [run_scenario(sc, seed=s).outcome.kind for s in range(10)]
         hits = sum(k == sc.expected for k in kinds)
         collisions = sum(k == "collision" for k in kinds)
+        alpha = ", ".join(_pi_text(a) for a in sc.alpha)
         out.append(
             Claim(
                 f"fig2{sc.key}",
-                f"Fig 2{sc.key}: {sc.title}",
-                "" if sc.key != "a" else "the printed condition is wrong, the outcome holds",
-                f"{hits}/10 seeded generic starts end {sc.expected}; {collisions} collide; "
-                f"others: {sorted(set(kinds) - {sc.expected, 'collision'}) or 'none'}",
+                f"Fig 2{sc.key}, graph {FIG2_GRAPH} with alpha = ({alpha}): {sc.title}",
+                FIG2A_CORRECTION if sc.key == "a" else HOLDS_AS_PRINTED,
+                f"{hits}/10 generic random starts (seeds 0-9) end {sc.expected}, {collisions} "
+                "in a collision (a real outcome, counted as such); others: "
+                f"{sorted(set(kinds) - {sc.expected, 'collision'}) or 'none'}",
                 hits + collisions == 10 and hits >= 7,
                 {"outcomes": kinds},
                 (f"fig2{sc.key}.png",),
@@ -89,14 +104,13 @@ def claim_rectilinear() -> Claim:
     rt = e.rho_tilde[:3]
     return Claim(
         "prop3.1-rectilinear",
-        "a rectilinear equilibrium exists iff alpha_i = pi + alpha_{i-1} on the cycle, "
-        "with arbitrary side lengths",
-        "exists iff some rho_i > 0 close the cycle, sum rho_i exp(j alpha_i) = 0 (gap "
-        "rule); the side lengths form a cone, not arbitrary values",
+        *STATEMENTS["prop3.1-rectilinear"],
         f"Fig 2a's cycle (pi/3, 4pi/3, pi/3) violates the printed condition "
         f"({'holds' if printed else 'fails'}) yet cbopt finds the equilibrium "
-        f"(exists = {e.exists}) with rho ratios {rt[0]:.3f} : {rt[1]:.3f} : {rt[2]:.3f} and a "
-        f"continuum of dimension {e.details.get('continuum_dim')}",
+        f"(exists = {e.exists}): collinear directions, rho ratios {rt[0]:.3f} : {rt[1]:.3f} : "
+        f"{rt[2]:.3f} (e^(j pi/3) (1 - 2 + 1) = 0) and a continuum of dimension "
+        f"{e.details.get('continuum_dim')} besides the scale "
+        f"({e.details.get('cycle_continuum_dim')} cycle ratio, agent 4's distance)",
         e.exists and not printed and np.allclose(rt, [1, 2, 1]),
         {"rho_tilde": rt.tolist()},
         ("fig2a.png",),
@@ -116,8 +130,7 @@ def claim_circling() -> list[Claim]:
     return [
         Claim(
             "prop3.1-circling",
-            "a circling equilibrium exists iff all sin(alpha_i) share a sign and sum alpha_i = 0",
-            "sum over the cycle of alpha_i = k pi (k = winding number)",
+            *STATEMENTS["prop3.1-circling"],
             f"Fig 2b's cycle sums to {total / PI:.6f} pi; cbopt: circling exists with k = "
             f"{e.k}; simulation ends {classify(traj).kind}",
             e.exists and e.k == 1,
@@ -126,8 +139,7 @@ def claim_circling() -> list[Claim]:
         ),
         Claim(
             "station",
-            "alpha_n sets the branch agent's position on the circle",
-            "it trails its target by 2|alpha_n| along the motion; lags add along chains",
+            *STATEMENTS["station"],
             f"Fig 2b agent 4: lag {math.degrees(lag):.6f} deg predicted, "
             f"{math.degrees(measured):.6f} deg measured after t = 300; Fig 2d: "
             f"{math.degrees(lag_d):.3f} deg",
@@ -155,10 +167,7 @@ def claim_pure_shape() -> Claim:
     rate = float(np.polyfit(traj.time, traj.rho[:, 0], 1)[0])
     return Claim(
         "prop3.2",
-        "pure-shape equilibria with tau_k = (sum alpha - k pi)/m and branch values "
-        "theta = pi - alpha_n + 2 tau_k, rho_tilde = sin(alpha_n - tau_k)/sin(alpha_1 - tau_k)",
-        "holds, for every branch and chain agent; lambda' = 2 sin(tau) sin(alpha_1 - tau) = "
-        "d rho_12/dt",
+        *STATEMENTS["prop3.2"],
         f"Fig 2c: tau_1 = {e.tau / PI:.6f} pi, lambda' = {e.lambda_dot:.12f}; simulated "
         f"d rho_12/dt = {rate:.12f}",
         abs(e.tau - PI / 3) < 1e-12 and abs(rate - 1.5) < 1e-8,
@@ -194,10 +203,7 @@ def claim_periodic() -> list[Claim]:
         out.append(
             Claim(
                 f"periodic-alpha1={'+' if a1 > 0 else '-'}pi/3",
-                "E = rho(1 + sin theta) - rho^2 sin alpha_1 is conserved; centre eigenvalues "
-                "+-j sqrt(2) sin(alpha_1); every solution periodic",
-                "eigenvalues +-j sqrt(2) |sin alpha_1|; the E = 0 separatrix ends in collision; "
-                "for sin alpha_1 < 0 every orbit is a rotation",
+                *STATEMENTS["periodic"],
                 f"alpha_1 = {a1 / PI:+.3f} pi: {eig}; E drift along a full-model run (t = 60) "
                 f"{drift:.2e}",
                 ok,
@@ -230,9 +236,7 @@ def claim_prop41(points: int = 41) -> Claim:
             agree += (r.agents[3].margin > 0) == (rule < 0)
     return Claim(
         "prop4.1",
-        "3 agents (1<->2, 3 pursues 1): det = 2 cos^2(alpha_1 - beta); pure shape stable "
-        "iff 2 cos(alpha_1 + alpha_2 - alpha_3) + cos(alpha_3) < 0; circling iff cos alpha_3 > 0",
-        "holds as printed",
+        *STATEMENTS["prop4.1"],
         f"over {total} grid points (alpha_1 - alpha_2 = 0.6): the exact-Jacobian verdict "
         f"agrees with the sign rule at {agree}; max |det - 2cos^2(alpha_1 - beta)| = "
         f"{det_err:.1e}",
@@ -250,10 +254,9 @@ def claim_rectilinear_remark() -> Claim:
     want = np.sort_complex(np.array([-math.cos(0.7) / e.rho_tilde[2], 0.0]))
     return Claim(
         "remark4.1",
-        "at the rectilinear equilibrium the branch eigenvalues are -cos(alpha_3)/rho_tilde "
-        "and 0 (a continuum of equilibria)",
-        "holds; the 0 is the free branch distance (a neutral mode)",
-        f"alpha = (0.4, 0.4 + pi, 0.7): eigenvalues {ev[0].real:+.12f}, {ev[1].real:+.1e}",
+        *STATEMENTS["remark4.1"],
+        f"alpha = (0.4, 0.4 + pi, 0.7): eigenvalues {ev[0].real:+.12f}, {ev[1].real:+.1e} "
+        f"(-cos(alpha_3)/rho_tilde_3 = {want[0].real:+.12f})",
         bool(np.allclose(ev, want, atol=1e-12)),
     )
 
@@ -272,14 +275,10 @@ def claim_fig2c_bad_branch() -> Claim:
     fit = abs(slope + p) < 5e-3
     return Claim(
         "fig2c-bad-branch",
-        "(not in the paper)",
-        "Fig 2c's cycle with alpha_4 = -pi/5 has no branch equilibrium; agent 4 settles "
-        "into a tail chase behind agent 1 and closes in, rho_tilde_41 decaying exponentially "
-        "in tau and rho_41 only algebraically in real time (no finite-time collision)",
-        f"no equilibrium for agent 4 (confirmed: {not exists}); agent 4 closes in "
-        f"algebraically, rho_41 ~ t^{slope:.4f} (predicted -tan(pi/5) omega / lambda' = "
-        f"{-p:.4f}), so rho_tilde decays only exponentially in tau; the collision distance "
-        "is reached only eventually and depends on the start",
+        *STATEMENTS["fig2c-bad-branch"],
+        f"no equilibrium for agent 4 (confirmed: {not exists}); from a generic start (seed 0) "
+        f"agent 4 closes in algebraically: a fit over t in [200, 2000] gives "
+        f"rho_41 ~ t^{slope:.4f} (predicted -p = {-p:.4f})",
         fit and not exists,
         {
             "slope": slope,
@@ -287,6 +286,43 @@ def claim_fig2c_bad_branch() -> Claim:
             "confirmed_by_fit": fit,
             "no_equilibrium": not exists,
         },
+    )
+
+
+def claim_collinear() -> Claim:
+    """Collinear rectilinear cycles: the trace formula is the eigenvalue only for m = 3."""
+    rows = {}
+    for alpha in ((PI / 3, 4 * PI / 3, PI / 3), (0.3, 0.3 + PI, 0.3, 0.3 + PI, 0.3)):
+        m = len(alpha)
+        eq = rectilinear(cb_system(",".join(f"{i}>{i % m + 1}" for i in range(1, m + 1)), alpha))
+        ev = np.asarray(stability(eq).cycle_eigenvalues_tau)
+        transverse = ev[np.abs(ev) > 1e-9]
+        rows[m] = {
+            "rho_tilde": [round(float(r), 12) for r in eq.rho_tilde],
+            "formula": float(-np.sum(np.cos(alpha) / np.asarray(eq.rho_tilde))),
+            "transverse_sum": float(np.sum(transverse).real),
+            "largest": float(max(transverse.real)),
+            "count": len(transverse),
+        }
+    r3, r5 = rows[3], rows[5]
+    sides = {m: " : ".join(f"{r:g}" for r in row["rho_tilde"]) for m, row in rows.items()}
+    holds = (
+        r3["count"] == 1
+        and abs(r3["largest"] - r3["formula"]) < 1e-9
+        and r5["count"] == 3
+        and abs(r5["transverse_sum"] - r5["formula"]) < 1e-9
+        and r5["formula"] < 0 < r5["largest"]
+    )
+    return Claim(
+        "collinear-rectilinear",
+        *STATEMENTS["collinear-rectilinear"],
+        f"Fig 2a's 3-cycle at sides {sides[3]}: transverse eigenvalue {r3['largest']:.6f}, "
+        f"formula {r3['formula']:.6f} (stable); the 5-cycle (a, a+pi, a, a+pi, a), a = 0.3, "
+        f"at sides {sides[5]}: {r5['count']} transverse eigenvalues summing to "
+        f"{r5['transverse_sum']:.6f} (formula {r5['formula']:.6f}), the largest "
+        f"{r5['largest']:+.6f} (a saddle)",
+        holds,
+        {str(m): row for m, row in rows.items()},
     )
 
 
@@ -346,12 +382,9 @@ def claim_pitfall() -> Claim:
     )
     return Claim(
         "pitfall-example",
-        "(not in the paper)",
-        "on the graph 1>2,2>1,3>1 with alpha = (-0.4631, 1.6642, -0.8383) the physical "
-        "eigenvalues are -0.4329 +- 0.5332j while the unconstrained Jacobian adds "
-        "0.8014 +- 0.5489j; on the 3-cycle the same alphas give -0.3469, -1.7262 and "
-        "0.7143 +- 0.5369j",
-        f"cbopt (exact Jacobians): {text}",
+        *STATEMENTS["pitfall-example"],
+        "exact Jacobians (physical: in similarity coordinates; unconstrained: in "
+        f"(theta, rho_tilde) with rho_tilde_12 = 1 fixed): {text}",
         holds,
         {g: {"physical": fmt(c[1]), "unconstrained": fmt(c[2])} for g, c in cases.items()},
     )
@@ -368,6 +401,7 @@ def all_claims(quick: bool = False) -> list[Claim]:
         claim_rectilinear_remark(),
         claim_fig2c_bad_branch(),
         claim_pitfall(),
+        claim_collinear(),
     ]
     return [*claim_fig2(), *claims] if not quick else claims
 
@@ -427,12 +461,18 @@ def claims_markdown(claims: list[Claim], folder: Path | str) -> list[str]:
     lines = [
         "## The paper, claim by claim",
         "",
-        "Each claim of the paper (K. S. Galloway and B. Dey), what ERRATA.md corrects, and "
-        "what cbopt computes from scratch (equilibria, exact-Jacobian stability, full-state "
-        f"simulation). {held} of {len(claims)} statements (as corrected by the errata) hold "
-        "in cbopt's computation; where one does not "
-        f"({', '.join(failed) or 'none'}), cbopt's result is a new erratum, stated under "
-        "the claim.",
+        "Each claim of K. S. Galloway and B. Dey, *Constant Bearing Pursuit on Branching "
+        "Graphs*: what the paper says (**Paper**), the correction where the printed statement "
+        "needs one, with its reason (**Correction**; a claim whose Paper line reads "
+        f"{NOT_IN_PAPER} is a result beyond the paper), and what cbopt computes from "
+        "scratch (**cbopt**: equilibria, exact-Jacobian stability, full-state simulation). "
+        "Notation: agent i pursues target(i) with the constant bearing angle alpha_i; "
+        "theta_i and rho_i are the angle and the length of the arc from i to its target "
+        "(theta_i from the target's heading to the line of sight back to i); "
+        "rho_tilde_i = rho_i / rho_12; tau is the rescaled time, d tau = dt / rho_12; the "
+        "cycle has m agents, the paper's branch agent is n; lambda' = d ln rho_12 / d tau. "
+        f"{held} of {len(claims)} statements, as corrected, hold in cbopt's computation"
+        f"{'; not: ' + ', '.join(failed) if failed else ''}.",
         "",
         "| claim | holds | figures |",
         "|---|---|---|",
@@ -449,7 +489,7 @@ def claims_markdown(claims: list[Claim], folder: Path | str) -> list[str]:
             f"### {c.key}",
             "",
             f"- **Paper:** {c.paper}",
-            f"- **Errata:** {c.errata or 'agrees with the paper'}",
+            f"- **Correction:** {c.correction}",
             f"- **cbopt:** {c.computed}",
             f"- **Holds:** {'yes' if c.holds else 'no'}",
             "",
