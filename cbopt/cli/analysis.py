@@ -56,7 +56,8 @@ def add_equilibria_parser(sub) -> None:
         "equilibria",
         help="rectilinear, circling and pure-shape equilibria",
         description="Existence and values of every special solution of every component "
-        "(corrected conditions of the paper's Props 3.1 and 3.2, see ERRATA.md): "
+        "(the paper's Props 3.1 and 3.2 with their corrected conditions, stated in the "
+        "docs' theory chapter): "
         "theta and rho_tilde of every arc, and on circling equilibria each agent's lag.",
     )
     add_system_args(p)
