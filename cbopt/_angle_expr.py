@@ -1,17 +1,34 @@
-"""Tokenizer and evaluating parser for angle expressions.
+"""The expression grammar of cbopt: tokenizer, parser to a typed tree, one evaluator.
 
-Private module; the public API is `cbopt.angles`.
+Private module. Its users are `cbopt.angles` (angles and numbers on the command
+line) and `cbopt.study.values` (values in study files): both parse with
+`parse_expression` and evaluate with `evaluate`, so an angle means the same
+everywhere. Nothing is ever passed to ``eval``; the only names are ``pi`` (``π``)
+and the names a caller binds (a study's variables), the only calls those a caller
+whitelists (a study's ``linspace``, ``range`` and distributions). The grammar::
 
-A small recursive-descent parser that evaluates as it parses; nothing is ever passed to
-``eval``. The grammar and the unit rules are in the `cbopt.angles` module docstring.
-`cbopt.angles` builds `parse_angle` and `parse_number` on `_evaluate` and re-exports
-`MAX_NESTING`.
+    value    := call | quantity             (a study sweep value)
+    call     := NAME "(" [arg ("," arg)*] ")"
+    arg      := quantity | STRING | "[" [item ("," item)*] "]"
+    item     := quantity | STRING
+    quantity := expr [unit]                 unit := "deg" | "°" | "rad"
+    expr     := term (("+" | "-") term)*
+    term     := factor (("*" | "/") factor)*
+    factor   := ("+" | "-") factor | atom
+    atom     := NUMBER | NAME | "(" expr ")"
+
+A unit applies to the whole expression before it and only angles take one. The
+tree is `Expression` (a quantity) over `Number`, `Name`, `Negate` and `Chain`
+nodes, plus `Call`, `Items` and `String` for calls. `evaluate` computes in IEEE
+double arithmetic, left to right, exactly as written.
 """
 
 from __future__ import annotations
 
 import math
 import re
+from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import NamedTuple
 
 from ._limits import short_text
@@ -20,11 +37,110 @@ from .errors import ParameterError
 MAX_NESTING = 100
 """Deepest parenthesis nesting the parser accepts (guards the recursion)."""
 
-_PI_NAMES = frozenset({"pi", "π"})
-_UNITS = frozenset({"deg", "°", "rad"})
+PI_NAMES = frozenset({"pi", "π"})
+UNITS = frozenset({"deg", "°", "rad"})
 _NUMBER_RE = re.compile(r"(?:[0-9]+\.[0-9]*|\.[0-9]+|[0-9]+)(?:[eE][+-]?[0-9]+)?")
+_INTEGER_RE = re.compile(r"[0-9]+")
 _NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+_STRING_RE = re.compile(r"'[^']*'|\"[^\"]*\"")
 _OPERATORS = "+-*/()"
+_CALL_PUNCTUATION = ",[]"
+_ENDS = ("end", ",", ")", "]")  # what may follow a quantity inside a call (kinds or ops)
+
+
+# ---------------------------------------------------------------------------
+# The tree
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class Number:
+    """A decimal literal as written (``text``) and its value."""
+
+    value: float
+    text: str
+
+
+@dataclass(frozen=True, slots=True)
+class Name:
+    """``pi``, ``π`` or a name the caller binds (a study variable)."""
+
+    name: str
+    pos: int
+
+
+@dataclass(frozen=True, slots=True)
+class Negate:
+    """An odd number of unary minus signs (even ones cancel when parsed)."""
+
+    operand: Node
+
+
+@dataclass(frozen=True, slots=True)
+class Chain:
+    """``first op1 x1 op2 x2 ...``, left-associative (ops of one precedence level)."""
+
+    first: Node
+    rest: tuple[tuple[str, Node], ...]
+
+
+Node = Number | Name | Negate | Chain
+
+
+@dataclass(frozen=True, slots=True)
+class Expression:
+    """A quantity: an arithmetic expression and its unit.
+
+    Attributes
+    ----------
+    body : Node
+    unit : str or None
+        ``"deg"``, ``"°"``, ``"rad"``, or None (radians for an angle).
+    text : str
+        The quantity as written.
+    kind : str
+        ``"angle"`` or ``"number"`` (what error messages call it).
+    """
+
+    body: Node
+    unit: str | None
+    text: str
+    kind: str
+
+    @property
+    def integer(self) -> int | None:
+        """The value if the quantity is an integer literal (``7``, ``-3``), else None."""
+        body, sign = self.body, 1
+        if isinstance(body, Negate):
+            body, sign = body.operand, -1
+        if self.unit is None and isinstance(body, Number) and _INTEGER_RE.fullmatch(body.text):
+            return sign * int(body.text)
+        return None
+
+
+@dataclass(frozen=True, slots=True)
+class String:
+    """A quoted string argument (``'random'``)."""
+
+    value: str
+    text: str
+
+
+@dataclass(frozen=True, slots=True)
+class Items:
+    """A bracketed list argument (``[1, 2, 3]``)."""
+
+    items: tuple[Expression | String, ...]
+    text: str
+
+
+@dataclass(frozen=True, slots=True)
+class Call:
+    """``name(arg, ...)``: a sweep function or distribution of a study value."""
+
+    name: str
+    args: tuple[Expression | String | Items, ...]
+    text: str
 
 
 # ---------------------------------------------------------------------------
@@ -33,208 +149,393 @@ _OPERATORS = "+-*/()"
 
 
 class _Token(NamedTuple):
-    """One lexical token: ``kind`` is num, name, unit, op or end."""
+    """One lexical token: ``kind`` is num, name, unit, op, str, one of ``,[]``, or end."""
 
     kind: str
     text: str
     pos: int
-    value: float = 0.0
+    end: int
 
 
 class _Context(NamedTuple):
     """What is being parsed, for error messages."""
 
     text: str
-    kind: str  # "angle" or "number"
+    kind: str
 
     def error(self, problem: str, hint: str = "") -> ParameterError:
-        """Build a one-line error naming the problem and quoting the input."""
-        message = f"{problem} in {self.kind} {short_text(self.text)}"
-        return ParameterError(f"{message}{hint}")
+        """A one-line error naming the problem and quoting the input."""
+        return ParameterError(f"{problem} in {self.kind} {short_text(self.text)}{hint}")
 
 
-def _tokenize(ctx: _Context) -> list[_Token]:
-    """Split ``ctx.text`` into tokens, ending with an ``end`` token."""
-    text = ctx.text
-    tokens: list[_Token] = []
-    i = 0
+def _tokenize(ctx: _Context, calls: bool) -> list[_Token]:
+    """Split ``ctx.text`` into tokens, ending with an ``end`` token.
+
+    Commas, brackets and quoted strings are tokens only where `calls` are parsed.
+    """
+    text, tokens, i = ctx.text, [], 0
     while i < len(text):
         ch = text[i]
         if ch.isspace():
             i += 1
-            continue
-        if match := _NUMBER_RE.match(text, i):
-            literal = match.group()
-            tokens.append(_Token("num", literal, i, float(literal)))
+        elif match := _NUMBER_RE.match(text, i):
+            tokens.append(_Token("num", match.group(), i, match.end()))
             i = match.end()
         elif match := _NAME_RE.match(text, i):
             name = match.group()
-            if name not in _UNITS and name[:2] in _PI_NAMES and name[2:] in _UNITS:
-                tokens.append(_Token("name", name[:2], i))  # "pideg" is "pi deg"
-                tokens.append(_Token("unit", name[2:], i + 2))
+            if name not in UNITS and name[:2] in PI_NAMES and name[2:] in UNITS:
+                tokens.append(_Token("name", name[:2], i, i + 2))  # "pideg" is "pi deg"
+                tokens.append(_Token("unit", name[2:], i + 2, match.end()))
             else:
-                tokens.append(_Token("unit" if name in _UNITS else "name", name, i))
+                tokens.append(_Token("unit" if name in UNITS else "name", name, i, match.end()))
             i = match.end()
-        elif ch in _PI_NAMES:
-            tokens.append(_Token("name", ch, i))
-            i += 1
-        elif ch in _UNITS:
-            tokens.append(_Token("unit", ch, i))
+        elif ch in PI_NAMES or ch in UNITS:
+            tokens.append(_Token("name" if ch in PI_NAMES else "unit", ch, i, i + 1))
             i += 1
         elif ch in _OPERATORS:
             if text.startswith("**", i):
                 raise ctx.error("'**' (power) is not supported", "; write the product out")
-            tokens.append(_Token("op", ch, i))
+            tokens.append(_Token("op", ch, i, i + 1))
             i += 1
+        elif calls and ch in _CALL_PUNCTUATION:
+            tokens.append(_Token(ch, ch, i, i + 1))
+            i += 1
+        elif calls and (match := _STRING_RE.match(text, i)):
+            tokens.append(_Token("str", match.group(), i, match.end()))
+            i = match.end()
         else:
             raise ctx.error(f"unexpected character {ch!r} at position {i + 1}")
-    tokens.append(_Token("end", "", len(text)))
+    tokens.append(_Token("end", "", len(text), len(text)))
     return tokens
 
 
-def _check_parentheses(tokens: list[_Token], ctx: _Context) -> None:
-    """Raise if the parentheses in ``tokens`` do not balance."""
+def _check_nesting(tokens: list[_Token], ctx: _Context) -> None:
+    """Raise if parentheses or brackets do not balance or nest too deep."""
     depth = 0
     for token in tokens:
-        if token.text == "(" and token.kind == "op":
+        if token.text in "([" and token.kind in ("op", "["):
             depth += 1
             if depth > MAX_NESTING:
                 raise ctx.error(f"parentheses nested more than {MAX_NESTING} deep")
-        elif token.text == ")" and token.kind == "op":
+        elif token.text in ")]" and token.kind in ("op", "]"):
             depth -= 1
             if depth < 0:
                 raise ctx.error(
-                    f"unbalanced parentheses (unmatched ')' at position {token.pos + 1})"
+                    f"unbalanced parentheses (unmatched {token.text!r} at position {token.pos + 1})"
                 )
     if depth > 0:
         raise ctx.error(f"unbalanced parentheses ({depth} missing ')')")
 
 
 # ---------------------------------------------------------------------------
-# Recursive-descent parser (evaluates as it parses)
+# Parser
 # ---------------------------------------------------------------------------
 
 
 class _Parser:
-    """Evaluate a token list by recursive descent; one instance per call."""
+    """Build the tree of a token list by recursive descent; one instance per text."""
 
-    def __init__(self, tokens: list[_Token], ctx: _Context) -> None:
+    def __init__(self, tokens: list[_Token], ctx: _Context, names: bool) -> None:
         self.tokens = tokens
         self.ctx = ctx
+        self.names = names  # other names than pi may be bound at evaluation
         self.i = 0
 
     @property
     def token(self) -> _Token:
         return self.tokens[self.i]
 
-    def _take(self) -> _Token:
+    def take(self) -> _Token:
         token = self.tokens[self.i]
         self.i += 1
         return token
 
-    def _at_op(self, ops: str) -> bool:
+    def at_op(self, ops: str) -> bool:
         return self.token.kind == "op" and self.token.text in ops
 
-    def _checked(self, value: float) -> float:
-        if not math.isfinite(value):
-            raise self.ctx.error("result is not finite (overflow)")
-        return value
-
-    def _unexpected(self, expected: str) -> ParameterError:
+    def at_end(self, ends: tuple[str, ...]) -> bool:
+        """Whether the token is one of `ends` (token kinds, or ``")"``)."""
         token = self.token
-        if token.kind == "end":
-            where = "at the end"
-        else:
-            where = f"at {token.text!r} (position {token.pos + 1})"
-        return self.ctx.error("bad syntax", f": expected {expected} {where}")
+        return token.kind in ends or (token.kind == "op" and token.text in ends)
 
-    def unknown_name(self, name: str) -> ParameterError:
-        if name.lower() in _PI_NAMES | _UNITS:
-            hint = f"; did you mean {name.lower()!r}?"
-        else:
-            hint = " (the only name allowed is 'pi')"
-        return self.ctx.error(f"unknown name {name!r}", hint)
+    def unexpected(self, expected: str, hint: str = "") -> ParameterError:
+        token = self.token
+        where = (
+            "at the end" if token.kind == "end" else f"at {token.text!r} (position {token.pos + 1})"
+        )
+        return self.ctx.error("bad syntax", f": expected {expected} {where}{hint}")
 
-    def expr(self) -> float:
-        value = self.term()
-        while self._at_op("+-"):
-            op = self._take().text
-            rhs = self.term()
-            value = self._checked(value + rhs if op == "+" else value - rhs)
-        return value
+    def chain(self, ops: str, operand) -> Node:
+        first = operand()
+        rest = []
+        while self.at_op(ops):
+            op = self.take().text
+            rest.append((op, operand()))
+        return Chain(first, tuple(rest)) if rest else first
 
-    def term(self) -> float:
-        value = self.factor()
-        while self._at_op("*/"):
-            op = self._take().text
-            rhs = self.factor()
-            if op == "*":
-                value = self._checked(value * rhs)
-            elif rhs == 0.0:
-                raise self.ctx.error("division by zero")
-            else:
-                value = self._checked(value / rhs)
-        return value
+    def expr(self) -> Node:
+        return self.chain("+-", self.term)
 
-    def factor(self) -> float:
+    def term(self) -> Node:
+        return self.chain("*/", self.factor)
+
+    def factor(self) -> Node:
         negate = False
-        while self._at_op("+-"):
-            negate ^= self._take().text == "-"
-        value = self.atom()
-        return -value if negate else value
+        while self.at_op("+-"):
+            negate ^= self.take().text == "-"
+        atom = self.atom()
+        return Negate(atom) if negate else atom
 
-    def atom(self) -> float:
+    def atom(self) -> Node:
         token = self.token
         if token.kind == "num":
-            self._take()
-            if not math.isfinite(token.value):
+            self.take()
+            value = float(token.text)
+            if not math.isfinite(value):
                 raise self.ctx.error(f"number {token.text!r} is too large (not finite)")
-            return token.value
+            return Number(value, token.text)
         if token.kind == "name":
-            if token.text not in _PI_NAMES:
-                raise self.unknown_name(token.text)
-            self._take()
-            return math.pi
-        if self._at_op("("):
-            self._take()
-            value = self.expr()
-            if not self._at_op(")"):
-                raise self._unexpected("an operator or ')'")
-            self._take()
-            return value
+            if not (self.names or token.text in PI_NAMES):
+                raise unknown_name(self.ctx, token.text, None)  # nothing else can be bound
+            self.take()
+            return Name(token.text, token.pos)
+        if self.at_op("("):
+            self.take()
+            inner = self.expr()
+            if not self.at_op(")"):
+                raise self.unexpected("an operator or ')'")
+            self.take()
+            return inner
         if token.kind == "unit":
             raise self.ctx.error(f"unit {token.text!r} without a value before it")
-        raise self._unexpected("a number, 'pi' or '('")
+        raise self.unexpected("a number, 'pi' or '('")
 
+    def quantity(self, ends: tuple[str, ...]) -> Expression:
+        """``expr [unit]``, followed by one of the token kinds `ends`."""
+        start = self.token.pos
+        body = self.expr()
+        token, unit = self.token, None
+        if token.kind == "unit":
+            if self.ctx.kind != "angle":
+                raise self.ctx.error(f"unit {token.text!r} not allowed", "; give a plain number")
+            unit = self.take().text
+            if self.token.kind == "unit":
+                raise self.ctx.error("more than one unit")
+            if not self.at_end(ends):
+                raise self.ctx.error(
+                    f"unit {token.text!r} must come last, after the whole expression"
+                )
+        elif not self.at_end(ends):
+            raise self.trailing(token)
+        text = self.ctx.text[start : self.tokens[self.i - 1].end]
+        return Expression(body, unit, text, self.ctx.kind)
 
-def _evaluate(text: str, kind: str, allow_unit: bool) -> float:
-    """Parse and evaluate ``text``; shared body of the public parsers."""
-    if not isinstance(text, str):
-        raise ParameterError(f"{kind} must be given as a string, got {type(text).__name__}")
-    ctx = _Context(text, kind)
-    if not text.strip():
-        raise ParameterError(f"{kind} {short_text(text)} is empty")
-    tokens = _tokenize(ctx)
-    _check_parentheses(tokens, ctx)
-    parser = _Parser(tokens, ctx)
-    value = parser.expr()
-    token = parser.token
-    if token.kind == "unit":
-        if not allow_unit:
-            raise ctx.error(f"unit {token.text!r} not allowed", "; give a plain number")
-        parser._take()
-        if parser.token.kind == "unit":
-            raise ctx.error("more than one unit")
-        if parser.token.kind != "end":
-            raise ctx.error(f"unit {token.text!r} must come last, after the whole expression")
-        if token.text != "rad":
-            value = parser._checked(value * math.pi / 180.0)
-    elif token.kind == "name" and token.text not in _PI_NAMES:
-        raise parser.unknown_name(token.text)
-    elif token.kind != "end":
-        error = parser._unexpected("an operator")
+    def trailing(self, token: _Token) -> ParameterError:
+        """The error for a token where an operator or the end was expected."""
+        if token.kind == "name" and token.text not in PI_NAMES:
+            if not self.names or token.text.lower() in PI_NAMES | UNITS:
+                return unknown_name(self.ctx, token.text, None if not self.names else {})
+        previous = self.tokens[self.i - 1]
+        if token.text == "(" and previous.kind == "name" and previous.end == token.pos:
+            return self.ctx.error(f"unknown function {previous.text!r}", "; write + - * / only")
+        hint = ""
         if token.kind in ("num", "name") or token.text == "(":
             hint = "; implicit multiplication is not supported, write e.g. '2*pi'"
-            error = ParameterError(f"{error}{hint}")
-        raise error
+        return self.unexpected("an operator", hint)
+
+    def call(self) -> Call:
+        start, name = self.token.pos, self.take().text
+        self.take()  # "("
+        args: list[Expression | String | Items] = []
+        while not self.at_op(")"):
+            if args:
+                if self.token.kind != ",":
+                    raise self.unexpected("',' or ')'")
+                self.take()
+            args.append(self.argument(lists=True))
+        self.take()
+        if self.token.kind != "end":
+            raise self.unexpected(f"the end after {name}(...)")
+        return Call(name, tuple(args), self.ctx.text[start : self.tokens[self.i - 1].end])
+
+    def argument(self, lists: bool) -> Expression | String | Items:
+        token = self.token
+        if token.kind == "str":
+            self.take()
+            if not self.at_end(_ENDS):
+                raise self.unexpected("',' after the string")
+            return String(token.text[1:-1], token.text)
+        if token.kind == "[" and lists:
+            self.take()
+            items: list[Expression | String] = []
+            while self.token.kind != "]":
+                if items:
+                    if self.token.kind != ",":
+                        raise self.unexpected("',' or ']'")
+                    self.take()
+                items.append(self.argument(lists=False))  # type: ignore[arg-type]
+            end = self.take().end
+            return Items(tuple(items), self.ctx.text[token.pos : end])
+        return self.quantity(_ENDS)
+
+
+def _start(text: object, kind: str, calls: bool) -> tuple[_Context, list[_Token]]:
+    if not isinstance(text, str):
+        raise ParameterError(f"{kind} must be given as a string, got {type(text).__name__}")
+    if not text.strip():
+        raise ParameterError(f"{kind} {short_text(text)} is empty")
+    ctx = _Context(text, kind)
+    tokens = _tokenize(ctx, calls)
+    _check_nesting(tokens, ctx)
+    return ctx, tokens
+
+
+def parse_expression(text: str, kind: str = "angle", *, names: bool = False) -> Expression:
+    """The tree of a quantity (an angle with an optional unit, or a number).
+
+    Parameters
+    ----------
+    text : str
+        The expression.
+    kind : {"angle", "number"}
+        Only angles take a unit; messages name the kind.
+    names : bool
+        Names other than ``pi`` will be bound at evaluation (study variables);
+        without, a name after a value is refused at once as unknown.
+
+    Raises
+    ------
+    ParameterError
+        On empty text, bad syntax, unbalanced parentheses or a misplaced unit.
+    """
+    ctx, tokens = _start(text, kind, calls=False)
+    return _Parser(tokens, ctx, names).quantity(("end",))
+
+
+def parse_call(text: str, kind: str) -> Call | None:
+    """The tree of ``name(arg, ...)``, or None if `text` is not written as a call.
+
+    The caller decides which names and calls it accepts (and binds no names in
+    the arguments: `evaluate` them without `names`, or read a bare word as text).
+
+    Raises
+    ------
+    ParameterError
+        If `text` starts like a call but is not valid (message names `kind`).
+    """
+    if not isinstance(text, str) or not re.match(r"\s*[A-Za-z_][A-Za-z0-9_]*\s*\(", text):
+        return None
+    ctx, tokens = _start(text, kind, calls=True)
+    return _Parser(tokens, ctx, names=True).call()
+
+
+def is_bindable(name: str) -> bool:
+    """True if `name` parses as one name other than pi (it can be bound to a value).
+
+    Examples
+    --------
+    >>> is_bindable("s"), is_bindable("pi"), is_bindable("pideg"), is_bindable("deg")
+    (True, False, False, False)
+    """
+    if not isinstance(name, str) or not _NAME_RE.fullmatch(name):
+        return False
+    tokens = _tokenize(_Context(name, "name"), calls=False)
+    return len(tokens) == 2 and tokens[0].kind == "name" and name not in PI_NAMES
+
+
+def free_names(expr: Expression) -> tuple[str, ...]:
+    """The names other than pi that `expr` uses, in order of appearance.
+
+    Examples
+    --------
+    >>> free_names(parse_expression("(s + d)/2 - s", names=True))
+    ('s', 'd')
+    """
+    out: dict[str, None] = {}
+    stack: list[Node] = [expr.body]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, Name) and node.name not in PI_NAMES:
+            out[node.name] = None
+        elif isinstance(node, Negate):
+            stack.append(node.operand)
+        elif isinstance(node, Chain):
+            stack += [x for _, x in reversed(node.rest)] + [node.first]
+    return tuple(out)
+
+
+# ---------------------------------------------------------------------------
+# The evaluator
+# ---------------------------------------------------------------------------
+
+
+def unknown_name(ctx: _Context, name: str, names: Mapping[str, float] | None) -> ParameterError:
+    """The error for a name that is neither pi nor bound."""
+    if name.lower() in PI_NAMES | UNITS:
+        hint = f"; did you mean {name.lower()!r}?"
+    else:
+        hint = " (the only name allowed is 'pi')" if names is None else ""
+    return ctx.error(f"unknown name {name!r}", hint)
+
+
+def evaluate(expr: Expression, names: Mapping[str, float] | None = None) -> float:
+    """The value of `expr` (radians for an angle), with `names` bound.
+
+    Parameters
+    ----------
+    expr : Expression
+        From `parse_expression` or an argument of `parse_call`.
+    names : mapping of str to float, optional
+        Values of the names `expr` may use besides pi (None: pi only).
+
+    Raises
+    ------
+    ParameterError
+        On a name that is neither pi nor in `names` (checked first:
+        `free_names` lists them), division by zero or a result that is not finite.
+
+    Examples
+    --------
+    >>> evaluate(parse_expression("(s + 1) deg", names=True), {"s": 29.0}) == math.pi / 6
+    True
+    """
+    ctx = _Context(expr.text, expr.kind)
+    for name in free_names(expr):  # an unbound name is the error, whatever else there is
+        if names is None or name not in names:
+            raise unknown_name(ctx, name, names)
+    value = _value(expr.body, ctx, names)
+    if expr.unit in ("deg", "°"):
+        value = _finite(value * math.pi / 180.0, ctx)
     return float(value)
+
+
+def _finite(value: float, ctx: _Context) -> float:
+    if not math.isfinite(value):
+        raise ctx.error("result is not finite (overflow)")
+    return value
+
+
+def _value(node: Node, ctx: _Context, names: Mapping[str, float] | None) -> float:
+    if isinstance(node, Number):
+        return node.value
+    if isinstance(node, Name):
+        if node.name in PI_NAMES:
+            return math.pi
+        return names[node.name]  # type: ignore[index]  (bound: checked in `evaluate`)
+    if isinstance(node, Negate):
+        return -_value(node.operand, ctx, names)
+    value = _value(node.first, ctx, names)
+    for op, operand in node.rest:
+        rhs = _value(operand, ctx, names)
+        if op == "+":
+            value = value + rhs
+        elif op == "-":
+            value = value - rhs
+        elif op == "*":
+            value = value * rhs
+        elif rhs == 0.0:
+            raise ctx.error("division by zero")
+        else:
+            value = value / rhs
+        value = _finite(value, ctx)
+    return value

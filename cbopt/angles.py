@@ -9,7 +9,9 @@ caller decides when wrapping is wanted.
 Expression grammar
 ------------------
 User input such as a CLI ``--alpha`` value is read by a small recursive-descent
-parser; nothing is ever passed to ``eval``. The grammar is::
+parser into a typed tree, then evaluated; nothing is ever passed to ``eval``. The
+same parser and evaluator read the values of study files (`cbopt.study.values`),
+so an angle means the same on the command line and in a study. The grammar is::
 
     angle  := expr [unit]          unit := "deg" | "°" | "rad"
     number := expr
@@ -23,11 +25,19 @@ parser; nothing is ever passed to ``eval``. The grammar is::
 ``(pi/6) * pi/180``. Unary minus binds tighter than ``*`` and ``/`` (as in
 Python), and ``-`` and ``/`` associate to the left. Evaluation is ordinary IEEE
 double arithmetic in that order, so ``"0.1+0.2"`` equals ``0.1 + 0.2`` exactly.
+(Study files add names, their variables, and sweep calls such as ``linspace``.)
 
-Agent labels are kept as the user gave them (the paper's agents are 1-based);
+Per-agent lists
+---------------
+``--alpha`` and ``--mu`` give one value per agent, as assignments
+``"1=pi/3,2=4*pi/3"`` or as a list in agent order ``"pi/3,4*pi/3"``; commas
+inside parentheses do not split. They follow the one per-agent rule of cbopt
+(`cbopt.system.cb_system` and study files too): a key names the agent it reads
+as (``04`` is agent 4), every agent exactly once; a list has one value per agent.
+Agent labels are kept as the user gave them (the paper's agents are 1-based):
 :func:`parse_angle_list` maps text keys back to the graph's own label objects.
 
-The expression tokenizer and parser live in `cbopt._angle_expr`; this module holds
+The tokenizer, parser and evaluator live in `cbopt._angle_expr`; this module holds
 the public parsers, :func:`wrap`, :func:`format_angle` and the per-agent list parsers
 (`MAX_NESTING` is re-exported here).
 """
@@ -41,9 +51,9 @@ from typing import TypeVar, overload
 import numpy as np
 
 from ._angle_expr import MAX_NESTING as MAX_NESTING
-from ._angle_expr import _evaluate
-from ._graph_parse import _as_label
-from ._limits import short_list, short_text
+from ._angle_expr import evaluate, parse_expression
+from ._limits import short_text
+from ._per_agent import per_agent
 from .errors import ParameterError
 
 __all__ = [
@@ -100,7 +110,7 @@ def parse_angle(text: str) -> float:
     ...
     cbopt.errors.ParameterError: unknown name 'x' in angle 'x/2' (the only name allowed is 'pi')
     """
-    return _evaluate(text, "angle", allow_unit=True)
+    return evaluate(parse_expression(text, "angle"))
 
 
 def parse_number(text: str) -> float:
@@ -131,7 +141,7 @@ def parse_number(text: str) -> float:
     >>> parse_number("2*pi") == 2 * math.pi
     True
     """
-    return _evaluate(text, "number", allow_unit=False)
+    return evaluate(parse_expression(text, "number"))
 
 
 # ---------------------------------------------------------------------------
@@ -352,25 +362,6 @@ def parse_assignments(text: str, parse: Callable[[str], float] = parse_angle) ->
     return result
 
 
-def _label_index(labels: Sequence[L]) -> dict[str, L]:
-    """Map ``str(label)`` to label, refusing labels that print alike."""
-    index: dict[str, L] = {}
-    for label in labels:
-        key = str(label)
-        if key in index:
-            raise ParameterError(f"agent labels {index[key]!r} and {label!r} both read as {key!r}")
-        index[key] = label
-    return index
-
-
-def _own_key(key: str, index: dict[str, L]) -> str | None:
-    """The `index` key an assignment's key names: as written, or as a label (``04`` is 4)."""
-    if key in index:
-        return key
-    label = _as_label(key)
-    return str(label) if label is not None and str(label) in index else None
-
-
 def parse_angle_list(
     text: str,
     labels: Sequence[L],
@@ -415,31 +406,9 @@ def parse_angle_list(
     >>> parse_angle_list("b=0, a=90deg", ["a", "b"]) == {"a": math.pi / 2, "b": 0.0}
     True
     """
-    index = _label_index(labels)
-    agents = short_list(index)
-    items = _items(text, f"--{name}")
+    where = f"--{name}"
+    items = _items(text, where)
     if any("=" in item for item in items):
-        given: dict[str, float] = {}
-        for key, value in parse_assignments(text, parse).items():
-            own = _own_key(key, index)
-            if own is None:
-                raise ParameterError(
-                    f"unknown agent {short_text(key, 30)} in --{name}; agents are {agents}"
-                )
-            if own in given:
-                raise ParameterError(f"agent {own} given twice in --{name}")
-            given[own] = value
-        missing = [key for key in index if key not in given]
-        if missing:
-            plural = "s" if len(missing) > 1 else ""
-            raise ParameterError(f"no {name} for agent{plural} {short_list(missing)}")
-        return {label: given[key] for key, label in index.items()}
-    if len(items) != len(index):
-        raise ParameterError(
-            f"{len(index)} {_value_word(parse)}s needed (agents {agents}), got {len(items)}"
-            f" in --{name} {short_text(text)}"
-        )
-    return {
-        label: _parse_value(item, label, parse)
-        for label, item in zip(index.values(), items, strict=True)
-    }
+        return per_agent(parse_assignments(text, parse), labels, name=name, where=where)  # type: ignore[return-value]
+    texts = per_agent(items, labels, noun=_value_word(parse), where=where)
+    return {label: _parse_value(str(item), label, parse) for label, item in texts.items()}

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._per_agent import per_agent
 from .errors import ParameterError
 from .graph import Label, PursuitGraph
 
@@ -108,7 +109,8 @@ def cb_system(
         The graph, or a spec like ``"1>2,2>3,3>1,4>1"``.
     alpha : mapping, sequence or float
         Bearing angles in radians: ``{label: value}`` covering every agent, a
-        sequence in graph order, or one value for all.
+        sequence in graph order, or one value for all (the per-agent rule of
+        `cbopt.angles` and study files).
     mu : mapping, sequence or float, default 1.0
         CB gains, same forms as `alpha`.
 
@@ -127,22 +129,8 @@ def cb_system(
 def _per_agent(
     graph: PursuitGraph, values: Mapping[Label, float] | Sequence[float] | float, name: str
 ) -> tuple[float, ...]:
-    if isinstance(values, Mapping):
-        out: list[float | None] = [None] * graph.n
-        for label, value in values.items():
-            out[graph.index(label)] = _as_float(value, name, label)
-        missing = [graph.label(i) for i, v in enumerate(out) if v is None]
-        if missing:
-            raise ParameterError(f"no {name} for agent {missing[0]}")
-        return tuple(float(v) for v in out)  # type: ignore[arg-type]
-    if np.ndim(values) == 0:
-        return (_as_float(values, name, "all"),) * graph.n
-    seq = list(values)  # type: ignore[arg-type]
-    if len(seq) != graph.n:
-        raise ParameterError(
-            f"{graph.n} values of {name} needed (agents {_label_list(graph)}), got {len(seq)}"
-        )
-    return tuple(_as_float(v, name, graph.label(i)) for i, v in enumerate(seq))
+    given = per_agent(values, graph.labels, name=name, where=name)
+    return tuple(_as_float(value, name, label) for label, value in given.items())
 
 
 def _as_float(value: object, name: str, label: object) -> float:

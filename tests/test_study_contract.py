@@ -77,7 +77,10 @@ BAD_VALUES = {
     "case value": (FIXED + "[[sweep.cases]]\nseed = -2\n", "sweep.cases[0].seed"),
     "stiff": (FIXED.replace("t_final = 2", "t_final = 200") + "mu = 1e6\n", "too stiff"),
     "rk unstable": (FIXED + 'method = "rk"\nmu = 1e4\n', "RK4"),
-    "non-ascii integer": (FIXED + '[sweep.grid]\nseed = "range(0, ٤)"\n', "range bounds"),
+    "non-ascii integer": (
+        FIXED + '[sweep.grid]\nseed = "range(0, ٤)"\n',
+        "unexpected character '٤'",
+    ),
 }
 
 

@@ -38,7 +38,7 @@ BAD = [
     ("[sweep.grid]\nseed = [0, 1.5]\n", "sweep.grid.seed[1]: expected an integer, got 1.5"),
     ('[sweep.grid]\nalpha.4 = ["pi/"]\n', "sweep.grid.alpha.4[0]: bad syntax in angle 'pi/'"),
     ("[sweep.grid]\nalpah = [1]\n", "sweep.grid.alpah: unknown parameter 'alpah'"),
-    ("[sweep.grid]\nalpha.9 = [1.0]\n", "sweep.grid.alpha.9[0]: no agent 9 in the graph"),
+    ("[sweep.grid]\nalpha.9 = [1.0]\n", "sweep.grid.alpha.9[0]: unknown agent '9'; agents are"),
     ('[sweep.grid]\nstart = ["randomly"]\n', "sweep.grid.start[0]: expected one of"),
     ('[sweep.grid]\nalpha.4 = "linspace(0, pi)"\n', "sweep.grid.alpha.4: linspace takes"),
     ('[sweep.grid]\nseed = "linspace(0, 1, 3)"\n', "sweep.grid.seed: linspace(...) needs"),
@@ -83,9 +83,9 @@ def test_top_level_errors(tmp_path):
             "parameter 'agent' is required"
         ),
         'name = "x"\ntask = "simulate"\n[fixed]\ngraph = "1>2,2>1"\nalpha = [1]\n': (
-            "fixed.alpha: 2 values needed"
+            "fixed.alpha: 2 angles needed (agents 1, 2), got 1"
         ),
-        'name = "x"\ntask = "simulate"\n[fixed]\ngraph = "1>2,2>1"\n': ("no alpha for agent 1"),
+        'name = "x"\ntask = "simulate"\n[fixed]\ngraph = "1>2,2>1"\n': ("no alpha for agents 1, 2"),
         'name = "x"\ntask = "simulate"\n[fixed]\ngraph = "1>1"\nalpha = 1\n': "fixed.graph:",
         'name = "x"\nimports = ["no_such_module_xyz"]\ntask = "simulate"\n': (
             "imports: study files cannot import code"
@@ -275,5 +275,5 @@ def test_loss_agent_labels_resolve(tmp_path):
     """
     spec = load_study(_write(tmp_path, text))
     assert [c.params["agent"] for c in plan_study(spec).cases] == ["b", 2]
-    with pytest.raises(StudyError, match=r"sweep.grid.agent\[0\]: no agent c in the graph"):
+    with pytest.raises(StudyError, match=r"sweep.grid.agent\[0\]: unknown agent 'c'; agents are"):
         plan_study(load_study(_write(tmp_path, text.replace('"b", 2', '"c"'), "c.toml")))

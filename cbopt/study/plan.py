@@ -7,7 +7,12 @@ mapping in canonical order: ``graph`` (normalised), ``alpha.<label>`` and
 ``mu.<label>`` for every agent in graph order, the task's parameters, the
 variables, and ``tag`` when given. Per-agent values are layered: a part's
 fixed ``alpha`` (one angle for all, a list in agent order, or a table), then
-fixed ``alpha.<label>`` entries, then the same from the sweep row.
+fixed ``alpha.<label>`` entries, then the same from the sweep row; each layer
+is read by the one per-agent rule of cbopt (`cbopt._per_agent.per_agent`).
+
+The number of cases is known from the sweeps' typed values before any case is
+made, and so is a bound on the plan's memory: a plan that cannot fit is
+refused before it is built.
 
 The case id (`cbopt.study.records.case_id`) hashes the task name, its version
 and these parameters; the study's name and the part are not part of it.
@@ -22,14 +27,18 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-from ..errors import CBoptError
+from .._per_agent import AgentValueError, agent_for, label_index, per_agent
+from ..errors import CBoptError, TooLargeError
 from ..graph import PursuitGraph
 from .errors import StudyError
 from .records import case_id
 from .registry import Param, Task, metrics_selected, usable_metrics
 from .spec import PartSpec, StudySpec
-from .sweeps import Row, Value
-from .values import check_bounds, evaluate_scalar
+from .sweeps import Row
+from .values import PerAgent, Value, checked, element_param
+
+CASE_BYTES = 4096
+"""Memory of one planned case, an upper bound (its parameters, id and bookkeeping)."""
 
 
 @dataclass(frozen=True)
@@ -83,11 +92,12 @@ def plan_study(spec: StudySpec) -> Plan:
     duplicates = []
     graphs: dict[str, PursuitGraph] = {}
     with spec.located():
+        check_size(spec)
         for part in spec.parts:
             check_metrics(part)
             seen: set[str] = set()
             dropped = 0
-            for row in part.sweep.rows:
+            for row in part.sweep.rows():
                 params = resolve(part, row, graphs)
                 _check_simulation(part, params)
                 cid = case_id(part.task.name, part.task.version, params)
@@ -100,13 +110,24 @@ def plan_study(spec: StudySpec) -> Plan:
     return Plan(spec, tuple(cases), tuple(duplicates))
 
 
+def check_size(spec: StudySpec) -> None:
+    """Refuse a plan whose cases would not fit in memory (from the sweep sizes alone)."""
+    from .._limits import check_memory
+
+    total = sum(part.sweep.size for part in spec.parts)
+    try:
+        check_memory(total * CASE_BYTES, f"a plan of {total} cases", "sweep fewer cases")
+    except TooLargeError as exc:
+        raise StudyError(str(exc)) from None
+
+
 _CATEGORICAL = ("str", "bool", "int", "label")
-# plot kind -> (option naming a metric, its default, metric kinds it can draw)
-_PLOT_METRICS = {
+PLOT_METRICS = {
     "histogram": ("metric", "outcome", _CATEGORICAL),
     "outcome_map": ("metric", "outcome", _CATEGORICAL),
     "line": ("y", None, ("number", "int")),
 }
+"""Plot kind -> (the option naming the metric it draws, its default, the metric kinds)."""
 
 
 def check_metrics(part: PartSpec) -> None:
@@ -127,8 +148,8 @@ def check_metrics(part: PartSpec) -> None:
         if plot.kind == "stability_map":
             eq = str(plot.get("equilibrium"))
             _metric(task, f"{eq}.verdict", f"{path}.equilibrium", ("str",))
-        elif plot.kind in _PLOT_METRICS:
-            option, default, kinds = _PLOT_METRICS[plot.kind]
+        elif plot.kind in PLOT_METRICS:
+            option, default, kinds = PLOT_METRICS[plot.kind]
             _metric(task, str(plot.get(option, default)), f"{path}.{option}", kinds)
 
 
@@ -190,17 +211,18 @@ def resolve(part: PartSpec, row: Row, graphs: dict[str, PursuitGraph] | None = N
     for layer in layers:
         for name, value in layer.items():
             if name.startswith("var."):
-                v = float(evaluate_scalar("angle", value.raw, value.path, {}))
-                variables[name[4:]] = _check(name, Param("angle"), v, value.path)
+                v = value.evaluate({})  # type: ignore[union-attr]
+                variables[name[4:]] = checked(Param("angle"), v, name, value.path)  # type: ignore[arg-type]
     out: dict = {}
     labels: tuple = ()
     if task.system:
         graph = _graph(_last(layers, "graph"), prefix, graphs)
         labels = graph.labels
         out["graph"] = graph.to_string()
-        for name, kind, default in (("alpha", "angle", None), ("mu", "number", 1.0)):
-            values = _per_agent(name, kind, layers, labels, variables, default, prefix)
-            out.update({f"{name}.{lab}": values[str(lab)] for lab in labels})
+        for name in ("alpha", "mu"):
+            param = task.all_params()[name]
+            values = _per_agent(name, param, layers, labels, variables, prefix)
+            out.update({f"{name}.{lab}": values[lab] for lab in labels})
     for name, param in task.params:
         out[name] = _scalar(name, param, _last(layers, name), variables, labels, prefix)
     for name in sorted(variables):
@@ -233,62 +255,45 @@ def _graph(value: Value | None, prefix: str, graphs) -> PursuitGraph:
     return graph
 
 
-def _check(name: str, param: Param, v: float, path: str) -> float:
-    """`v` if it is finite and within `param`'s bounds (StudyError naming `path`)."""
-    problem = check_bounds(param, v, name)
-    if problem:
-        raise StudyError(f"{path}: {problem}")
-    return v
+def _per_agent(name: str, param: Param, layers, labels, variables, prefix: str) -> dict:
+    """Each agent's value: the layers' per-agent values and entries, later ones winning.
 
-
-def _per_agent(name, kind, layers, labels, variables, default, prefix) -> dict[str, float]:
-    index = [str(lab) for lab in labels]
-    got: dict[str, float] = {}
-    param = Param(kind, positive=name == "mu")
-
-    def value(raw, path):
-        return _check(name, param, float(evaluate_scalar(kind, raw, path, variables)), path)
-
+    Agents without a value take the parameter's default (``mu``: 1); ``alpha``
+    has none, so every agent must get one.
+    """
+    entry = element_param(param)
+    got: dict = {}
     for layer in layers:
         base = layer.get(name)
         if base is not None:
-            raw, path = base.raw, base.path
-            if isinstance(raw, list):
-                if len(raw) != len(index):
-                    raise StudyError(
-                        f"{path}: {len(index)} values needed (agents {', '.join(index)}), "
-                        f"got {len(raw)}"
-                    )
-                got.update(
-                    {
-                        lab: value(v, f"{path}[{i}]")
-                        for i, (lab, v) in enumerate(zip(index, raw, strict=True))
-                    }
-                )
-            elif isinstance(raw, dict):
-                for key, v in raw.items():
-                    if key not in index:
-                        raise StudyError(
-                            f"{path}.{key}: no agent {key} in the graph (agents {', '.join(index)})"
-                        )
-                    got[key] = value(v, f"{path}.{key}")
-            else:
-                got.update(dict.fromkeys(index, value(raw, path)))
-        for key, v in layer.items():
-            if key.startswith(name + "."):
-                lab = key[len(name) + 1 :]
-                if lab not in index:
-                    raise StudyError(
-                        f"{v.path}: no agent {lab} in the graph (agents {', '.join(index)})"
-                    )
-                got[lab] = value(v.raw, v.path)
-    missing = [lab for lab in index if lab not in got]
-    if missing and default is None:
-        raise StudyError(
-            f"{prefix}: no {name} for agent {missing[0]}: give {name} in [fixed] "
-            f"or {name}.{missing[0]} in the sweep"
-        )
-    return {lab: got.get(lab, default) for lab in index}
+            got.update(_agents(base, labels, entry, variables, name))  # type: ignore[arg-type]
+        entries = {k[len(name) + 1 :]: v for k, v in layer.items() if k.startswith(name + ".")}
+        if entries:
+            got.update(_agents(PerAgent(entries, prefix, entries), labels, entry, variables, name))
+    if param.required and len(got) < len(labels):
+        try:
+            per_agent(got, labels, name=name)
+        except AgentValueError as exc:
+            first = next(lab for lab in labels if lab not in got)
+            raise StudyError(
+                f"{prefix}: {exc}: give {name} in [fixed] or {name}.{first} in the sweep"
+            ) from None
+    return {lab: got.get(lab, param.default) for lab in labels}
+
+
+def _agents(value: PerAgent, labels, entry: Param, variables, name: str) -> dict:
+    """The agents one per-agent value gives (per-agent rule), evaluated and range-checked."""
+    try:
+        given = per_agent(value.given, labels, noun=entry.kind, complete=False)
+    except AgentValueError as exc:
+        at = value.path
+        if exc.key is not None and isinstance(value.given, Mapping):
+            at = value.given[exc.key].path
+        raise StudyError(f"{at}: {exc}") from None
+    return {
+        lab: checked(entry, float(scalar.evaluate(variables)), name, scalar.path)  # type: ignore[union-attr]
+        for lab, scalar in given.items()
+    }
 
 
 def _scalar(name: str, param: Param, value: Value | None, variables, labels, prefix):
@@ -298,16 +303,14 @@ def _scalar(name: str, param: Param, value: Value | None, variables, labels, pre
                 f"{prefix}.{name}: parameter {name!r} is required: set it in [fixed] or the sweep"
             )
         return param.default
-    v = evaluate_scalar(param.kind, value.raw, value.path, variables)
+    v = value.evaluate(variables)  # type: ignore[union-attr]
     if param.kind in ("angle", "number"):
-        return _check(name, param, float(v), value.path)
+        return checked(param, float(v), name, value.path)  # type: ignore[arg-type]
     if param.kind == "int":
-        return int(_check(name, param, v, value.path))
+        return int(checked(param, v, name, value.path))  # type: ignore[arg-type]
     if param.kind == "label":
-        by_text = {str(lab): lab for lab in labels}
-        if str(v) not in by_text:
-            raise StudyError(
-                f"{value.path}: no agent {v} in the graph (agents {', '.join(by_text)})"
-            )
-        return by_text[str(v)]
+        try:
+            return agent_for(v, label_index(labels))
+        except AgentValueError as exc:
+            raise StudyError(f"{value.path}: {exc}") from None
     return v

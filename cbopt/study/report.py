@@ -124,7 +124,7 @@ def _part(part: PartSpec, records: list[Record], figures: Path, folder: Path) ->
         seed = (
             "" if part.sweep.sampler_seed is None else f", sampler seed {part.sweep.sampler_seed}"
         )
-        lines += [f"Sweep: `{part.sweep.mode}`, {len(part.sweep.rows)} rows{seed}.", ""]
+        lines += [f"Sweep: `{part.sweep.mode}`, {part.sweep.size} rows{seed}.", ""]
         lines += _table(["swept", "values"], [list(a) for a in part.sweep.axes])
     lines += [f"Cases: {n} ({done} done, {failed} failed, {n - done - failed} pending).", ""]
     counts = _counts(part, records)

@@ -6,8 +6,11 @@ A study file (see ``studies/*.toml`` and the README) has a ``name``, a
 ``[fixed]`` values are shared by every part). ``metrics`` name the result keys
 exported and reported, ``plots`` the figures; ``[tiny]`` holds overrides (same
 shape as the file) used by ``--tiny`` and the tests; ``[report]`` lists extra
-report generators. Every unknown key or malformed value is a `StudyError`
-naming the file and the key path (``studies/x.toml: sweep.grid.alpha.4: ...``).
+report generators. The file's tables and keys are checked against one schema
+(`cbopt.study.schema`), then every parameter value against its task's `Param`
+(`cbopt.study.values`): each value is parsed once, into a typed value, here.
+Every unknown key or malformed value is a `StudyError` naming the file and the
+key path (``studies/x.toml: sweep.grid.alpha.4: ...``).
 
 A study file is data only: loading it never imports or runs code. Tasks of
 other packages come from the ``cbopt.tasks`` entry point group, loaded when a
@@ -17,7 +20,6 @@ study names a task that is not built in (`cbopt.study.registry.get_task`).
 from __future__ import annotations
 
 import hashlib
-import re
 import stat
 import tomllib
 from collections.abc import Iterator
@@ -27,25 +29,17 @@ from pathlib import Path
 
 from .errors import StudyError
 from .registry import Param, Task, get_task
-from .sweeps import Sweep, Value, build_sweep, flatten_table
-from .values import check_literal, check_var_name, show
+from .schema import PART_KEYS as PART_KEYS
+from .schema import PLOT_OPTIONS as PLOT_OPTIONS
+from .schema import TOP_KEYS as TOP_KEYS
+from .schema import PartTable, StudyFile, validate
+from .sweeps import Sweep, build_sweep, flatten_table, short_name
+from .values import Value, check_var_name, parse_value, show
 
-TOP_KEYS = ("name", "description", "task", "chunk_size", "fixed", "sweep")
-TOP_KEYS += ("metrics", "plots", "parts", "report", "tiny")
 IMPORTS_REFUSED = (
     "imports: study files cannot import code; a package provides tasks through an entry "
     "point in the group 'cbopt.tasks' (or call cbopt.study.register_task from Python first)"
 )
-PART_KEYS = ("task", "description", "fixed", "sweep", "metrics", "plots")
-_AXES = {"x": True, "y": True, "xlabel": False, "ylabel": False, "boundary": False}
-PLOT_OPTIONS = {
-    "outcome_map": {**_AXES, "metric": False, "title": False},
-    "stability_map": {**_AXES, "equilibrium": True, "title": False},
-    "histogram": {"metric": False, "title": False},
-    "loss_matrix": {"title": False},
-    "line": {"x": True, "y": True, "xlabel": False, "ylabel": False, "title": False},
-}
-_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 MAX_FILE_BYTES = 1_000_000
 """Largest study file read (studies are a few kB; a larger one is not a study file)."""
 MAX_DEPTH = 32
@@ -260,81 +254,50 @@ def _build(source: str, doc: dict, tiny: bool, digest: str, origins: frozenset[s
     with shell.located():
         if "imports" in doc:
             raise StudyError(IMPORTS_REFUSED)
-        _known(doc, TOP_KEYS, "")
-        name = doc.get("name")
-        if not isinstance(name, str) or not _NAME.fullmatch(name):
-            raise StudyError(f"name: expected a folder-safe name like 'basin', got {show(name)}")
-        chunk = doc.get("chunk_size")
-        if chunk is not None and not (
-            isinstance(chunk, int) and not isinstance(chunk, bool) and chunk >= 1
-        ):
-            raise StudyError(f"chunk_size: expected an integer >= 1, got {show(chunk)}")
-        parts = _parts(doc)
+        study = validate(doc)
         return StudySpec(
-            name=name,
+            name=study.name,
             source=source,
-            description=_string(doc.get("description", ""), "description"),
+            description=study.description,
             tiny=tiny,
-            parts=parts,
-            report=_report(doc.get("report", {})),
-            chunk_size=chunk,
+            parts=_parts(study),
+            report=ReportSpec(
+                tuple(study.report.generators), tuple((study.report.model_extra or {}).items())
+            ),
+            chunk_size=study.chunk_size,
             document=doc,
             sha256=digest,
             origins=origins,
         )
 
 
-def _known(table: dict, keys: tuple[str, ...], prefix: str) -> None:
-    for key in table:
-        if key not in keys:
-            raise StudyError(f"{prefix}{key}: unknown key; expected one of {', '.join(keys)}")
-
-
-def _string(value: object, path: str) -> str:
-    if not isinstance(value, str):
-        raise StudyError(f"{path}: expected a string, got {show(value)}")
-    return value
-
-
-def _strings(value: object, path: str) -> list[str]:
-    if not isinstance(value, list):
-        raise StudyError(f"{path}: expected a list of strings, got {show(value)}")
-    return [_string(v, f"{path}[{i}]") for i, v in enumerate(value)]
-
-
-def _parts(doc: dict) -> tuple[PartSpec, ...]:
-    parts = doc.get("parts")
-    if parts is None:
-        return (_part("main", doc, {}, ""),)
-    if not isinstance(parts, dict) or not parts:
-        raise StudyError(f"parts: expected tables [parts.<name>], got {show(parts)}")
-    for key in ("sweep", "plots"):
-        if key in doc:
-            raise StudyError(f"{key}: with [parts], give each part its own {key}")
-    shared = doc.get("fixed", {})
-    if not isinstance(shared, dict):
-        raise StudyError(f"fixed: expected a table of parameters, got {show(shared)}")
-    defaults = {k: doc[k] for k in ("task", "metrics") if k in doc}
+def _parts(study: StudyFile) -> tuple[PartSpec, ...]:
+    if study.parts is None:
+        main = PartTable.model_construct(
+            task=study.task,
+            description=study.description,
+            fixed=study.fixed,
+            sweep=study.sweep,
+            metrics=study.metrics,
+            plots=study.plots,
+        )
+        return (_part("main", main, {}, ""),)
+    shared = study.fixed or {}
     out = []
-    for name, body in parts.items():
-        where = f"parts.{name}"
-        if not _NAME.fullmatch(name):
-            raise StudyError(f"{where}: part names must be folder-safe, got {name!r}")
-        if not isinstance(body, dict):
-            raise StudyError(f"{where}: expected a table, got {show(body)}")
-        _known(body, PART_KEYS, where + ".")
-        out.append(_part(name, defaults | body, shared, where + "."))
+    for name, body in study.parts.items():
+        defaults = {"task": study.task, "metrics": study.metrics}
+        given = {k: v for k, v in defaults.items() if k not in body.model_fields_set}
+        out.append(_part(name, body.model_copy(update=given), shared, f"parts.{name}."))
     return tuple(out)
 
 
-def _part(name: str, body: dict, shared: dict, prefix: str) -> PartSpec:
-    task_name = body.get("task")
-    if task_name is None:
+def _part(name: str, body: PartTable, shared: dict, prefix: str) -> PartSpec:
+    if body.task is None:
         raise StudyError(
             f"{prefix}task: missing; name a task (simulate, equilibria, stability, ...)"
         )
     try:
-        task = get_task(_string(task_name, f"{prefix}task"))
+        task = get_task(body.task)
     except StudyError as exc:
         raise StudyError(f"{prefix}task: {exc}") from None
 
@@ -342,22 +305,14 @@ def _part(name: str, body: dict, shared: dict, prefix: str) -> PartSpec:
         return param_for(task, pname, path)
 
     fixed: list[tuple[str, Value]] = []
-    for where, table in (("fixed", shared), (f"{prefix}fixed", body.get("fixed", {}))):
-        if not isinstance(table, dict):
-            raise StudyError(f"{where}: expected a table of parameters, got {show(table)}")
+    for where, table in (("fixed", shared), (f"{prefix}fixed", body.fixed or {})):
         for pname, raw in flatten_table(table, _VECTOR).items():
             path = f"{where}.{pname}"
-            param = lookup(pname, path)
-            head = pname.partition(".")[0]
-            problem = check_literal(param, raw, head if head in _VECTOR else pname, path)
-            if problem:
-                raise StudyError(f"{path}: {problem}")
-            fixed.append((pname, Value(raw, path)))
-    sweep = build_sweep(body.get("sweep"), f"{prefix}sweep", lookup, _VECTOR)
-    metrics = _strings(body.get("metrics", []), f"{prefix}metrics")
-    plots = _plots(body.get("plots", []), f"{prefix}plots", lookup)
-    description = _string(body.get("description", ""), f"{prefix}description")
-    return PartSpec(name, task, tuple(fixed), sweep, tuple(metrics), plots, description)
+            fixed.append((pname, parse_value(lookup(pname, path), raw, path, short_name(pname))))
+    sweep = build_sweep(body.sweep, f"{prefix}sweep", lookup, _VECTOR)
+    plots = _plots(body, f"{prefix}plots", lookup)
+    metrics = tuple(body.metrics or ())
+    return PartSpec(name, task, tuple(fixed), sweep, metrics, plots, body.description)
 
 
 def param_for(task: Task, name: str, path: str) -> Param:
@@ -370,70 +325,25 @@ def param_for(task: Task, name: str, path: str) -> Param:
         return Param("angle" if head == "alpha" else "number", positive=head == "mu")
     if dot and head == "var":
         if not check_var_name(tail):
-            raise StudyError(f"{path}: bad variable name {tail!r} (an identifier, not pi/deg/rad)")
+            raise StudyError(
+                f"{path}: bad variable name {tail!r} (an identifier, not pi/deg/rad nor pi "
+                "followed by a unit)"
+            )
         return Param("angle")
     known = ", ".join([*params, "alpha.<label>", "mu.<label>", "var.<name>"])
     raise StudyError(f"{path}: unknown parameter {name!r} for task {task.name} (known: {known})")
 
 
-def _plots(items: object, where: str, lookup) -> tuple[PlotSpec, ...]:
-    if not isinstance(items, list):
-        raise StudyError(f"{where}: expected a list of plot names or tables, got {show(items)}")
+def _plots(body: PartTable, where: str, lookup) -> tuple[PlotSpec, ...]:
+    """The part's plots; their axes must be numeric parameters of its task."""
     out = []
-    for i, item in enumerate(items):
+    for i, plot in enumerate(body.plots or ()):
         path = f"{where}[{i}]"
-        body = {"kind": item} if isinstance(item, str) else item
-        if not isinstance(body, dict) or not isinstance(body.get("kind"), str):
-            raise StudyError(
-                f"{path}: expected a plot name or a table with kind = ..., got {show(item)}"
-            )
-        kind = body["kind"]
-        if kind not in PLOT_OPTIONS:
-            raise StudyError(
-                f"{path}.kind: unknown plot {kind!r}; known: {', '.join(PLOT_OPTIONS)}"
-            )
-        options = PLOT_OPTIONS[kind]
-        for key, value in body.items():
-            if key != "kind" and key not in options:
-                raise StudyError(
-                    f"{path}.{key}: unknown option of {kind}; known: {', '.join(options)}"
-                )
-            if key != "kind" and not isinstance(value, str):
-                raise StudyError(f"{path}.{key}: expected a string, got {show(value)}")
-        for key, required in options.items():
-            if required and key not in body:
-                raise StudyError(f"{path}: {kind} needs {key} = ...")
-        for axis in ("x",) if kind == "line" else ("x", "y"):  # a line's y is a metric
-            if axis in body:
-                param = lookup(body[axis], f"{path}.{axis}")
+        options = dict(plot.options())
+        for axis in ("x",) if plot.kind == "line" else ("x", "y"):  # a line's y is a metric
+            if axis in options:
+                param = lookup(options[axis], f"{path}.{axis}")
                 if param.kind not in ("angle", "number", "int"):
-                    raise StudyError(f"{path}.{axis}: {body[axis]!r} is not a numeric parameter")
-        if "boundary" in body:
-            from .boundaries import BOUNDARIES
-
-            if body["boundary"] not in BOUNDARIES:
-                raise StudyError(
-                    f"{path}.boundary: unknown boundary {body['boundary']!r}; known: "
-                    f"{', '.join(BOUNDARIES)}"
-                )
-        out.append(PlotSpec(kind, tuple((k, v) for k, v in body.items() if k != "kind")))
+                    raise StudyError(f"{path}.{axis}: {options[axis]!r} is not a numeric parameter")
+        out.append(PlotSpec(plot.kind, plot.options()))
     return tuple(out)
-
-
-def _report(table: object) -> ReportSpec:
-    if not isinstance(table, dict):
-        raise StudyError(f"report: expected a table, got {show(table)}")
-    generators = _strings(table.get("generators", []), "report.generators")
-    options = []
-    for key, value in table.items():
-        if key == "generators":
-            continue
-        if key not in generators:
-            raise StudyError(
-                f"report.{key}: unknown key; option tables must be named after a generator "
-                "listed in report.generators"
-            )
-        if not isinstance(value, dict):
-            raise StudyError(f"report.{key}: expected a table of options, got {show(value)}")
-        options.append((key, value))
-    return ReportSpec(tuple(generators), tuple(options))

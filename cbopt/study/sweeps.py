@@ -1,66 +1,114 @@
 """Sweeps of a study part: ``grid``, ``zip``, ``random`` or ``cases``.
 
-A sweep expands, when the study file is read, into *rows*: tuples of
-``(parameter name, Value)`` that override the part's ``[fixed]`` values. Each
-`Value` keeps the key path it came from, so a bad value found later (when the
-expression is evaluated for a case) is still reported at its place in the file.
+A sweep is built, when the study file is read, from its typed values: the axes
+of a ``grid`` or ``zip`` (`cbopt.study.axes`), the distributions of a
+``random`` sweep, or the explicit ``cases``. Its size is known from them
+(`Sweep.size`) before any row is made; `Sweep.rows` then yields the *rows*:
+tuples of ``(parameter name, Value)`` that override the part's ``[fixed]``
+values. Each value keeps the key path it came from, so a bad value found later
+(when an expression is evaluated for a case) is still reported at its place in
+the file.
 """
 
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
 
+from .axes import Axis, Distribution, parse_axis, parse_distribution
 from .errors import StudyError
 from .registry import Param
-from .values import MAX_CASES, check_bounds, check_literal, expand_list, parse_distribution, show
+from .schema import SWEEP_MODES, SweepTable
+from .values import MAX_CASES, Scalar, Value, parse_value
 
-MODES = ("grid", "zip", "random", "cases")
-
-
-@dataclass(frozen=True)
-class Value:
-    """A raw value from a study file and the key path it came from."""
-
-    raw: object
-    path: str
-
+MODES = SWEEP_MODES
 
 Row = tuple[tuple[str, Value], ...]
+
+# Resolves a parameter name (for the task) to its Param; raises on unknown names.
+ParamLookup = Callable[[str, str], Param]
 
 
 @dataclass(frozen=True)
 class Sweep:
-    """An expanded sweep.
+    """A sweep, as typed values: its rows are made on demand (`rows`).
 
     Attributes
     ----------
     mode : str
         ``"none"`` (one case), ``"grid"``, ``"zip"``, ``"random"`` or ``"cases"``.
-    rows : tuple of Row
-        One row per case.
-    axes : tuple of (str, str)
-        Swept parameter names with a short description of their values.
+    columns : tuple of (str, Axis or Distribution)
+        The swept parameters of a grid, zip or random sweep.
+    cases : tuple of Row
+        The rows of a ``cases`` sweep (and the one empty row of ``none``).
+    n : int
+        Draws of a random sweep.
     sampler_seed : int or None
         Seed of a random sweep.
     """
 
     mode: str
-    rows: tuple[Row, ...]
-    axes: tuple[tuple[str, str], ...] = ()
+    columns: tuple[tuple[str, Axis | Distribution], ...] = ()
+    cases: tuple[Row, ...] = ((),)
+    n: int = 0
     sampler_seed: int | None = None
+
+    @property
+    def size(self) -> int:
+        """Number of rows (computed from the values, nothing expanded)."""
+        if self.mode == "grid":
+            return math.prod(axis.size for _, axis in self.columns)  # type: ignore[union-attr]
+        if self.mode == "zip":
+            return self.columns[0][1].size  # type: ignore[union-attr]
+        return self.n if self.mode == "random" else len(self.cases)
+
+    @property
+    def axes(self) -> tuple[tuple[str, str], ...]:
+        """Swept parameter names with a short description of their values."""
+        if self.mode in ("grid", "zip"):
+            return tuple((name, axis.describe()) for name, axis in self.columns)  # type: ignore[union-attr]
+        if self.mode == "random":
+            return tuple((name, dist.text) for name, dist in self.columns)  # type: ignore[union-attr]
+        names = dict.fromkeys(name for row in self.cases for name, _ in row)
+        return tuple((name, "per case") for name in names)
 
     @property
     def names(self) -> tuple[str, ...]:
         """Swept parameter names."""
         return tuple(name for name, _ in self.axes)
 
+    def rows(self) -> Iterator[Row]:
+        """The rows, in sweep order (a random sweep's draws are made here, from its seed)."""
+        if self.mode == "grid":
+            names = [name for name, _ in self.columns]
+            values = [axis.values() for _, axis in self.columns]  # type: ignore[union-attr]
+            for combo in itertools.product(*values):
+                yield tuple(zip(names, combo, strict=True))
+        elif self.mode == "zip":
+            values = [axis.values() for _, axis in self.columns]  # type: ignore[union-attr]
+            names = [name for name, _ in self.columns]
+            for combo in zip(*values, strict=True):
+                yield tuple(zip(names, combo, strict=True))
+        elif self.mode == "random":
+            yield from self._draws()
+        else:
+            yield from self.cases
 
-# Resolves a parameter name (for the task) to its Param; raises on unknown names.
-ParamLookup = Callable[[str, str], Param]
+    def _draws(self) -> Iterator[Row]:
+        rng = np.random.default_rng(self.sampler_seed)
+        columns = []
+        for _, dist in self.columns:
+            draws = dist.sample(rng, self.n)  # type: ignore[union-attr]
+            columns.append(
+                [d if isinstance(d, Scalar) else Scalar(dist.kind, d, dist.path) for d in draws]  # type: ignore[union-attr]
+            )
+        names = [name for name, _ in self.columns]
+        for i in range(self.n):
+            yield tuple((name, column[i]) for name, column in zip(names, columns, strict=True))
 
 
 def flatten_table(table: dict, keep_tables: frozenset[str] = frozenset()) -> dict:
@@ -78,135 +126,66 @@ def flatten_table(table: dict, keep_tables: frozenset[str] = frozenset()) -> dic
     return out
 
 
-def _describe(values: list) -> str:
-    nums = [v for v in values if isinstance(v, int | float) and not isinstance(v, bool)]
-    if len(nums) == len(values) and len(values) > 3:
-        return f"{len(values)} values from {min(nums):.6g} to {max(nums):.6g}"
-    return ", ".join(show(v) for v in values[:8]) + (", ..." if len(values) > 8 else "")
-
-
-def _axes(table: object, where: str, lookup: ParamLookup) -> list[tuple[str, list, str]]:
-    if not isinstance(table, dict) or not table:
-        raise StudyError(f"{where}: expected a table of parameter = list, got {show(table)}")
-    out = []
-    for name, raw in flatten_table(table).items():
-        path = f"{where}.{name}"
-        param = lookup(name, path)
-        values = expand_list(param.kind, raw, path, param.choices)
-        if param.kind in ("angle", "number", "int"):
-            for i, v in enumerate(values):
-                problem = check_bounds(param, v, _noun(name)) if _is_number(v) else None
-                if problem:
-                    raise StudyError(f"{path}[{i}]: {problem}")
-        out.append((name, values, path))
-    return out
-
-
-def _noun(name: str) -> str:
+def short_name(name: str) -> str:
     """How messages name a parameter: ``mu.2`` is ``mu``."""
     head, _, _ = name.partition(".")
     return head if head in ("alpha", "mu") else name
 
 
-def _is_number(v: object) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool)
+def _axes(table: dict, where: str, lookup: ParamLookup) -> list[tuple[str, Axis]]:
+    out = []
+    for name, raw in flatten_table(table).items():
+        path = f"{where}.{name}"
+        out.append((name, parse_axis(lookup(name, path), raw, path, short_name(name))))
+    return out
 
 
-def _grid(table, where: str, lookup: ParamLookup) -> Sweep:
+def _grid(table: dict, where: str, lookup: ParamLookup) -> Sweep:
+    sweep = Sweep("grid", tuple(_axes(table, where, lookup)))
+    if sweep.size > MAX_CASES:
+        raise StudyError(f"{where}: the grid has {sweep.size} cases (more than {MAX_CASES})")
+    return sweep
+
+
+def _zip(table: dict, where: str, lookup: ParamLookup) -> Sweep:
     axes = _axes(table, where, lookup)
-    total = int(np.prod([len(v) for _, v, _ in axes]))
-    if total > MAX_CASES:
-        raise StudyError(f"{where}: the grid has {total} cases (more than {MAX_CASES})")
-    rows = tuple(
-        tuple(
-            (name, Value(v, f"{path}[{i}]"))
-            for (name, _, path), (i, v) in zip(axes, combo, strict=True)
-        )
-        for combo in itertools.product(*[list(enumerate(v)) for _, v, _ in axes])
-    )
-    return Sweep("grid", rows, tuple((n, _describe(v)) for n, v, _ in axes))
-
-
-def _zip(table, where: str, lookup: ParamLookup) -> Sweep:
-    axes = _axes(table, where, lookup)
-    first, n = axes[0][0], len(axes[0][1])
-    for name, values, _ in axes[1:]:
-        if len(values) != n:
+    (first, axis), rest = axes[0], axes[1:]
+    for name, other in rest:
+        if other.size != axis.size:
             raise StudyError(
-                f"{where}: lists differ in length ({first} has {n}, {name} has {len(values)})"
+                f"{where}: lists differ in length ({first} has {axis.size}, {name} has "
+                f"{other.size})"
             )
-    rows = tuple(
-        tuple((name, Value(values[i], f"{path}[{i}]")) for name, values, path in axes)
-        for i in range(len(axes[0][1]))
-    )
-    return Sweep("zip", rows, tuple((n, _describe(v)) for n, v, _ in axes))
+    return Sweep("zip", tuple(axes))
 
 
 def _random(table, where: str, lookup: ParamLookup) -> Sweep:
-    if not isinstance(table, dict):
-        raise StudyError(f"{where}: expected a table (n, sampler_seed, distributions)")
-    table = flatten_table(table)
-    n = table.pop("n", None)
-    if n is None:
-        raise StudyError(f"{where}.n: missing; give the number of samples, e.g. n = 100")
-    if not (isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= MAX_CASES):
-        raise StudyError(
-            f"{where}.n: expected the number of samples (1..{MAX_CASES}), got {show(n)}"
-        )
-    seed = table.pop("sampler_seed", 0)
-    if not (isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0):
-        raise StudyError(f"{where}.sampler_seed: expected an integer >= 0, got {show(seed)}")
-    if not table:
-        raise StudyError(f'{where}: no distributions (e.g. "alpha.4" = "uniform(0, pi)")')
-    rng = np.random.default_rng(seed)
-    columns, axes = [], []
-    for name, raw in table.items():
+    columns = []
+    for name, raw in flatten_table(dict(table.model_extra)).items():
         path = f"{where}.{name}"
-        param = lookup(name, path)
-        dist = parse_distribution(param.kind, raw, path, param.choices)
-        columns.append((name, dist.sample(rng, n), path))
-        axes.append((name, str(raw)))
-    rows = tuple(
-        tuple((name, Value(values[i], path)) for name, values, path in columns) for i in range(n)
-    )
-    return Sweep("random", rows, tuple(axes), seed)
+        columns.append((name, parse_distribution(lookup(name, path), raw, path)))
+    return Sweep("random", tuple(columns), n=table.n, sampler_seed=table.sampler_seed)
 
 
-def _cases(items, where: str, lookup: ParamLookup, keep: frozenset[str]) -> Sweep:
-    if not isinstance(items, list) or not items:
-        raise StudyError(f"{where}: expected a non-empty list of tables ([[sweep.cases]])")
-    rows, names = [], {}
+def _cases(items: list[dict], where: str, lookup: ParamLookup, keep: frozenset[str]) -> Sweep:
+    rows = []
     for i, item in enumerate(items):
-        path = f"{where}[{i}]"
-        if not isinstance(item, dict):
-            raise StudyError(f"{path}: expected a table of parameters, got {show(item)}")
         row = []
         for name, raw in flatten_table(item, keep).items():
-            p = f"{path}.{name}"
-            param = lookup(name, p)
-            problem = check_literal(param, raw, _noun(name), p)
-            if problem:
-                raise StudyError(f"{p}: {problem}")
-            row.append((name, Value(raw, p)))
-            names[name] = None
+            path = f"{where}[{i}].{name}"
+            row.append((name, parse_value(lookup(name, path), raw, path, short_name(name))))
         rows.append(tuple(row))
-    return Sweep("cases", tuple(rows), tuple((n, "per case") for n in names))
+    return Sweep("cases", cases=tuple(rows))
 
 
-def build_sweep(table: object, where: str, lookup: ParamLookup, keep: frozenset[str]) -> Sweep:
-    """Expand a ``[sweep]`` table (None: a single case)."""
+def build_sweep(
+    table: SweepTable | None, where: str, lookup: ParamLookup, keep: frozenset[str]
+) -> Sweep:
+    """The `Sweep` of a validated ``[sweep]`` table (None: a single case)."""
     if table is None:
-        return Sweep("none", ((),))
-    if not isinstance(table, dict):
-        raise StudyError(f"{where}: expected a table with one of {', '.join(MODES)}")
-    unknown = [k for k in table if k not in MODES]
-    if unknown:
-        raise StudyError(f"{where}.{unknown[0]}: unknown sweep kind; use one of {', '.join(MODES)}")
-    if len(table) != 1:
-        given = ", ".join(table) or "none"
-        raise StudyError(f"{where}: give exactly one of {', '.join(MODES)}; got {given}")
-    mode, body = next(iter(table.items()))
-    path = f"{where}.{mode}"
+        return Sweep("none")
+    mode = table.mode
+    body, path = getattr(table, mode), f"{where}.{mode}"
     if mode == "grid":
         return _grid(body, path, lookup)
     if mode == "zip":

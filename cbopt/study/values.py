@@ -1,4 +1,4 @@
-"""Parameter values in study files: kinds, expressions, ranges, distributions.
+"""Parameter values in study files: kinds and the typed tree every value is parsed into.
 
 Every parameter has a *kind* that says what a value may look like:
 
@@ -17,26 +17,26 @@ angles      per-agent angles: a list in agent order, a table ``{label = angle}``
 numbers     per-agent numbers, same forms
 ========== ==============================================================
 
-Expressions use the grammar of `cbopt.angles` and may name *study variables*
-(``var.s`` in ``[fixed]`` or a sweep is ``s`` in an expression): the value is
-substituted as a parenthesised exact literal before parsing, so nothing is
-ever passed to ``eval``. Sweep lists may be written ``"linspace(a, b, n)"``
-(angles and numbers) or ``"range(a, b[, step])"`` (integers); random sweeps draw
-from ``"uniform(lo, hi)"``, ``"normal(m, s)"``, ``"integers(lo, hi)"`` (hi
-excluded) or ``"choice([v1, v2, ...])"``.
+Each value is parsed once, when the file is read, into a typed value that keeps
+its key path: a `Scalar` (a TOML literal, its form and range checked at once, or
+an expression tree of the grammar of `cbopt.angles`, evaluated per case with the
+*study variables* bound: ``var.s`` in ``[fixed]`` or a sweep is ``s`` in an
+expression), or a `PerAgent` value (read by the one per-agent rule of cbopt,
+`cbopt._per_agent`, once the case's graph is known). Nothing is ever passed to
+``eval``. The sweep values of `cbopt.study.sweeps` are calls of the same grammar:
+sweep lists may be written ``"linspace(a, b, n)"`` (angles and numbers) or
+``"range(a, b[, step])"`` (integers); random sweeps draw from ``"uniform(lo, hi)"``,
+``"normal(m, s)"``, ``"integers(lo, hi)"`` (hi excluded) or ``"choice([v1, v2, ...])"``.
 """
 
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
-import numpy as np
-
-from ..angles import parse_angle, parse_number
+from .._angle_expr import Expression, evaluate, free_names, is_bindable, parse_expression
 from ..errors import ParameterError
 from .errors import StudyError
 
@@ -47,6 +47,8 @@ MAX_CASES = 5_000_000
 """Most cases of one sweep (and values of one axis), checked before any list is built."""
 SCALAR_KINDS = ("angle", "number", "int", "bool", "str", "label", "graph")
 VECTOR_KINDS = ("angles", "numbers")
+NUMERIC_KINDS = ("angle", "number", "int")
+ELEMENT_KIND = {"angles": "angle", "numbers": "number"}
 _NOUNS = {
     "angle": ("an angle", "angles"),
     "number": ("a number", "numbers"),
@@ -58,14 +60,18 @@ _NOUNS = {
     "angles": ("per-agent angles (list or table)", "per-agent angle sets"),
     "numbers": ("per-agent numbers (list or table)", "per-agent number sets"),
 }
-_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
-_RESERVED = frozenset({"pi", "deg", "rad"})
-_CALL = re.compile(r"^\s*([a-z]+)\s*\((.*)\)\s*$", re.DOTALL)
+_WORD = {"angle": "angle", "number": "number", "int": "integer"}
+"""How the expression grammar names a value of a kind in its messages."""
 
 
 def noun(kind: str, plural: bool = False) -> str:
     """How error messages name a value of this kind."""
     return _NOUNS[kind][1 if plural else 0]
+
+
+def word(kind: str) -> str:
+    """How expression errors name a value of this kind (``angle``, ``number``, ...)."""
+    return _WORD.get(kind, "value")
 
 
 def show(value: object) -> str:
@@ -79,20 +85,31 @@ def show(value: object) -> str:
 
 
 def check_var_name(name: str) -> bool:
-    """True if `name` can be a study variable (an identifier other than pi, deg, rad)."""
-    return bool(_NAME.fullmatch(name)) and name not in _RESERVED
+    """True if `name` can be a study variable (a name of the grammar other than pi)."""
+    return is_bindable(name)
 
 
-def _is_number(v: object) -> bool:
+def is_number(v: object) -> bool:
+    """A TOML integer or float (not a boolean)."""
     return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def is_int(v: object) -> bool:
+    """A TOML integer (not a boolean)."""
+    return isinstance(v, int) and not isinstance(v, bool)
 
 
 def _non_finite(v: object) -> bool:
     return isinstance(v, float) and not math.isfinite(v)
 
 
+def failed(path: str, exc: Exception) -> StudyError:
+    """A `StudyError` at `path` for a parse or evaluation error."""
+    return StudyError(f"{path}: {exc}")
+
+
 # ------------------------------------------------------------------ forms
-def check_form(kind: str, raw: object, path: str, choices: Sequence[str] = ()) -> str | None:
+def check_form(kind: str, raw: object, choices: Sequence[str] = ()) -> str | None:
     """Why `raw` cannot be a value of `kind` (None if its form is fine).
 
     Numbers must be finite: TOML's ``nan`` and ``inf`` are refused here.
@@ -101,9 +118,9 @@ def check_form(kind: str, raw: object, path: str, choices: Sequence[str] = ()) -
     if _non_finite(raw):
         return f"expected a finite number, got {show(raw)}"
     if kind in ("angle", "number"):
-        return None if _is_number(raw) or isinstance(raw, str) else expected
+        return None if is_number(raw) or isinstance(raw, str) else expected
     if kind == "int":
-        return None if isinstance(raw, int) and not isinstance(raw, bool) else expected
+        return None if is_int(raw) else expected
     if kind == "bool":
         return None if isinstance(raw, bool) else expected
     if kind in ("str", "graph"):
@@ -113,21 +130,19 @@ def check_form(kind: str, raw: object, path: str, choices: Sequence[str] = ()) -
             return f"expected one of {', '.join(map(repr, choices))}, got {raw!r}"
         return None
     if kind == "label":
-        ok = (isinstance(raw, int) and not isinstance(raw, bool)) or isinstance(raw, str)
-        return None if ok else expected
-    # per-agent sets
+        return None if is_int(raw) or isinstance(raw, str) else expected
     entries = (
         enumerate(raw) if isinstance(raw, list) else raw.items() if isinstance(raw, dict) else ()
     )
     for key, v in entries:
         where = f"entry {key}" if isinstance(raw, list) else f"agent {key}"
-        if not (_is_number(v) or isinstance(v, str)):
+        if not (is_number(v) or isinstance(v, str)):
             return f"{where}: expected a number or string, got {show(v)}"
         if _non_finite(v):
             return f"{where}: expected a finite number, got {show(v)}"
     if isinstance(raw, list | dict):
         return None
-    return None if _is_number(raw) or isinstance(raw, str) else expected
+    return None if is_number(raw) or isinstance(raw, str) else expected
 
 
 def check_bounds(param: Param, value: float | int, name: str) -> str | None:
@@ -147,187 +162,100 @@ def check_bounds(param: Param, value: float | int, name: str) -> str | None:
     return None
 
 
-def check_literal(param: Param, raw: object, name: str, path: str) -> str | None:
-    """`check_form`, then `check_bounds` for a number written as a number."""
-    problem = check_form(param.kind, raw, path, param.choices)
-    if problem is None and _is_number(raw) and param.kind in ("angle", "number", "int"):
-        problem = check_bounds(param, raw, name)
-    return problem
+def checked(param: Param, value: float | int, name: str, path: str) -> float | int:
+    """`value` if it is finite and within `param`'s bounds (StudyError naming `path`)."""
+    problem = check_bounds(param, value, name)
+    if problem:
+        raise StudyError(f"{path}: {problem}")
+    return value
 
 
-# ------------------------------------------------------------ evaluation
-def _substitute(text: str, variables: Mapping[str, float]) -> str:
-    if not variables:
-        return text
-    return _NAME.sub(
-        lambda m: f"({variables[m.group()]!r})" if m.group() in variables else m.group(), text
-    )
-
-
-def evaluate_expr(text: str, kind: str, variables: Mapping[str, float], path: str) -> float:
-    """An angle or number expression with study variables substituted."""
-    parse = parse_angle if kind == "angle" else parse_number
-    try:
-        return parse(_substitute(text, variables))
-    except ParameterError as exc:
-        hint = ""
-        if "unknown name" in str(exc):
-            names = ", ".join(sorted(variables)) or "none"
-            hint = f" (study variables: {names})"
-        raise StudyError(f"{path}: {exc}{hint}") from exc
-
-
-def evaluate_scalar(
-    kind: str, raw: object, path: str, variables: Mapping[str, float]
-) -> float | int | bool | str:
-    """The value of a scalar parameter (forms already checked)."""
-    if kind in ("angle", "number"):
-        return float(raw) if _is_number(raw) else evaluate_expr(raw, kind, variables, path)
-    return raw  # type: ignore[return-value]
-
-
-# ------------------------------------------------------------ sweep lists
-def _split_args(text: str) -> list[str]:
-    parts, depth, start = [], 0, 0
-    for i, ch in enumerate(text):
-        depth += ch in "(["
-        depth -= ch in ")]"
-        if ch == "," and depth == 0:
-            parts.append(text[start:i].strip())
-            start = i + 1
-    parts.append(text[start:].strip())
-    return parts
-
-
-def _call(raw: object) -> tuple[str, list[str]] | None:
-    if not isinstance(raw, str):
-        return None
-    m = _CALL.match(raw)
-    return (m.group(1), _split_args(m.group(2))) if m else None
-
-
-def _int_arg(text: str, path: str, what: str) -> int:
-    if not re.fullmatch(r"[+-]?[0-9]{1,30}", text.strip()):
-        raise StudyError(f"{path}: {what} must be an integer, got {show(text)}")
-    return int(text)
-
-
-def expand_list(kind: str, raw: object, path: str, choices: Sequence[str] = ()) -> list:
-    """The values of a sweep axis: a list, ``linspace(a, b, n)`` or ``range(a, b[, s])``."""
-    call = _call(raw)
-    if call and call[0] == "linspace":
-        if kind not in ("angle", "number"):
-            raise StudyError(
-                f"{path}: linspace(...) needs angles or numbers, not {noun(kind, True)}"
-            )
-        args = call[1]
-        if len(args) != 3:
-            raise StudyError(f"{path}: linspace takes (start, stop, count), got {raw!r}")
-        lo, hi = (evaluate_expr(a, kind, {}, path) for a in args[:2])
-        n = _int_arg(args[2], path, "the count of linspace")
-        if not 1 <= n <= MAX_CASES:
-            raise StudyError(f"{path}: linspace count must be in 1..{MAX_CASES}, got {n}")
-        return np.linspace(lo, hi, n).tolist()
-    if call and call[0] == "range":
-        if kind != "int":
-            raise StudyError(f"{path}: range(...) needs integers, not {noun(kind, True)}")
-        args = [_int_arg(a, path, "range bounds") for a in call[1]]
-        if not 1 <= len(args) <= 3 or (len(args) == 3 and args[2] == 0):
-            raise StudyError(f"{path}: range takes (stop), (start, stop) or (start, stop, step)")
-        span = range(*args)
-        if not span:
-            raise StudyError(f"{path}: {show(raw)} is empty")
-        if len(span) > MAX_CASES:
-            raise StudyError(f"{path}: {show(raw)} has {len(span)} values (at most {MAX_CASES})")
-        return list(span)
-    if not isinstance(raw, list):
-        forms = " or 'linspace(a, b, n)'" if kind in ("angle", "number") else ""
-        forms = " or 'range(a, b)'" if kind == "int" else forms
-        raise StudyError(f"{path}: expected a list of {noun(kind, True)}{forms}, got {show(raw)}")
-    if not raw:
-        raise StudyError(f"{path}: the list is empty")
-    for i, v in enumerate(raw):
-        problem = check_form(kind, v, path, choices)
-        if problem:
-            raise StudyError(f"{path}[{i}]: {problem}")
-    return list(raw)
-
-
-# ------------------------------------------------------------ distributions
+# ------------------------------------------------------------- the tree
 @dataclass(frozen=True)
-class Distribution:
-    """A random-sweep distribution: ``uniform``, ``normal``, ``integers`` or ``choice``."""
+class Scalar:
+    """One value of a scalar kind: a TOML literal, or an expression to evaluate per case.
 
-    name: str
-    args: tuple
+    Attributes
+    ----------
+    kind : str
+        One of `SCALAR_KINDS`.
+    raw : object
+        The value as written (a literal, or the expression's text).
+    path : str
+        Its key path in the study file.
+    expr : Expression or None
+        The parsed expression of an angle or number written as a string.
+    """
 
-    def sample(self, rng: np.random.Generator, n: int) -> list:
-        """`n` draws (Python scalars) from `rng`."""
-        if self.name == "uniform":
-            return rng.uniform(self.args[0], self.args[1], n).tolist()
-        if self.name == "normal":
-            return rng.normal(self.args[0], self.args[1], n).tolist()
-        if self.name == "integers":
-            return [int(v) for v in rng.integers(self.args[0], self.args[1], n)]
-        picks = rng.integers(0, len(self.args), n)
-        return [self.args[int(i)] for i in picks]
+    kind: str
+    raw: object
+    path: str
+    expr: Expression | None = None
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The study variables the value uses."""
+        return () if self.expr is None else free_names(self.expr)
+
+    def evaluate(self, variables: Mapping[str, float]) -> object:
+        """The value with the study `variables` bound (StudyError naming the path)."""
+        if self.expr is None:
+            return float(self.raw) if self.kind in ("angle", "number") else self.raw  # type: ignore[arg-type]
+        try:
+            return evaluate(self.expr, variables)
+        except ParameterError as exc:
+            unbound = [n for n in self.names if n not in variables]
+            hint = f" (study variables: {', '.join(sorted(variables)) or 'none'})"
+            raise StudyError(f"{self.path}: {exc}{hint if unbound else ''}") from None
 
 
-_DISTRIBUTIONS = {
-    "uniform": ("angle", "number"),
-    "normal": ("angle", "number"),
-    "integers": ("int",),
-    "choice": SCALAR_KINDS,
-}
+@dataclass(frozen=True)
+class PerAgent:
+    """A per-agent value as written: one `Scalar`, a tuple in agent order, or a table.
+
+    `given` is read by the per-agent rule (`cbopt._per_agent.per_agent`) once the
+    case's graph is known.
+    """
+
+    raw: object
+    path: str
+    given: Scalar | tuple[Scalar, ...] | Mapping[str, Scalar]
 
 
-def _choice_items(text: str, kind: str, path: str, choices: Sequence[str]) -> tuple:
-    text = text.strip()
-    if not (text.startswith("[") and text.endswith("]")):
-        raise StudyError(f"{path}: choice takes a list, e.g. choice([1, 2, 3]), got {text!r}")
-    items = [s for s in _split_args(text[1:-1]) if s]
-    if not items:
-        raise StudyError(f"{path}: choice([...]) is empty")
-    out = []
-    for item in items:
-        if len(item) >= 2 and item[0] == item[-1] and item[0] in "'\"":
-            value: object = item[1:-1]
-        elif kind in ("int", "label") and re.fullmatch(r"[+-]?[0-9]+", item):
-            value = int(item)
-        elif kind == "bool" and item in ("true", "false"):
-            value = item == "true"
-        elif kind in ("angle", "number"):
-            value = evaluate_expr(item, kind, {}, path)
+Value = Scalar | PerAgent
+
+
+def element_param(param: Param) -> Param:
+    """The `Param` of one agent's entry of a per-agent parameter."""
+    return replace(param, kind=ELEMENT_KIND[param.kind], default=None, required=False)
+
+
+def parse_value(param: Param, raw: object, path: str, name: str) -> Value:
+    """The typed value of `raw` for `param` (StudyError naming `path` if it cannot be).
+
+    Literals are checked for form and range here; expressions are parsed here
+    and evaluated per case. `name` is how range errors name the parameter.
+    """
+    problem = check_form(param.kind, raw, param.choices)
+    if problem:
+        raise StudyError(f"{path}: {problem}")
+    if param.kind in VECTOR_KINDS:
+        entry = element_param(param)
+        if isinstance(raw, list):
+            given: object = tuple(
+                parse_value(entry, v, f"{path}[{i}]", name) for i, v in enumerate(raw)
+            )
+        elif isinstance(raw, dict):
+            given = {str(k): parse_value(entry, v, f"{path}.{k}", name) for k, v in raw.items()}
         else:
-            value = item
-        problem = check_form(kind, value, path, choices)
-        if problem:
-            raise StudyError(f"{path}: in choice: {problem}")
-        out.append(value)
-    return tuple(out)
-
-
-def parse_distribution(kind: str, raw: object, path: str, choices=()) -> Distribution:
-    """Read a random-sweep entry such as ``"uniform(0, pi)"``."""
-    call = _call(raw)
-    names = ", ".join(f"{d}(...)" for d, kinds in _DISTRIBUTIONS.items() if kind in kinds)
-    if call is None or call[0] not in _DISTRIBUTIONS:
-        raise StudyError(f"{path}: expected a distribution ({names}), got {show(raw)}")
-    name, args = call
-    if kind not in _DISTRIBUTIONS[name]:
-        raise StudyError(f"{path}: {name}(...) cannot draw {noun(kind, True)}; use {names}")
-    if name == "choice":
-        return Distribution(name, _choice_items(",".join(args), kind, path, choices))
-    if len(args) != 2:
-        raise StudyError(f"{path}: {name} takes two arguments, got {raw!r}")
-    if name == "integers":
-        lo, hi = (_int_arg(a, path, "integers bounds") for a in args)
-        if hi <= lo:
-            raise StudyError(f"{path}: integers(lo, hi) needs hi > lo, got {raw!r}")
-        return Distribution(name, (lo, hi))
-    a, b = (evaluate_expr(s, kind, {}, path) for s in args)
-    if name == "uniform" and b < a:
-        raise StudyError(f"{path}: uniform(lo, hi) needs hi >= lo, got {raw!r}")
-    if name == "normal" and b < 0:
-        raise StudyError(f"{path}: normal(mean, std) needs std >= 0, got {raw!r}")
-    return Distribution(name, (a, b))
+            given = parse_value(entry, raw, path, name)
+        return PerAgent(raw, path, given)  # type: ignore[arg-type]
+    if param.kind in ("angle", "number") and isinstance(raw, str):
+        try:
+            expr = parse_expression(raw, param.kind, names=True)
+        except ParameterError as exc:
+            raise failed(path, exc) from None
+        return Scalar(param.kind, raw, path, expr)
+    if param.kind in NUMERIC_KINDS:
+        checked(param, raw, name, path)  # type: ignore[arg-type]
+    return Scalar(param.kind, raw, path)

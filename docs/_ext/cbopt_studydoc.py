@@ -17,7 +17,7 @@ from pathlib import Path
 
 from sphinx.util import logging
 
-from cbopt.study import plan, registry, report, spec, sweeps, values
+from cbopt.study import axes, plan, registry, report, spec, sweeps, values
 from cbopt.study.boundaries import BOUNDARIES
 from cbopt.study.executors import EXECUTORS
 
@@ -189,7 +189,7 @@ def _plots() -> list[str]:
         opts = ", ".join(f"**`{o}`**" if req else _code(o) for o, req in options.items())
         rows.append([_code(kind), PLOTS[kind], opts])
     lines += _table(["kind", "draws", "options (bold: required)"], rows)
-    reads = {k: f"{o} (default `{d}`)" if d else o for k, (o, d, _) in plan._PLOT_METRICS.items()}
+    reads = {k: f"{o} (default `{d}`)" if d else o for k, (o, d, _) in plan.PLOT_METRICS.items()}
     lines += ["Options:", ""]
     lines += _table(["option", "meaning"], [[_code(o), OPTIONS[o]] for o in OPTIONS])
     lines += [
@@ -206,13 +206,13 @@ def _plots() -> list[str]:
 
 def _sweeps() -> list[str]:
     _checked(SWEEPS, sweeps.MODES, "sweep modes")
-    _checked(DISTRIBUTIONS, values._DISTRIBUTIONS, "distributions")
+    _checked(DISTRIBUTIONS, axes.DISTRIBUTIONS, "distributions")
     lines = ["(study-sweeps-table)=", "### Sweep modes", ""]
     lines += _table(["mode", "cases"], [[_code(m), SWEEPS[m]] for m in sweeps.MODES])
     lines += [f"A study expands to at most {sweeps.MAX_CASES:,} cases per part.", ""]
     lines += ["(study-distributions-table)=", "### Distributions of a random sweep", ""]
     rows = [
-        [_code(d), DISTRIBUTIONS[d], ", ".join(kinds)] for d, kinds in values._DISTRIBUTIONS.items()
+        [_code(d), DISTRIBUTIONS[d], ", ".join(kinds)] for d, kinds in axes.DISTRIBUTIONS.items()
     ]
     lines += _table(["distribution", "draws", "parameter kinds"], rows)
     return lines
