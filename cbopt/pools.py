@@ -9,7 +9,9 @@ operating system closes when the parent dies, under spawn and forkserver
 alike) and ends the worker at once. Where no sentinel exists (a process not
 started by `multiprocessing`) the thread polls the parent pid instead. The
 worker's exit takes effect as soon as the Python interpreter gets control
-back (CasADi calls return within their output step).
+back (CasADi calls return within their output step). The same thread ends the
+workers when their pool's `ProcessPool.terminate_workers` is called (a run
+stopped by Ctrl-C), so no pool is ever stopped through its private parts.
 
 Workers never fork: the start method is ``spawn`` or ``forkserver`` (copying a
 process that has loaded CasADi is unsafe).
@@ -54,10 +56,44 @@ def end_with_parent() -> None:
     threading.Thread(target=watch, name="cbopt-parent-watch", daemon=True).start()
 
 
-def _initialise(initializer: Callable[[], None] | None) -> None:
+def _end_on(event) -> None:
+    """Exit this process (status 1) as soon as `event` is set."""
+
+    def watch() -> None:
+        event.wait()
+        os._exit(1)
+
+    threading.Thread(target=watch, name="cbopt-stop-watch", daemon=True).start()
+
+
+def _initialise(initializer: Callable[[], None] | None, end_now) -> None:
     end_with_parent()
+    _end_on(end_now)
     if initializer is not None:
         initializer()
+
+
+class ProcessPool(ProcessPoolExecutor):
+    """A `ProcessPoolExecutor` whose workers end with their parent, or when told to.
+
+    Made by `process_pool`; `terminate_workers` ends every worker at once.
+    """
+
+    def __init__(
+        self, workers: int, mp_context, initializer: Callable[[], None] | None = None
+    ) -> None:
+        self._end_now = mp_context.Event()
+        init = functools.partial(_initialise, initializer, self._end_now)
+        super().__init__(workers, mp_context=mp_context, initializer=init)
+
+    def terminate_workers(self) -> None:
+        """End every worker now (calls they run are lost) and shut the pool down.
+
+        Pending calls are cancelled; the workers exit as soon as their Python
+        interpreter gets control back.
+        """
+        self._end_now.set()
+        self.shutdown(wait=True, cancel_futures=True)
 
 
 def process_pool(
@@ -66,7 +102,7 @@ def process_pool(
     method: str = "spawn",
     preload: Sequence[str] = (),
     initializer: Callable[[], None] | None = None,
-) -> ProcessPoolExecutor:
+) -> ProcessPool:
     """A process pool of `workers` processes that end when this process ends.
 
     Parameters
@@ -93,5 +129,4 @@ def process_pool(
     ctx = mp.get_context(method)
     if method == "forkserver" and preload:
         ctx.set_forkserver_preload(list(preload))
-    init = functools.partial(_initialise, initializer)
-    return ProcessPoolExecutor(workers, mp_context=ctx, initializer=init)
+    return ProcessPool(workers, ctx, initializer)

@@ -1,224 +1,179 @@
-"""Where chunks of cases run: in this process, a process pool, or on Dask.
+"""Where chunks of cases run: any `concurrent.futures.Executor`.
 
-Every executor takes jobs ``(task, [(id, params), ...])`` one at a time
-(`submit`) and hands back the results of the jobs that finished (`wait`), so
-the runner claims cases just before they run (`cbopt.study.claims`). Only
-worker processes run tasks (the serial executor excepted); CasADi objects are
-never shipped (see `cbopt.study.worker`).
+The runner submits jobs ``run_chunk(task, [(id, params), ...])`` to an
+executor and waits on the futures (`concurrent.futures.wait`), so it claims
+cases just before they run (`cbopt.study.claims`). Only worker processes run
+tasks (the serial executor excepted); CasADi objects are never shipped (see
+`cbopt.study.worker`). `open_executor` gives the executor of a name, or takes
+one the caller made and still owns:
 
-- ``serial``: one chunk after another in this process.
-- ``process``: a `cbopt.pools.process_pool` (workers end with this process)
-  with the forkserver start method where available (spawn otherwise; never
-  fork, which would copy CasADi state), one worker per core by default.
+- ``serial``: `InlineExecutor`, each chunk in this process as it is submitted.
+- ``process``: a `cbopt.pools.process_pool` (workers end with this process, and
+  at once when a run is stopped) with the forkserver start method where
+  available (spawn otherwise; never fork, which would copy CasADi state), one
+  worker per core by default.
 - ``dask``: a Dask ``LocalCluster(processes=True, threads_per_worker=1)``, or an
-  existing cluster when a scheduler address is given. This module is the only
+  existing cluster when a scheduler address is given, through its
+  `concurrent.futures` face (``Client.get_executor``). This module is the only
   one in cbopt that imports Dask.
+- any other `concurrent.futures.Executor` (a `ProcessPoolExecutor`, a Dask
+  ``Client.get_executor()``): used as it is and left running.
 """
 
 from __future__ import annotations
 
+import functools
 import logging
 import os
-from collections import deque
-from collections.abc import Iterator
-from concurrent.futures import FIRST_COMPLETED, wait
+from collections.abc import Callable, Iterator
+from concurrent.futures import BrokenExecutor, Executor, Future
+from contextlib import contextmanager
+from dataclasses import dataclass
 
 from ..pools import process_pool
 from .errors import StudyError
-from .registry import Task
-from .store import CaseResult
-from .worker import init_worker, run_chunk
+from .worker import init_worker
+
+__all__ = ["EXECUTORS", "InlineExecutor", "Workers", "open_executor"]
 
 EXECUTORS = ("serial", "process", "dask")
-Job = tuple[Task, list[tuple[str, dict]]]
 
 
-class SerialExecutor:
-    """Run chunks in this process, in order."""
+class InlineExecutor(Executor):
+    """An executor that runs each call in this process, in `submit`.
 
-    name = "serial"
+    An exception of the call is the future's; a `KeyboardInterrupt` goes up
+    to the caller at once.
 
-    def __init__(self, workers: int | None = None) -> None:
-        self.workers = 1
-        self._queue: deque[Job] = deque()
+    Examples
+    --------
+    >>> InlineExecutor().submit(pow, 2, 10).result()
+    1024
+    """
 
-    def __enter__(self) -> SerialExecutor:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self._queue.clear()
-
-    @property
-    def in_flight(self) -> int:
-        """Jobs submitted and not handed back yet."""
-        return len(self._queue)
-
-    def submit(self, job: Job) -> None:
-        """Queue one job (it runs in `wait`)."""
-        self._queue.append(job)
-
-    def wait(self, timeout: float | None = None) -> Iterator[list[CaseResult]]:
-        """Run the oldest queued job; its results (none if nothing is queued)."""
-        if self._queue:
-            task, cases = self._queue.popleft()
-            yield run_chunk(task, cases)
-
-    def stop(self) -> None:
-        """Drop what is queued."""
-        self._queue.clear()
-
-
-class ProcessExecutor:
-    """A pool of worker processes (forkserver or spawn)."""
-
-    name = "process"
-
-    def __init__(self, workers: int | None = None) -> None:
-        self.workers = workers or os.cpu_count() or 1
-        self._pool = None
-        self._futures: set = set()
-
-    def __enter__(self) -> ProcessExecutor:
-        preload = [f"{__package__}.worker", f"{__package__}.tasks"]
-        self._pool = process_pool(
-            self.workers, method="forkserver", preload=preload, initializer=init_worker
-        )
-        return self
-
-    @property
-    def in_flight(self) -> int:
-        """Jobs submitted and not handed back yet."""
-        return len(self._futures)
-
-    def submit(self, job: Job) -> None:
-        """Send one job to the pool."""
-        if self._pool is None:
-            raise RuntimeError("use the executor as a context manager")
-        self._futures.add(self._pool.submit(run_chunk, *job))
-
-    def wait(self, timeout: float | None = None) -> Iterator[list[CaseResult]]:
-        """Results of the jobs that finish within `timeout` seconds (at least one if any).
-
-        A job that raised is raised last, after every good result is handed back.
-        """
-        if not self._futures:
-            return
-        done, self._futures = wait(self._futures, timeout, FIRST_COMPLETED)
-        for future in sorted(done, key=lambda f: f.exception() is not None):
-            yield future.result()
-
-    def stop(self) -> None:
-        """Cancel pending chunks and end the workers now (running chunks are lost)."""
-        if self._pool is None:
-            return
-        for f in self._futures:
-            f.cancel()
-        processes = list(getattr(self._pool, "_processes", {}).values())
-        self._pool.shutdown(wait=False, cancel_futures=True)
-        for p in processes:
-            p.terminate()
-        for p in processes:
-            p.join(timeout=5)
-        self._pool = None
-
-    def __exit__(self, exc_type, *exc) -> None:
-        if exc_type is not None:
-            self.stop()
-        elif self._pool is not None:
-            self._pool.shutdown(wait=True)
-            self._pool = None
-
-
-class DaskExecutor:
-    """Chunks as Dask futures on a local or remote cluster."""
-
-    name = "dask"
-
-    def __init__(self, workers: int | None = None, scheduler: str | None = None) -> None:
-        self.workers = workers or os.cpu_count() or 1
-        self.scheduler = scheduler
-        self._client = None
-        self._cluster = None
-        self._futures: set = set()
-
-    def __enter__(self) -> DaskExecutor:
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        """Run ``fn(*args, **kwargs)`` now; its result or exception in a done future."""
+        future: Future = Future()
+        future.set_running_or_notify_cancel()
         try:
-            from dask.distributed import Client, LocalCluster
-        except ImportError as exc:
-            raise StudyError(f"the dask executor needs dask[distributed]: {exc}") from None
-        if self.scheduler:
-            try:
-                self._client = Client(self.scheduler, timeout="20s")
-            except OSError as exc:
-                raise StudyError(
-                    f"cannot reach the Dask scheduler {self.scheduler}: {exc}"
-                ) from None
-            self.workers = max(1, len(self._client.nthreads()))
-        else:
-            self._cluster = LocalCluster(
-                n_workers=self.workers,
-                processes=True,
-                threads_per_worker=1,
-                dashboard_address=None,
-                silence_logs=logging.ERROR,
-            )
-            self._client = Client(self._cluster)
-        return self
-
-    @property
-    def in_flight(self) -> int:
-        """Jobs submitted and not handed back yet."""
-        return len(self._futures)
-
-    def submit(self, job: Job) -> None:
-        """Send one job to the cluster."""
-        self._futures.add(self._client.submit(run_chunk, *job, pure=False))
-
-    def wait(self, timeout: float | None = None) -> Iterator[list[CaseResult]]:
-        """Results of the jobs that finish within `timeout` seconds (at least one if any).
-
-        A job that raised is raised last, after every good result is handed back.
-        """
-        from dask.distributed import wait as dask_wait
-
-        if not self._futures:
-            return
-        try:
-            done, rest = dask_wait(
-                list(self._futures), timeout=timeout, return_when="FIRST_COMPLETED"
-            )
-        except TimeoutError:
-            return
-        self._futures = set(rest)
-        for future in sorted(done, key=lambda f: f.status == "error"):
-            yield future.result()
-
-    def stop(self) -> None:
-        """Cancel pending chunks."""
-        if self._client is not None and self._futures:
-            self._client.cancel(list(self._futures))
-            self._futures = set()
-
-    def __exit__(self, exc_type, *exc) -> None:
-        if exc_type is not None:
-            self.stop()
-        if self._client is not None:
-            self._client.close()
-        if self._cluster is not None:
-            self._cluster.close()
-        self._client = self._cluster = None
+            future.set_result(fn(*args, **kwargs))
+        except Exception as exc:
+            future.set_exception(exc)
+        return future
 
 
-def make_executor(name: str, workers: int | None = None, scheduler: str | None = None):
-    """An executor by name (``serial``, ``process``, ``dask``)."""
+@dataclass(frozen=True)
+class Workers:
+    """An open executor and what the runner needs to know of it.
+
+    Attributes
+    ----------
+    name : str
+        ``serial``, ``process``, ``dask``, or the class name of an executor given.
+    executor : concurrent.futures.Executor
+    workers : int
+        Chunks that run at once.
+    lost : tuple of exception types
+        What a future raises when a worker process died (the run is then stopped).
+    stop : callable
+        End the chunks that run now, where cbopt owns the workers (on Ctrl-C,
+        after the runner cancelled its pending futures).
+    """
+
+    name: str
+    executor: Executor
+    workers: int
+    lost: tuple[type[BaseException], ...] = (BrokenExecutor,)
+    stop: Callable[[], None] = lambda: None
+
+
+@contextmanager
+def open_executor(
+    executor: str | Executor, workers: int | None = None, scheduler: str | None = None
+) -> Iterator[Workers]:
+    """The executor named (``serial``, ``process``, ``dask``) or given, open for a run.
+
+    An executor cbopt opens is shut down on exit (its workers ended at once if
+    the run stopped on an error or Ctrl-C); one given is left to its owner.
+
+    Parameters
+    ----------
+    executor : str or concurrent.futures.Executor
+    workers : int, optional
+        Worker processes (default: one per core); for an executor given, how many
+        chunks it runs at once (default: one per core).
+    scheduler : str, optional
+        Address of a running Dask scheduler (``dask`` only).
+
+    Examples
+    --------
+    >>> with open_executor("serial") as ex:
+    ...     ex.name, ex.workers, ex.executor.submit(sum, [1, 2]).result()
+    ('serial', 1, 3)
+    """
     if workers is not None and workers < 1:
         raise StudyError(f"workers must be >= 1, got {workers}")
-    if scheduler and name != "dask":
+    if scheduler and executor != "dask":
         raise StudyError("--scheduler joins a Dask cluster: use it with --executor dask")
-    if name == "serial":
-        return SerialExecutor()
-    if name == "process":
-        return ProcessExecutor(workers)
-    if name == "dask":
-        return DaskExecutor(workers, scheduler)
-    raise StudyError(f"unknown executor {name!r}; choose one of {', '.join(EXECUTORS)}")
+    if isinstance(executor, Executor):
+        n = workers or os.cpu_count() or 1
+        yield Workers(type(executor).__name__, executor, n)
+    elif executor == "serial":
+        yield Workers("serial", InlineExecutor(), 1)
+    elif executor == "process":
+        with _process(workers or os.cpu_count() or 1) as ex:
+            yield ex
+    elif executor == "dask":
+        with _dask(workers or os.cpu_count() or 1, scheduler) as ex:
+            yield ex
+    else:
+        raise StudyError(f"unknown executor {executor!r}; choose one of {', '.join(EXECUTORS)}")
+
+
+@contextmanager
+def _process(workers: int) -> Iterator[Workers]:
+    preload = [f"{__package__}.worker", f"{__package__}.tasks"]
+    pool = process_pool(workers, method="forkserver", preload=preload, initializer=init_worker)
+    try:
+        yield Workers("process", pool, workers, stop=pool.terminate_workers)
+    except BaseException:
+        pool.terminate_workers()
+        raise
+    finally:
+        pool.shutdown(wait=True)
+
+
+@contextmanager
+def _dask(workers: int, scheduler: str | None) -> Iterator[Workers]:
+    try:
+        from dask.distributed import Client, LocalCluster
+        from distributed.scheduler import KilledWorker
+    except ImportError as exc:
+        raise StudyError(f"the dask executor needs dask[distributed]: {exc}") from None
+    cluster = None
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout="20s")
+        except OSError as exc:
+            raise StudyError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
+        workers = max(1, len(client.nthreads()))
+    else:
+        cluster = LocalCluster(
+            n_workers=workers,
+            processes=True,
+            threads_per_worker=1,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )
+        client = Client(cluster)
+    executor = client.get_executor(pure=False)
+    stop = functools.partial(executor.shutdown, wait=False)  # cancels its tasks
+    try:
+        yield Workers("dask", executor, workers, (BrokenExecutor, KilledWorker), stop)
+    except BaseException:
+        stop()
+        raise
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()

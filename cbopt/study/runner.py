@@ -6,7 +6,8 @@ chunk is claimed in the store just before it is submitted, and only a couple
 of chunks per worker are in flight, so several runs of one study at once
 (`cbopt.study.claims`) split the cases and none is computed twice; a run with
 nothing left to claim waits for the cases other runs hold, and takes over
-those of a run that died. Ctrl-C (KeyboardInterrupt) cancels what is pending,
+those of a run that died. Chunks run on any `concurrent.futures.Executor`
+(`cbopt.study.executors`). Ctrl-C (KeyboardInterrupt) cancels what is pending,
 keeps everything finished and returns a summary marked ``interrupted``; a
 rerun continues where it stopped.
 """
@@ -18,17 +19,19 @@ import sys
 import time
 import uuid
 from collections import deque
-from dataclasses import asdict, dataclass
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from . import manifest
 from .claims import Heartbeat
 from .errors import StudyError
-from .executors import make_executor
+from .executors import Workers, open_executor
 from .plan import Case, Plan, plan_study
 from .records import dumps
 from .spec import StudySpec
 from .store import Store
+from .worker import run_chunk
 
 DEFAULT_RESULTS = "results"
 WAIT_POLL = 0.5
@@ -117,7 +120,7 @@ def run_study(
     spec: StudySpec,
     *,
     results: str | Path = DEFAULT_RESULTS,
-    executor: str = "process",
+    executor: str | Executor = "process",
     workers: int | None = None,
     scheduler: str | None = None,
     retry_failed: bool = False,
@@ -132,10 +135,12 @@ def run_study(
         From `load_study`.
     results : path-like
         Results root; the store is ``<results>/<name>/store.sqlite``.
-    executor : {"serial", "process", "dask"}
-        Where cases run (see `cbopt.study.executors`).
+    executor : {"serial", "process", "dask"} or concurrent.futures.Executor
+        Where cases run (see `cbopt.study.executors`): a name, or an executor
+        of your own (e.g. a Dask ``Client.get_executor()``), left running.
     workers : int, optional
-        Worker processes (default: all cores).
+        Worker processes (default: all cores); with an executor of your own,
+        the chunks it runs at once.
     scheduler : str, optional
         Address of a running Dask scheduler (``tcp://host:8786``).
     retry_failed : bool
@@ -163,52 +168,41 @@ def run_study(
     folder = study_folder(spec, results)
     with Store(folder / "store.sqlite") as store:
         wanted = _wanted(unique, store.snapshot, retry_failed)
-        ex = make_executor(executor, workers, scheduler)
-        size = 1 if ex.name == "serial" else chunk_size or spec.chunk_size
-        run = {
-            "run": uuid.uuid4().hex[:12],
-            "started": manifest.now(),
-            "executor": ex.name,
-            "scheduler": scheduler,
-            "retry_failed": retry_failed,
-            "to_run": len(wanted),
-            "status": "running",
-        }
-        with store.exclusive():  # runs of one study at once take turns
-            manifest.write(folder / "manifest.json", plan, run)
         tally = _Tally()
-        bar = tqdm(
-            total=len(wanted),
-            desc=spec.folder,
-            unit="case",
-            disable=not progress or not wanted,
-            file=sys.stderr,
-            smoothing=0.05,
-        )
-        try:
-            with Heartbeat(store.path, store.owner), ex:
-                size = size or auto_chunk(len(wanted), ex.workers)
-                _run_all(spec, _Work(plan, unique, wanted, size), ex, store, bar, tally)
-        finally:
-            bar.close()
-            stored = store.statuses()
-            done = sum(stored.get(cid) == "done" for cid in unique)
-            failed = sum(stored.get(cid) == "failed" for cid in unique)
-            elapsed = time.perf_counter() - start
-            run.update(
-                {
-                    "finished": manifest.now(),
-                    "ran": tally.ran,
-                    "ran_failed": tally.ran_failed,
-                    "by_other_runs": tally.others,
-                    "workers": ex.workers,
-                    "chunk_size": size,
-                    "elapsed_s": elapsed,
-                    "status": "interrupted" if tally.interrupted else "finished",
-                }
-            )
-            with store.exclusive():
+        with open_executor(executor, workers, scheduler) as ex:
+            size = 1 if ex.name == "serial" else chunk_size or spec.chunk_size
+            size = size or auto_chunk(len(wanted), ex.workers)
+            run = {
+                "run": uuid.uuid4().hex[:12],
+                "started": manifest.now(),
+                "executor": ex.name,
+                "scheduler": scheduler,
+                "retry_failed": retry_failed,
+                "to_run": len(wanted),
+                "status": "running",
+            }
+            with store.exclusive():  # runs of one study at once take turns
                 manifest.write(folder / "manifest.json", plan, run)
+            bar = tqdm(
+                total=len(wanted),
+                desc=spec.folder,
+                unit="case",
+                disable=not progress or not wanted,
+                file=sys.stderr,
+                smoothing=0.05,
+            )
+            try:
+                with Heartbeat(store.path, store.owner):
+                    _run_all(spec, _Work(plan, unique, wanted, size), ex, store, bar, tally)
+            finally:
+                bar.close()
+                elapsed = time.perf_counter() - start
+                run.update(_outcome(tally, ex, size, elapsed))
+                with store.exclusive():
+                    manifest.write(folder / "manifest.json", plan, run)
+        stored = store.statuses()
+    done = sum(stored.get(cid) == "done" for cid in unique)
+    failed = sum(stored.get(cid) == "failed" for cid in unique)
     return RunSummary(
         study=spec.name,
         folder=str(folder),
@@ -223,9 +217,23 @@ def run_study(
         interrupted=tally.interrupted,
         executor=ex.name,
         workers=ex.workers,
-        chunk_size=size or 0,
+        chunk_size=size,
         others=tally.others,
     )
+
+
+def _outcome(tally: _Tally, ex: Workers, size: int, elapsed: float) -> dict:
+    """What the manifest records of a run when it ends."""
+    return {
+        "finished": manifest.now(),
+        "ran": tally.ran,
+        "ran_failed": tally.ran_failed,
+        "by_other_runs": tally.others,
+        "workers": ex.workers,
+        "chunk_size": size,
+        "elapsed_s": elapsed,
+        "status": "interrupted" if tally.interrupted else "finished",
+    }
 
 
 def _wanted(
@@ -266,24 +274,42 @@ class _Work:
         return _jobs(self.plan, [self.unique[cid] for cid in ids], self.size)
 
 
-def _run_all(spec: StudySpec, work: _Work, ex, store: Store, bar, tally: _Tally) -> None:
+@dataclass
+class _InFlight:
+    """The chunks submitted and not recorded yet (mutable: the runner's own)."""
+
+    futures: set[Future] = field(default_factory=set)
+
+    def finished(self, timeout: float | None = None) -> list[Future]:
+        """The futures done within `timeout` (at least one if any), failed ones last."""
+        if not self.futures:
+            return []
+        done, self.futures = wait(self.futures, timeout, FIRST_COMPLETED)
+        return sorted(done, key=lambda f: f.exception() is not None)
+
+
+def _run_all(spec: StudySpec, work: _Work, ex: Workers, store: Store, bar, tally: _Tally) -> None:
     """`_drive`, with Ctrl-C kept as an interruption and a dead worker explained."""
+    flight = _InFlight()
     try:
-        _drive(work, ex, store, bar, tally)
+        _drive(work, ex, store, bar, tally, flight)
     except KeyboardInterrupt:
         tally.interrupted = True
+        for future in flight.futures:
+            future.cancel()
+        for future in flight.futures:  # chunks that finished are kept
+            if future.done() and not future.cancelled() and future.exception() is None:
+                _record(future.result(), work.unique, store, bar, tally)
         ex.stop()
-    except Exception as exc:
-        if type(exc).__name__ == "BrokenProcessPool":
-            raise StudyError(
-                f"{spec.source}: a worker process died ({exc}); {tally.ran} cases of this run "
-                "are saved: rerun to continue, or use --executor serial to find the case that "
-                "crashes"
-            ) from None
-        raise
+    except ex.lost as exc:
+        raise StudyError(
+            f"{spec.source}: a worker process died ({exc}); {tally.ran} cases of this run "
+            "are saved: rerun to continue, or use --executor serial to find the case that "
+            "crashes"
+        ) from None
 
 
-def _drive(work: _Work, ex, store: Store, bar, tally: _Tally) -> None:
+def _drive(work: _Work, ex: Workers, store: Store, bar, tally: _Tally, flight: _InFlight) -> None:
     """Claim, submit and record chunks until no wanted case is left to this run.
 
     At most two chunks per worker are claimed ahead. Cases another live run
@@ -294,17 +320,18 @@ def _drive(work: _Work, ex, store: Store, bar, tally: _Tally) -> None:
     held: list[str] = []
     window = 2 * max(1, ex.workers)
     while True:
-        while queue and ex.in_flight < window:
+        while queue and len(flight.futures) < window:
             task, cases = queue.popleft()
             claimed, waiting = store.claim({cid: work.wanted[cid] for cid, _ in cases})
             held += waiting
             _by_others(len(cases) - len(claimed) - len(waiting), bar, tally)
             mine = set(claimed)
             if mine:
-                ex.submit((task, [(cid, p) for cid, p in cases if cid in mine]))
-        if ex.in_flight:
-            for chunk in ex.wait():
-                _record(chunk, work.unique, store, bar, tally)
+                chunk = [(cid, p) for cid, p in cases if cid in mine]
+                flight.futures.add(ex.executor.submit(run_chunk, task, chunk))
+        if flight.futures:
+            for future in flight.finished():
+                _record(future.result(), work.unique, store, bar, tally)
             continue
         if not held:
             return
