@@ -1,4 +1,4 @@
-"""The expression grammar of cbopt: tokenizer, parser to a typed tree, one evaluator.
+"""The expression grammar of cbopt: a tokenizer and a parser to a typed tree.
 
 Private module. Its users are `cbopt.angles` (angles and numbers on the command
 line) and `cbopt.study.values` (values in study files): both parse with
@@ -18,129 +18,46 @@ whitelists (a study's ``linspace``, ``range`` and distributions). The grammar::
     atom     := NUMBER | NAME | "(" expr ")"
 
 A unit applies to the whole expression before it and only angles take one. The
-tree is `Expression` (a quantity) over `Number`, `Name`, `Negate` and `Chain`
-nodes, plus `Call`, `Items` and `String` for calls. `evaluate` computes in IEEE
-double arithmetic, left to right, exactly as written.
+tree and its one evaluator, `evaluate` (re-exported here), are in
+`cbopt._expr_tree`.
 """
 
 from __future__ import annotations
 
 import math
 import re
-from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import NamedTuple
 
+from ._expr_tree import PI_NAMES as PI_NAMES
+from ._expr_tree import UNITS as UNITS
+from ._expr_tree import (
+    Call,
+    Chain,
+    Context,
+    Expression,
+    Items,
+    Name,
+    Negate,
+    Node,
+    Number,
+    String,
+    unknown_name,
+)
+from ._expr_tree import evaluate as evaluate
 from ._limits import short_text
 from .errors import ParameterError
+
+__all__ = ["MAX_NESTING", "evaluate", "is_bindable", "parse_call", "parse_expression"]
 
 MAX_NESTING = 100
 """Deepest parenthesis nesting the parser accepts (guards the recursion)."""
 
-PI_NAMES = frozenset({"pi", "π"})
-UNITS = frozenset({"deg", "°", "rad"})
 _NUMBER_RE = re.compile(r"(?:[0-9]+\.[0-9]*|\.[0-9]+|[0-9]+)(?:[eE][+-]?[0-9]+)?")
-_INTEGER_RE = re.compile(r"[0-9]+")
 _NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 _STRING_RE = re.compile(r"'[^']*'|\"[^\"]*\"")
 _OPERATORS = "+-*/()"
 _CALL_PUNCTUATION = ",[]"
 _ENDS = ("end", ",", ")", "]")  # what may follow a quantity inside a call (kinds or ops)
-
-
-# ---------------------------------------------------------------------------
-# The tree
-# ---------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, slots=True)
-class Number:
-    """A decimal literal as written (``text``) and its value."""
-
-    value: float
-    text: str
-
-
-@dataclass(frozen=True, slots=True)
-class Name:
-    """``pi``, ``π`` or a name the caller binds (a study variable)."""
-
-    name: str
-    pos: int
-
-
-@dataclass(frozen=True, slots=True)
-class Negate:
-    """An odd number of unary minus signs (even ones cancel when parsed)."""
-
-    operand: Node
-
-
-@dataclass(frozen=True, slots=True)
-class Chain:
-    """``first op1 x1 op2 x2 ...``, left-associative (ops of one precedence level)."""
-
-    first: Node
-    rest: tuple[tuple[str, Node], ...]
-
-
-Node = Number | Name | Negate | Chain
-
-
-@dataclass(frozen=True, slots=True)
-class Expression:
-    """A quantity: an arithmetic expression and its unit.
-
-    Attributes
-    ----------
-    body : Node
-    unit : str or None
-        ``"deg"``, ``"°"``, ``"rad"``, or None (radians for an angle).
-    text : str
-        The quantity as written.
-    kind : str
-        ``"angle"`` or ``"number"`` (what error messages call it).
-    """
-
-    body: Node
-    unit: str | None
-    text: str
-    kind: str
-
-    @property
-    def integer(self) -> int | None:
-        """The value if the quantity is an integer literal (``7``, ``-3``), else None."""
-        body, sign = self.body, 1
-        if isinstance(body, Negate):
-            body, sign = body.operand, -1
-        if self.unit is None and isinstance(body, Number) and _INTEGER_RE.fullmatch(body.text):
-            return sign * int(body.text)
-        return None
-
-
-@dataclass(frozen=True, slots=True)
-class String:
-    """A quoted string argument (``'random'``)."""
-
-    value: str
-    text: str
-
-
-@dataclass(frozen=True, slots=True)
-class Items:
-    """A bracketed list argument (``[1, 2, 3]``)."""
-
-    items: tuple[Expression | String, ...]
-    text: str
-
-
-@dataclass(frozen=True, slots=True)
-class Call:
-    """``name(arg, ...)``: a sweep function or distribution of a study value."""
-
-    name: str
-    args: tuple[Expression | String | Items, ...]
-    text: str
 
 
 # ---------------------------------------------------------------------------
@@ -157,18 +74,7 @@ class _Token(NamedTuple):
     end: int
 
 
-class _Context(NamedTuple):
-    """What is being parsed, for error messages."""
-
-    text: str
-    kind: str
-
-    def error(self, problem: str, hint: str = "") -> ParameterError:
-        """A one-line error naming the problem and quoting the input."""
-        return ParameterError(f"{problem} in {self.kind} {short_text(self.text)}{hint}")
-
-
-def _tokenize(ctx: _Context, calls: bool) -> list[_Token]:
+def _tokenize(ctx: Context, calls: bool) -> list[_Token]:
     """Split ``ctx.text`` into tokens, ending with an ``end`` token.
 
     Commas, brackets and quoted strings are tokens only where `calls` are parsed.
@@ -209,7 +115,7 @@ def _tokenize(ctx: _Context, calls: bool) -> list[_Token]:
     return tokens
 
 
-def _check_nesting(tokens: list[_Token], ctx: _Context) -> None:
+def _check_nesting(tokens: list[_Token], ctx: Context) -> None:
     """Raise if parentheses or brackets do not balance or nest too deep."""
     depth = 0
     for token in tokens:
@@ -235,7 +141,7 @@ def _check_nesting(tokens: list[_Token], ctx: _Context) -> None:
 class _Parser:
     """Build the tree of a token list by recursive descent; one instance per text."""
 
-    def __init__(self, tokens: list[_Token], ctx: _Context, names: bool) -> None:
+    def __init__(self, tokens: list[_Token], ctx: Context, names: bool) -> None:
         self.tokens = tokens
         self.ctx = ctx
         self.names = names  # other names than pi may be bound at evaluation
@@ -379,12 +285,12 @@ class _Parser:
         return self.quantity(_ENDS)
 
 
-def _start(text: object, kind: str, calls: bool) -> tuple[_Context, list[_Token]]:
+def _start(text: object, kind: str, calls: bool) -> tuple[Context, list[_Token]]:
     if not isinstance(text, str):
         raise ParameterError(f"{kind} must be given as a string, got {type(text).__name__}")
     if not text.strip():
         raise ParameterError(f"{kind} {short_text(text)} is empty")
-    ctx = _Context(text, kind)
+    ctx = Context(text, kind)
     tokens = _tokenize(ctx, calls)
     _check_nesting(tokens, ctx)
     return ctx, tokens
@@ -439,103 +345,5 @@ def is_bindable(name: str) -> bool:
     """
     if not isinstance(name, str) or not _NAME_RE.fullmatch(name):
         return False
-    tokens = _tokenize(_Context(name, "name"), calls=False)
+    tokens = _tokenize(Context(name, "name"), calls=False)
     return len(tokens) == 2 and tokens[0].kind == "name" and name not in PI_NAMES
-
-
-def free_names(expr: Expression) -> tuple[str, ...]:
-    """The names other than pi that `expr` uses, in order of appearance.
-
-    Examples
-    --------
-    >>> free_names(parse_expression("(s + d)/2 - s", names=True))
-    ('s', 'd')
-    """
-    out: dict[str, None] = {}
-    stack: list[Node] = [expr.body]
-    while stack:
-        node = stack.pop()
-        if isinstance(node, Name) and node.name not in PI_NAMES:
-            out[node.name] = None
-        elif isinstance(node, Negate):
-            stack.append(node.operand)
-        elif isinstance(node, Chain):
-            stack += [x for _, x in reversed(node.rest)] + [node.first]
-    return tuple(out)
-
-
-# ---------------------------------------------------------------------------
-# The evaluator
-# ---------------------------------------------------------------------------
-
-
-def unknown_name(ctx: _Context, name: str, names: Mapping[str, float] | None) -> ParameterError:
-    """The error for a name that is neither pi nor bound."""
-    if name.lower() in PI_NAMES | UNITS:
-        hint = f"; did you mean {name.lower()!r}?"
-    else:
-        hint = " (the only name allowed is 'pi')" if names is None else ""
-    return ctx.error(f"unknown name {name!r}", hint)
-
-
-def evaluate(expr: Expression, names: Mapping[str, float] | None = None) -> float:
-    """The value of `expr` (radians for an angle), with `names` bound.
-
-    Parameters
-    ----------
-    expr : Expression
-        From `parse_expression` or an argument of `parse_call`.
-    names : mapping of str to float, optional
-        Values of the names `expr` may use besides pi (None: pi only).
-
-    Raises
-    ------
-    ParameterError
-        On a name that is neither pi nor in `names` (checked first:
-        `free_names` lists them), division by zero or a result that is not finite.
-
-    Examples
-    --------
-    >>> evaluate(parse_expression("(s + 1) deg", names=True), {"s": 29.0}) == math.pi / 6
-    True
-    """
-    ctx = _Context(expr.text, expr.kind)
-    for name in free_names(expr):  # an unbound name is the error, whatever else there is
-        if names is None or name not in names:
-            raise unknown_name(ctx, name, names)
-    value = _value(expr.body, ctx, names)
-    if expr.unit in ("deg", "°"):
-        value = _finite(value * math.pi / 180.0, ctx)
-    return float(value)
-
-
-def _finite(value: float, ctx: _Context) -> float:
-    if not math.isfinite(value):
-        raise ctx.error("result is not finite (overflow)")
-    return value
-
-
-def _value(node: Node, ctx: _Context, names: Mapping[str, float] | None) -> float:
-    if isinstance(node, Number):
-        return node.value
-    if isinstance(node, Name):
-        if node.name in PI_NAMES:
-            return math.pi
-        return names[node.name]  # type: ignore[index]  (bound: checked in `evaluate`)
-    if isinstance(node, Negate):
-        return -_value(node.operand, ctx, names)
-    value = _value(node.first, ctx, names)
-    for op, operand in node.rest:
-        rhs = _value(operand, ctx, names)
-        if op == "+":
-            value = value + rhs
-        elif op == "-":
-            value = value - rhs
-        elif op == "*":
-            value = value * rhs
-        elif rhs == 0.0:
-            raise ctx.error("division by zero")
-        else:
-            value = value / rhs
-        value = _finite(value, ctx)
-    return value

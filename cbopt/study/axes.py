@@ -19,7 +19,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .._angle_expr import Call, Expression, Items, String, evaluate, parse_call, parse_expression
+from .._angle_expr import parse_call, parse_expression
+from .._expr_tree import Call, Expression, Items, String, evaluate
 from ..errors import ParameterError
 from .errors import StudyError
 from .values import (
@@ -39,6 +40,18 @@ from .values import (
 
 if TYPE_CHECKING:
     from .registry import Param
+
+__all__ = [
+    "AXIS_CALLS",
+    "DISTRIBUTIONS",
+    "Axis",
+    "Distribution",
+    "IntRange",
+    "Linspace",
+    "Listed",
+    "parse_axis",
+    "parse_distribution",
+]
 
 AXIS_CALLS = {"linspace": ("angle", "number"), "range": ("int",)}
 """Functions that write a sweep axis, and the parameter kinds they give."""

@@ -132,26 +132,29 @@ class _Plot(_Table):
 Boundary = Annotated[Text, AfterValidator(_boundary)]
 
 
-class OutcomeMap(_Plot):
-    KIND: ClassVar[str] = "outcome_map"
-    kind: Literal["outcome_map"]
+class _XY(_Plot):
+    """Options of a plot over two axes (their fields come first)."""
+
     x: Text
     y: Text
     xlabel: Text | None = None
     ylabel: Text | None = None
+
+
+class _Map(_XY):
     boundary: Boundary | None = None
+
+
+class OutcomeMap(_Map):
+    KIND: ClassVar[str] = "outcome_map"
+    kind: Literal["outcome_map"]
     metric: Text | None = None
     title: Text | None = None
 
 
-class StabilityMap(_Plot):
+class StabilityMap(_Map):
     KIND: ClassVar[str] = "stability_map"
     kind: Literal["stability_map"]
-    x: Text
-    y: Text
-    xlabel: Text | None = None
-    ylabel: Text | None = None
-    boundary: Boundary | None = None
     equilibrium: Text
     title: Text | None = None
 
@@ -169,13 +172,9 @@ class LossMatrix(_Plot):
     title: Text | None = None
 
 
-class Line(_Plot):
+class Line(_XY):
     KIND: ClassVar[str] = "line"
     kind: Literal["line"]
-    x: Text
-    y: Text
-    xlabel: Text | None = None
-    ylabel: Text | None = None
     title: Text | None = None
 
 

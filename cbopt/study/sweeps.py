@@ -25,6 +25,8 @@ from .registry import Param
 from .schema import SWEEP_MODES, SweepTable
 from .values import MAX_CASES, Scalar, Value, parse_value
 
+__all__ = ["MODES", "Row", "Sweep", "build_sweep", "flatten_table", "short_name"]
+
 MODES = SWEEP_MODES
 
 Row = tuple[tuple[str, Value], ...]

@@ -36,12 +36,27 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
-from .._angle_expr import Expression, evaluate, free_names, is_bindable, parse_expression
+from .._angle_expr import is_bindable, parse_expression
+from .._expr_tree import Expression, evaluate, free_names
 from ..errors import ParameterError
 from .errors import StudyError
 
 if TYPE_CHECKING:
     from .registry import Param
+
+__all__ = [
+    "MAX_CASES",
+    "SCALAR_KINDS",
+    "VECTOR_KINDS",
+    "PerAgent",
+    "Scalar",
+    "Value",
+    "check_bounds",
+    "check_form",
+    "noun",
+    "parse_value",
+    "show",
+]
 
 MAX_CASES = 5_000_000
 """Most cases of one sweep (and values of one axis), checked before any list is built."""
