@@ -101,46 +101,31 @@ def describe(values: list) -> str:
 
 # ------------------------------------------------------------------ axes
 @dataclass(frozen=True)
-class Axis:
-    """The values of one swept parameter (`path`: its key path)."""
+class Listed:
+    """A TOML list of values (every axis has `path`, `size`, `values` and `describe`)."""
 
     path: str
-
-    @property
-    def size(self) -> int:
-        """Number of values."""
-        raise NotImplementedError
-
-    def values(self) -> list[Value]:
-        """The values, each with its key path (``<path>[i]``)."""
-        raise NotImplementedError
-
-    def describe(self) -> str:
-        """A short description (``"73 values from 0 to 6.28319"``)."""
-        raise NotImplementedError
-
-
-@dataclass(frozen=True)
-class Listed(Axis):
-    """A TOML list of values."""
-
     items: tuple[Value, ...] = ()
 
     @property
     def size(self) -> int:
+        """Number of values."""
         return len(self.items)
 
     def values(self) -> list[Value]:
+        """The values, each with its key path (``<path>[i]``)."""
         return list(self.items)
 
     def describe(self) -> str:
+        """A short description (``"73 values from 0 to 6.28319"``)."""
         return describe([v.raw for v in self.items])
 
 
 @dataclass(frozen=True)
-class Linspace(Axis):
+class Linspace:
     """``linspace(start, stop, count)``: `count` evenly spaced numbers, both ends included."""
 
+    path: str
     kind: str = "number"
     start: float = 0.0
     stop: float = 0.0
@@ -164,9 +149,10 @@ class Linspace(Axis):
 
 
 @dataclass(frozen=True)
-class IntRange(Axis):
+class IntRange:
     """``range(start, stop, step)``: integers from `start`, `stop` excluded."""
 
+    path: str
     start: int = 0
     stop: int = 0
     step: int = 1
@@ -190,6 +176,10 @@ class IntRange(Axis):
         if self.size > 3:
             return _span(self.size, min(self.start, self.last), max(self.start, self.last))
         return describe([v.raw for v in self.values()])
+
+
+Axis = Listed | Linspace | IntRange
+"""The values of one swept parameter."""
 
 
 def parse_axis(param: Param, raw: object, path: str, name: str) -> Axis:

@@ -109,8 +109,12 @@ class _Table(BaseModel):
 
 # ------------------------------------------------------------------ plots
 class _Plot(_Table):
-    KIND: ClassVar[str] = ""
     UNKNOWN: ClassVar[str] = "unknown option of {kind}; known: {keys}"
+
+    @classmethod
+    def kind_name(cls) -> str:
+        """The plot kind (the value of its ``kind`` key)."""
+        return typing.get_args(cls.model_fields["kind"].annotation)[0]
 
     @classmethod
     def keys(cls) -> tuple[str, ...]:
@@ -118,11 +122,11 @@ class _Plot(_Table):
 
     @classmethod
     def unknown(cls, key: str) -> str:
-        return cls.UNKNOWN.format(kind=cls.KIND, keys=", ".join(cls.keys()))
+        return cls.UNKNOWN.format(kind=cls.kind_name(), keys=", ".join(cls.keys()))
 
     @classmethod
     def missing(cls, key: str) -> tuple[str, bool]:
-        return f"{cls.KIND} needs {key} = ...", True
+        return f"{cls.kind_name()} needs {key} = ...", True
 
     def options(self) -> tuple[tuple[str, str], ...]:
         """The options given, in the order of `keys`."""
@@ -146,40 +150,37 @@ class _Map(_XY):
 
 
 class OutcomeMap(_Map):
-    KIND: ClassVar[str] = "outcome_map"
     kind: Literal["outcome_map"]
     metric: Text | None = None
     title: Text | None = None
 
 
 class StabilityMap(_Map):
-    KIND: ClassVar[str] = "stability_map"
     kind: Literal["stability_map"]
     equilibrium: Text
     title: Text | None = None
 
 
 class Histogram(_Plot):
-    KIND: ClassVar[str] = "histogram"
     kind: Literal["histogram"]
     metric: Text | None = None
     title: Text | None = None
 
 
 class LossMatrix(_Plot):
-    KIND: ClassVar[str] = "loss_matrix"
     kind: Literal["loss_matrix"]
     title: Text | None = None
 
 
 class Line(_XY):
-    KIND: ClassVar[str] = "line"
     kind: Literal["line"]
     title: Text | None = None
 
 
 PLOTS: tuple[type[_Plot], ...] = (OutcomeMap, StabilityMap, Histogram, LossMatrix, Line)
-PLOT_OPTIONS = {m.KIND: {k: m.model_fields[k].is_required() for k in m.keys()} for m in PLOTS}
+PLOT_OPTIONS = {
+    m.kind_name(): {k: m.model_fields[k].is_required() for k in m.keys()} for m in PLOTS
+}
 """Plot kind -> option -> whether it is required."""
 
 
@@ -399,7 +400,7 @@ def _walk(loc: tuple) -> tuple[list, list, type[_Table] | None]:
         if item == "[key]":
             continue
         if typing.get_origin(tp) in (typing.Union, types.UnionType):
-            tp = next(m for m in typing.get_args(tp) if m.KIND == item)  # a plot's kind
+            tp = next(m for m in typing.get_args(tp) if m.kind_name() == item)  # a plot's kind
             continue
         path.append(item)
         owners.append(tp if isinstance(tp, type) and issubclass(tp, _Table) else None)
