@@ -4,8 +4,10 @@ Private module; the public API is `cbopt.models`, which re-exports every name.
 
 The CasADi Functions of `cbopt.models.CBModel` evaluate one state at a time;
 these functions compute the same quantities in numpy for many samples at once,
-for post-processing trajectories and classifying outcomes. Conventions (state
-layout, angles in (-pi, pi], similarity coordinates) are those of `cbopt.models`.
+for post-processing trajectories and classifying outcomes. Both are built from
+the one statement of the law in `cbopt._law` (here with its numpy ops).
+Conventions (state layout, angles in (-pi, pi], similarity coordinates) are
+those of `cbopt.models`.
 """
 
 from __future__ import annotations
@@ -14,8 +16,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from . import _law as law
+from ._law import NUMPY
+
 if TYPE_CHECKING:  # annotation only: cbopt.models imports this module
     from .models import GraphStructure
+
+
+def _arcs(states: np.ndarray, targets: np.ndarray) -> law.Arcs:
+    return law.arcs(NUMPY, states[..., 0], states[..., 1], states[..., 2], targets)
 
 
 def shape_numeric(states: np.ndarray, targets: np.ndarray):
@@ -25,67 +34,73 @@ def shape_numeric(states: np.ndarray, targets: np.ndarray):
     Used to post-process trajectories, where evaluating the CasADi Function
     sample by sample would dominate the run time. Tests hold the two equal.
     """
-    pos, phi = states[..., :2], states[..., 2]
-    d = pos[..., targets, :] - pos
-    los = np.arctan2(d[..., 1], d[..., 0])
-    kappa = _wrap_np(los - phi)
-    theta = _wrap_np(los + np.pi - phi[..., targets])
-    return kappa, theta, np.hypot(d[..., 0], d[..., 1])
+    a = _arcs(states, targets)
+    return np.arctan2(a.sin_kappa, a.cos_kappa), np.arctan2(a.sin_theta, a.cos_theta), a.rho
 
 
 def shape_controls_numeric(states: np.ndarray, targets: np.ndarray, alpha, mu):
-    """`shape_numeric` and `controls_numeric` together, with 4 angles per arc.
+    """`shape_numeric` and the CB steering of the same states, together.
 
     Works with unit vectors (sines and cosines of kappa and theta from cross and
     dot products), so it needs only cos/sin of the headings and two arctan2 per
-    arc: ~2.5x faster than the two functions, and equal to them to rounding.
+    arc.
 
     Returns
     -------
     kappa, theta, rho, u : ndarray, shape (..., n)
     """
-    px, py, phi = states[..., 0], states[..., 1], states[..., 2]
-    dx, dy = px[..., targets] - px, py[..., targets] - py
-    rho = np.hypot(dx, dy)
-    ex, ey = dx / rho, dy / rho
-    hx, hy = np.cos(phi), np.sin(phi)
-    hxt, hyt = hx[..., targets], hy[..., targets]
-    sk, ck = hx * ey - hy * ex, hx * ex + hy * ey
-    st, ct = hyt * ex - hxt * ey, -(hxt * ex + hyt * ey)
+    a = _arcs(states, targets)
     alpha, mu = np.asarray(alpha, dtype=float), np.asarray(mu, dtype=float)
-    u = mu * (sk * np.cos(alpha) - ck * np.sin(alpha)) + (sk + st) / rho
-    return np.arctan2(sk, ck), np.arctan2(st, ct), rho, u
+    u = law.steering(
+        a.sin_kappa, a.cos_kappa, a.sin_theta, a.inv_rho, np.cos(alpha), np.sin(alpha), mu
+    )
+    kappa, theta = np.arctan2(a.sin_kappa, a.cos_kappa), np.arctan2(a.sin_theta, a.cos_theta)
+    return kappa, theta, a.rho, u
 
 
 def controls_numeric(kappa, theta, rho, alpha, mu) -> np.ndarray:
     """Numeric twin of `CBModel.controls` from shape variables (paper eq. 6)."""
-    return mu * np.sin(kappa - alpha) + (np.sin(kappa) + np.sin(theta)) / rho
+    kappa, alpha = np.asarray(kappa, dtype=float), np.asarray(alpha, dtype=float)
+    return law.steering(
+        np.sin(kappa),
+        np.cos(kappa),
+        np.sin(theta),
+        1.0 / np.asarray(rho, dtype=float),
+        np.cos(alpha),
+        np.sin(alpha),
+        np.asarray(mu, dtype=float),
+    )
 
 
-def _similarity_arcs(w: np.ndarray, structure: GraphStructure) -> np.ndarray:
-    """Arc vectors ``z_target - z`` (K, n), complex, of similarity states w (K, 2 nfree)."""
+def _similarity_positions(w: np.ndarray, structure: GraphStructure) -> tuple[np.ndarray, ...]:
+    """x and y (K, n) of every agent from the free similarity coordinates w (K, 2 nfree)."""
     st = structure
-    big = np.zeros((w.shape[0], st.n), dtype=complex)
-    big[:, [st.targets[r] for r in st.references]] = 1.0
-    big[:, st.free] = w[:, 0::2] + 1j * w[:, 1::2]
-    return big[:, list(st.targets)] - big
+    wx, wy = np.zeros((w.shape[0], st.n)), np.zeros((w.shape[0], st.n))
+    wx[:, [st.targets[r] for r in st.references]] = 1.0
+    wx[:, st.free], wy[:, st.free] = w[:, 0::2], w[:, 1::2]
+    return wx, wy
 
 
 def similarity_lengths(w: np.ndarray, structure: GraphStructure) -> np.ndarray:
     """rho_tilde (K, n) of similarity states w (K, 2 nfree), without theta or velocities."""
-    return np.abs(_similarity_arcs(w, structure))
+    wx, wy = _similarity_positions(w, structure)
+    dx, dy = law.arc_vectors(NUMPY, wx, wy, structure.targets)
+    return np.hypot(dx, dy)
 
 
 def similarity_features(w: np.ndarray, structure: GraphStructure, alpha: np.ndarray):
     """cos theta, sin theta, rho_tilde (each (K, n)) and the unit velocities (K, n).
 
-    The same quantities as `similarity_shape_numeric` with ``cos theta`` and
-    ``sin theta`` taken directly from the complex ratio whose angle is theta
-    (no arctan, cos or sin: equal to rounding).
+    The same quantities as `similarity_shape_numeric`, with ``cos theta`` and
+    ``sin theta`` as computed (no arctan): the velocities are complex numbers
+    ``vx + 1j vy`` in the similarity frame.
     """
-    z, r, v = _theta_ratio(w, structure, alpha)
-    z /= np.abs(z)
-    return z.real, z.imag, r, v
+    wx, wy = _similarity_positions(w, structure)
+    alpha = np.asarray(alpha, dtype=float)
+    sin_t, cos_t, r, vx, vy = law.similarity_shape(
+        NUMPY, wx, wy, np.cos(alpha), np.sin(alpha), structure.targets
+    )
+    return cos_t, sin_t, r, vx + 1j * vy
 
 
 def similarity_shape_numeric(w: np.ndarray, structure: GraphStructure, alpha: np.ndarray):
@@ -95,17 +110,5 @@ def similarity_shape_numeric(w: np.ndarray, structure: GraphStructure, alpha: np
     array). Returns theta (K, n), rho_tilde (K, n) and the unit velocities as
     complex numbers (K, n), all in the similarity frame.
     """
-    z, r, v = _theta_ratio(w, structure, alpha)
-    return np.angle(z), r, v
-
-
-def _theta_ratio(w: np.ndarray, structure: GraphStructure, alpha: np.ndarray):
-    """The complex ratio whose angle is theta, rho_tilde and the unit velocities (K, n)."""
-    d = _similarity_arcs(w, structure)
-    r = np.abs(d)
-    v = np.exp(-1j * np.asarray(alpha)) * d / r
-    return -d / v[:, list(structure.targets)], r, v
-
-
-def _wrap_np(a: np.ndarray) -> np.ndarray:
-    return np.arctan2(np.sin(a), np.cos(a))
+    cos_t, sin_t, r, v = similarity_features(w, structure, alpha)
+    return np.arctan2(sin_t, cos_t), r, v

@@ -53,6 +53,7 @@ __all__ = [
     "parse_assignments",
     "parse_number",
     "wrap",
+    "wrap_smooth",
 ]
 
 TAU = 2.0 * math.pi
@@ -201,6 +202,32 @@ def wrap(angle):
     if isinstance(angle, np.generic):
         return result[()]
     return result
+
+
+def wrap_smooth(angle, ops):
+    """Wrap symbolic angles: ``atan2(sin angle, cos angle)``, in ``[-pi, pi]``.
+
+    The version of `wrap` for expressions (CasADi SX or MX in models and NLP
+    constraints): smooth away from the odd multiples of pi, with derivative 1,
+    and built from the back end's own functions. Equal to `wrap` up to rounding
+    (``-pi`` may come back as ``-pi``).
+
+    Parameters
+    ----------
+    angle
+        Angle expression(s) in radians.
+    ops
+        The back end's math namespace, with ``sin``, ``cos`` and ``atan2``
+        (`numpy` works too, through an object with ``atan2 = numpy.arctan2``).
+
+    Examples
+    --------
+    >>> class Ops:
+    ...     sin, cos, atan2 = staticmethod(np.sin), staticmethod(np.cos), staticmethod(np.arctan2)
+    >>> round(float(wrap_smooth(np.float64(3 * math.pi / 2), Ops)), 12)
+    -1.570796326795
+    """
+    return ops.atan2(ops.sin(angle), ops.cos(angle))
 
 
 def _trimmed(value: float, decimals: int) -> str:

@@ -42,11 +42,13 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from ._shape_numeric import _wrap_np as _wrap_np
+from . import _law as law
+from ._law import CASADI
 from ._shape_numeric import controls_numeric as controls_numeric
 from ._shape_numeric import shape_controls_numeric as shape_controls_numeric
 from ._shape_numeric import shape_numeric as shape_numeric
 from ._shape_numeric import similarity_shape_numeric as similarity_shape_numeric
+from .angles import wrap_smooth
 from .graph import PursuitGraph
 
 _EXPAND_LIMIT = 64  # expand MX to SX below this size (SX VM wins only for small n)
@@ -131,27 +133,25 @@ def tree_prefix_sum(values: ca.MX | np.ndarray, parent: np.ndarray) -> ca.MX | n
         anc = new
 
 
-def _take(v: ca.MX, idx) -> ca.MX:
-    """``v[idx]`` of a column vector as a column (CasADi returns rows for 1x1 inputs)."""
-    idx = list(idx)
-    return ca.reshape(v[idx], len(idx), 1)
-
-
-def _rot_minus(alpha: ca.MX, ex: ca.MX, ey: ca.MX) -> tuple[ca.MX, ca.MX]:
-    """Rotate the vectors (ex, ey) by -alpha (elementwise)."""
-    c, s = ca.cos(alpha), ca.sin(alpha)
-    return c * ex + s * ey, -s * ex + c * ey
-
-
 def _maybe_expand(f: ca.Function, n: int) -> ca.Function:
     return f.expand() if n <= _EXPAND_LIMIT else f
+
+
+def _columns(x: ca.MX, n: int) -> tuple[ca.MX, ca.MX, ca.MX]:
+    """x, y and heading of every agent (columns) of a flat full state ``x[3n]``."""
+    xm = ca.reshape(x, 3, n)
+    return xm[0, :].T, xm[1, :].T, xm[2, :].T
 
 
 @dataclass(frozen=True)
 class CBModel:
     """All symbolic models of one graph structure (built lazily, then reused).
 
-    Obtain one with `model_for`; never build it inside a loop.
+    Every model is built from the one statement of the CB law in the private
+    `cbopt._law` (shape variables, steering law, shape dynamics), so the full
+    model, the fast right-hand side that simulations integrate, the shape
+    models and their Jacobians cannot drift apart. Obtain one with `model_for`;
+    never build it inside a loop.
     """
 
     structure: GraphStructure
@@ -162,25 +162,21 @@ class CBModel:
         return self.structure.n
 
     # ------------------------------------------------------------------ full model
-    def _full_expressions(self):
-        n, tgt = self.n, list(self.structure.targets)
+    def _full_expressions(self, hoisted: bool = False):
+        n = self.n
         x = ca.MX.sym("x", 3 * n)
-        p = ca.MX.sym("p", 2 * n)
-        xm = ca.reshape(x, 3, n)
-        px, py, phi = xm[0, :].T, xm[1, :].T, xm[2, :].T
-        alpha, mu = p[:n], p[n:]
-        dx, dy = _take(px, tgt) - px, _take(py, tgt) - py
-        rho = ca.sqrt(dx**2 + dy**2)
-        hx, hy = ca.cos(phi), ca.sin(phi)
-        hxt, hyt = _take(hx, tgt), _take(hy, tgt)
-        # sin/cos kappa: heading of i to line of sight; sin theta: heading of j to -d
-        sk = (hx * dy - hy * dx) / rho
-        ck = (hx * dx + hy * dy) / rho
-        st = (hyt * dx - hxt * dy) / rho
-        ct = -(hxt * dx + hyt * dy) / rho
-        u = mu * (sk * ca.cos(alpha) - ck * ca.sin(alpha)) + (sk + st) / rho
+        if hoisted:
+            p = ca.MX.sym("q", 3 * n)
+            cos_a, sin_a, mu = p[:n], p[n : 2 * n], p[2 * n :]
+        else:
+            p = ca.MX.sym("p", 2 * n)
+            cos_a, sin_a, mu = ca.cos(p[:n]), ca.sin(p[:n]), p[n:]
+        px, py, phi = _columns(x, n)
+        hx, hy, u, arcs = law.full_dynamics(
+            CASADI, px, py, phi, cos_a, sin_a, mu, self.structure.targets
+        )
         xdot = ca.reshape(ca.horzcat(hx, hy, u).T, 3 * n, 1)
-        return x, p, xdot, u, (sk, ck, st, ct, rho)
+        return x, p, xdot, u, arcs
 
     @cached_property
     def dynamics(self) -> ca.Function:
@@ -188,6 +184,18 @@ class CBModel:
         x, p, xdot, _, _ = self._full_expressions()
         f = ca.Function("cb_dynamics", [x, p], [xdot], ["x", "p"], ["xdot"])
         return _maybe_expand(f, self.n)
+
+    @cached_property
+    def hoisted_dynamics(self) -> ca.Function:
+        """The full model with hoisted parameters: ``(x[3n], q[3n]) -> xdot[3n]``.
+
+        ``q = [cos alpha; sin alpha; mu]`` (`cbopt.rhs.hoisted_parameters`), so an
+        evaluation computes only cos and sin of the headings and one square root
+        per arc. The same expressions as `dynamics`; an MX Function, which
+        `cbopt.rhs.fast_dynamics` expands or compiles for simulation.
+        """
+        x, q, xdot, _, _ = self._full_expressions(hoisted=True)
+        return ca.Function("cb_fast_dynamics", [x, q], [xdot], ["x", "q"], ["xdot"])
 
     @cached_property
     def dynamics_jacobian(self) -> ca.Function:
@@ -206,9 +214,9 @@ class CBModel:
     @cached_property
     def shape(self) -> ca.Function:
         """Shape variables ``x -> kappa[n], theta[n], rho[n]`` (paper eq. 3)."""
-        x, _, _, _, (sk, ck, st, ct, rho) = self._full_expressions()
-        kappa, theta = ca.atan2(sk, ck), ca.atan2(st, ct)
-        f = ca.Function("cb_shape", [x], [kappa, theta, rho], ["x"], ["kappa", "theta", "rho"])
+        x, _, _, _, a = self._full_expressions()
+        kappa, theta = ca.atan2(a.sin_kappa, a.cos_kappa), ca.atan2(a.sin_theta, a.cos_theta)
+        f = ca.Function("cb_shape", [x], [kappa, theta, a.rho], ["x"], ["kappa", "theta", "rho"])
         return _maybe_expand(f, self.n)
 
     # ------------------------------------------------------------- shape dynamics
@@ -218,20 +226,45 @@ class CBModel:
 
         ``(kappa, theta, rho, p) -> kappa_dot, theta_dot, rho_dot`` in real time.
         """
-        n, tgt = self.n, list(self.structure.targets)
+        n = self.n
         kappa, theta, rho = (ca.MX.sym(s, n) for s in ("kappa", "theta", "rho"))
         p = ca.MX.sym("p", 2 * n)
         alpha, mu = p[:n], p[n:]
-        w = (ca.sin(kappa) + ca.sin(theta)) / rho
-        u = mu * ca.sin(kappa - alpha) + w
+        rates = law.shape_rates(
+            CASADI,
+            ca.sin(kappa),
+            ca.cos(kappa),
+            ca.sin(theta),
+            ca.cos(theta),
+            1.0 / rho,
+            ca.cos(alpha),
+            ca.sin(alpha),
+            mu,
+            self.structure.targets,
+        )
         f = ca.Function(
             "cb_shape_dynamics",
             [kappa, theta, rho, p],
-            [w - u, w - _take(u, tgt), -ca.cos(kappa) - ca.cos(theta)],
+            list(rates),
             ["kappa", "theta", "rho", "p"],
             ["kappa_dot", "theta_dot", "rho_dot"],
         )
         return _maybe_expand(f, n)
+
+    def _manifold_expressions(self, lengths: str):
+        """Symbols theta, lengths, alpha and the manifold rates (`cbopt._law`)."""
+        n = self.n
+        theta, rho, alpha = (ca.MX.sym(s, n) for s in ("theta", lengths, "alpha"))
+        rates = law.manifold_rates(
+            CASADI,
+            ca.sin(theta),
+            ca.cos(theta),
+            1.0 / rho,
+            ca.cos(alpha),
+            ca.sin(alpha),
+            self.structure.targets,
+        )
+        return theta, rho, alpha, rates
 
     @cached_property
     def manifold_dynamics(self) -> ca.Function:
@@ -243,29 +276,23 @@ class CBModel:
         spurious transverse modes, which can be unstable (docs: theory,
         'The unconstrained-closure pitfall').
         """
-        n, tgt = self.n, list(self.structure.targets)
-        theta, rho, alpha = (ca.MX.sym(s, n) for s in ("theta", "rho", "alpha"))
-        s = (ca.sin(alpha) + ca.sin(theta)) / rho
+        theta, rho, alpha, rates = self._manifold_expressions("rho")
         f = ca.Function(
             "cb_manifold_dynamics",
             [theta, rho, alpha],
-            [s - _take(s, tgt), -ca.cos(alpha) - ca.cos(theta)],
+            list(rates),
             ["theta", "rho", "alpha"],
             ["theta_dot", "rho_dot"],
         )
-        return _maybe_expand(f, n)
+        return _maybe_expand(f, self.n)
 
     def _pure_shape_expressions(self):
-        n, st = self.n, self.structure
-        tgt, comp, refs = list(st.targets), list(st.component), list(st.references)
-        theta, rt, alpha = (ca.MX.sym(s, n) for s in ("theta", "rho_tilde", "alpha"))
-        c = ca.cos(alpha) + ca.cos(theta)
-        s = (ca.sin(alpha) + ca.sin(theta)) / rt
-        big_l = _take(c, refs)  # cos alpha_ref + cos theta_ref, per component
-        lam_dot = -big_l
-        theta_dot = s - _take(s, tgt)
-        rt_dot = -c + rt * _take(big_l, comp)
-        return theta, rt, alpha, theta_dot, rt_dot, lam_dot
+        st = self.structure
+        theta, rt, alpha, (theta_dot, rho_dot) = self._manifold_expressions("rho_tilde")
+        th_dot, rt_dot, lam_dot = law.rescaled_rates(
+            CASADI, theta_dot, rt, rho_dot, st.component, st.references
+        )
+        return theta, rt, alpha, th_dot, rt_dot, lam_dot
 
     @cached_property
     def pure_shape_dynamics(self) -> ca.Function:
@@ -300,25 +327,24 @@ class CBModel:
     def _similarity_expressions(self):
         st = self.structure
         n, nf = st.n, st.free.size
-        tgt, comp, refs = list(st.targets), list(st.component), list(st.references)
+        comp, refs = list(st.component), list(st.references)
         w = ca.MX.sym("w", 2, nf)
         alpha = ca.MX.sym("alpha", n)
         wf = self._w_full(w)
         wx, wy = wf[0, :].T, wf[1, :].T
-        dx, dy = _take(wx, tgt) - wx, _take(wy, tgt) - wy
-        r = ca.sqrt(dx**2 + dy**2)
-        vx, vy = _rot_minus(alpha, dx / r, dy / r)
-        rt2 = [tgt[k] for k in refs]
-        delta_x = _take(vx, rt2) - _take(vx, refs)
-        delta_y = _take(vy, rt2) - _take(vy, refs)
-        ddx, ddy = _take(delta_x, comp), _take(delta_y, comp)
-        wdx = vx - _take(_take(vx, refs), comp) - (wx * ddx - wy * ddy)
-        wdy = vy - _take(_take(vy, refs), comp) - (wx * ddy + wy * ddx)
+        sin_t, cos_t, r, vx, vy = law.similarity_shape(
+            CASADI, wx, wy, ca.cos(alpha), ca.sin(alpha), st.targets
+        )
+        take = CASADI.take
+        rt2 = [st.targets[k] for k in refs]
+        delta_x = take(vx, rt2) - take(vx, refs)
+        delta_y = take(vy, rt2) - take(vy, refs)
+        ddx, ddy = take(delta_x, comp), take(delta_y, comp)
+        wdx = vx - take(take(vx, refs), comp) - (wx * ddx - wy * ddy)
+        wdy = vy - take(take(vy, refs), comp) - (wx * ddy + wy * ddx)
         free = st.free.tolist()
-        wdot = ca.horzcat(_take(wdx, free), _take(wdy, free)).T if nf else ca.MX(2, 0)
-        st_ = (_take(vy, tgt) * dx - _take(vx, tgt) * dy) / r
-        ct_ = -(_take(vx, tgt) * dx + _take(vy, tgt) * dy) / r
-        theta = ca.atan2(st_, ct_)
+        wdot = ca.horzcat(take(wdx, free), take(wdy, free)).T if nf else ca.MX(2, 0)
+        theta = ca.atan2(sin_t, cos_t)
         return w, alpha, wdot, delta_x, delta_y, theta, r, vx, vy
 
     @cached_property
@@ -403,19 +429,19 @@ class CBModel:
         st = self.structure
         n = st.n
         x = ca.MX.sym("x", 3 * n)
-        xm = ca.reshape(x, 3, n)
-        px, py = xm[0, :].T, xm[1, :].T
+        px, py, _ = _columns(x, n)
         refs, comp = list(st.references), list(st.component)
+        take = CASADI.take
         rt2 = [st.targets[k] for k in refs]
         ddx, ddy = (
-            _take((_take(px, rt2) - _take(px, refs)), comp),
-            _take((_take(py, rt2) - _take(py, refs)), comp),
+            take((take(px, rt2) - take(px, refs)), comp),
+            take((take(py, rt2) - take(py, refs)), comp),
         )
-        zx, zy = px - _take(_take(px, refs), comp), py - _take(_take(py, refs), comp)
+        zx, zy = px - take(take(px, refs), comp), py - take(take(py, refs), comp)
         den = ddx**2 + ddy**2
         wx, wy = (zx * ddx + zy * ddy) / den, (zy * ddx - zx * ddy) / den
         free = st.free.tolist()
-        w = ca.horzcat(_take(wx, free), _take(wy, free)).T if free else ca.MX(2, 0)
+        w = ca.horzcat(take(wx, free), take(wy, free)).T if free else ca.MX(2, 0)
         return _maybe_expand(ca.Function("cb_w_from_x", [x], [w], ["x"], ["w"]), n)
 
     # -------------------------------------------------------- state from shape
@@ -432,6 +458,7 @@ class CBModel:
         st = self.structure
         n = st.n
         tgt, comp, refs = list(st.targets), list(st.component), list(st.references)
+        take = CASADI.take
         kappa, theta, rho = (ca.MX.sym(s, n) for s in ("kappa", "theta", "rho"))
         frame = ca.MX.sym("frame", 3, st.n_components)
         mask = np.ones(n)
@@ -440,28 +467,20 @@ class CBModel:
         parent = st.tree_parent
         # phi_i = phi_j + theta_i + pi - kappa_i along the tree to the reference
         inc = mask_dm * (theta + np.pi - kappa)
-        phi = _take(frame[2, :].T, comp) + tree_prefix_sum(inc, parent)
-        ang = _take(phi, tgt) + theta
+        phi = take(frame[2, :].T, comp) + tree_prefix_sum(inc, parent)
+        ang = take(phi, tgt) + theta
         steps = ca.horzcat(mask_dm * rho * ca.cos(ang), mask_dm * rho * ca.sin(ang)).T
         pos = frame[:2, :][:, comp] + tree_prefix_sum(steps, parent)
         x = ca.reshape(ca.vertcat(pos, phi.T), 3 * n, 1)
-        # closure: recompute the reference arcs from the reconstruction
-        rt2 = [tgt[k] for k in refs]
-        d = pos[:, rt2] - pos[:, refs]
-        rr = ca.sqrt(ca.sum1(d**2))
-        h1 = ca.vertcat(ca.cos(_take(phi, refs)).T, ca.sin(_take(phi, refs)).T)
-        h2 = ca.vertcat(ca.cos(_take(phi, rt2)).T, ca.sin(_take(phi, rt2)).T)
-        k_rec = ca.atan2(h1[0, :] * d[1, :] - h1[1, :] * d[0, :], ca.sum1(h1 * d))
-        t_rec = ca.atan2(h2[1, :] * d[0, :] - h2[0, :] * d[1, :], -ca.sum1(h2 * d))
-
-        def wrap(a):
-            return ca.atan2(ca.sin(a), ca.cos(a))
-
-        closure = ca.vertcat(
-            wrap(k_rec - _take(kappa, refs).T),
-            wrap(t_rec - _take(theta, refs).T),
-            rr - _take(rho, refs).T,
-        )
+        # closure: the reference arcs' shape recomputed from the reconstruction
+        a = law.arcs(CASADI, pos[0, :].T, pos[1, :].T, phi, tgt)
+        k_rec = ca.atan2(take(a.sin_kappa, refs), take(a.cos_kappa, refs))
+        t_rec = ca.atan2(take(a.sin_theta, refs), take(a.cos_theta, refs))
+        closure = ca.horzcat(
+            wrap_smooth(k_rec - take(kappa, refs), CASADI),
+            wrap_smooth(t_rec - take(theta, refs), CASADI),
+            take(a.rho, refs) - take(rho, refs),
+        ).T
         f = ca.Function(
             "cb_full_from_shape",
             [kappa, theta, rho, frame],

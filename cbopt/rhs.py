@@ -4,7 +4,9 @@ The full model (paper eqs. 1, 6; state layout of `cbopt.models`: agent i at
 ``x[3i:3i+3]`` = x, y, heading phi, world frame) with the parameters hoisted:
 ``q = [cos alpha; sin alpha; mu]`` (each of length n, see `hoisted_parameters`)
 instead of ``[alpha; mu]``, so an evaluation computes only cos and sin of the
-headings and one square root per arc.
+headings and one square root per arc. It is the model's own
+`cbopt.models.CBModel.hoisted_dynamics` (the same statement of the law as
+`CBModel.dynamics`), evaluated here as fast as the machine allows.
 
 Beyond `COMPILE_MIN_AGENTS` agents the Function is compiled by `cbopt.compiled`
 (CasADi-generated C with its AD Jacobian and directional derivatives, gcc with
@@ -22,8 +24,10 @@ import os
 import casadi as ca
 import numpy as np
 
+from . import _law as law
+from ._law import CASADI
 from .compiled import compiled
-from .models import GraphStructure, _take
+from .models import GraphStructure, model_for_structure
 from .sampling import arc_lengths_squared
 
 COMPILE_MIN_AGENTS = 1
@@ -52,23 +56,6 @@ def hoisted_parameters(alpha: np.ndarray, mu: np.ndarray) -> np.ndarray:
     return np.concatenate([np.cos(alpha), np.sin(alpha), np.asarray(mu, dtype=float)])
 
 
-def _expressions(structure: GraphStructure):
-    n, tgt = structure.n, list(structure.targets)
-    x, q = ca.MX.sym("x", 3 * n), ca.MX.sym("q", 3 * n)
-    xm = ca.reshape(x, 3, n)
-    px, py, phi = xm[0, :].T, xm[1, :].T, xm[2, :].T
-    cos_a, sin_a, mu = q[:n], q[n : 2 * n], q[2 * n :]
-    dx, dy = _take(px, tgt) - px, _take(py, tgt) - py
-    inv_rho = 1.0 / ca.sqrt(dx * dx + dy * dy)
-    hx, hy = ca.cos(phi), ca.sin(phi)
-    hxt, hyt = _take(hx, tgt), _take(hy, tgt)
-    sk = (hx * dy - hy * dx) * inv_rho  # sin kappa: heading of i to the line of sight
-    ck = (hx * dx + hy * dy) * inv_rho
-    st = (hyt * dx - hxt * dy) * inv_rho  # sin theta: target's heading to -line of sight
-    u = mu * (sk * cos_a - ck * sin_a) + (sk + st) * inv_rho
-    return x, q, ca.reshape(ca.horzcat(hx, hy, u).T, 3 * n, 1)
-
-
 @functools.lru_cache(maxsize=64)
 def fast_dynamics(structure: GraphStructure) -> tuple[ca.Function, str]:
     """Full model ``(x[3n], q[3n]) -> xdot[3n]`` and how it is evaluated.
@@ -80,8 +67,7 @@ def fast_dynamics(structure: GraphStructure) -> tuple[ca.Function, str]:
     str
         ``"compiled"``, ``"sx"`` (small systems) or ``"mx"`` (no compiler).
     """
-    x, q, xdot = _expressions(structure)
-    f = ca.Function("cb_fast_dynamics", [x, q], [xdot], ["x", "q"], ["xdot"])
+    f = model_for_structure(structure).hoisted_dynamics
     if structure.n < _compile_min_agents():
         return f.expand(), "sx"
     fast = compiled(f)
@@ -102,11 +88,10 @@ def arc_minima(structure: GraphStructure) -> ca.Function | None:
     for NaN: C's ``fmin`` (CasADi's ``mmin``) skips NaN, a sum keeps it. None
     without a compiler.
     """
-    n, tgt = structure.n, list(structure.targets)
+    n = structure.n
     x = ca.MX.sym("x", 3 * n)
     xm = ca.reshape(x, 3, n)
-    px, py = xm[0, :].T, xm[1, :].T
-    dx, dy = _take(px, tgt) - px, _take(py, tgt) - py
+    dx, dy = law.arc_vectors(CASADI, xm[0, :].T, xm[1, :].T, structure.targets)
     r2 = dx * dx + dy * dy
     row = ca.Function("cb_arc_min", [x], [ca.vertcat(ca.mmin(r2), ca.sum1(r2))])
     return compiled(row.map(ARC_BLOCK, "serial"), derivatives=False)

@@ -19,6 +19,9 @@ import math
 
 import numpy as np
 
+from . import _law as law
+from ._law import NUMPY
+
 OUTPUT_BUDGET = 25_000_000
 """Most values (samples x 3n) held in one integrator call's oversampled output."""
 CHEAP_VALUES = 200_000
@@ -167,18 +170,14 @@ def safe_steps(
     >>> bool(0.4995 <= h[0] <= 0.4996)  # (1 - 1e-3) / 2: the head-on limit
     True
     """
-    px, py, phi = states[:, 0::3], states[:, 1::3], states[:, 2::3]
-    dx, dy = px[:, targets] - px, py[:, targets] - py
-    rho = np.hypot(dx, dy)
     with np.errstate(divide="ignore", invalid="ignore"):
-        ex, ey = dx / rho, dy / rho
-        hx, hy = np.cos(phi), np.sin(phi)
-        sk, ck = hx * ey - hy * ex, hx * ex + hy * ey  # sin, cos kappa
-        st = hy[:, targets] * ex - hx[:, targets] * ey  # sin theta
-        ct = -(hx[:, targets] * ex + hy[:, targets] * ey)  # cos theta
+        arcs = law.arcs(NUMPY, states[:, 0::3], states[:, 1::3], states[:, 2::3], targets)
+        rho, sk, ck = arcs.rho, arcs.sin_kappa, arcs.cos_kappa
+        st, ct = arcs.sin_theta, arcs.cos_theta
         ca, sa = np.cos(alpha), np.sin(alpha)
         big_k = mu * np.where(ck * ca + sk * sa >= 0.0, np.abs(sk * ca - ck * sa), 1.0)
-        rate, w, a = -ck - ct, (sk + st) / rho, 2.0 * ct + ck
+        w = law.line_of_sight_rate(sk, st, arcs.inv_rho)
+        rate, a = -ck - ct, 2.0 * ct + ck
         gap = rho - d_c
         best = np.zeros(states.shape[0])
         for floor, room in ((np.full_like(gap, d_c), gap), (d_c + 0.5 * gap, 0.5 * gap)):

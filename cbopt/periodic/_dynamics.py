@@ -18,6 +18,7 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
+from .._law import line_of_sight_rate
 from ..angles import wrap
 from ..equilibria import circling
 from ..errors import ParameterError
@@ -213,7 +214,7 @@ def _setup(system: CBSystem, label: Label) -> _Setup:
     rho[idx] = eq.rho_tilde
     ref = g.components[g.component_of[b]].reference
     j = g.targets[b]
-    arc = (math.sin(alpha[j]) + math.sin(theta[j])) / rho[j]
+    arc = line_of_sight_rate(math.sin(alpha[j]), math.sin(theta[j]), 1.0 / rho[j])
     return _Setup(b, j, sign, float(wrap(alpha[ref])), tuple(theta), tuple(rho), arc)
 
 

@@ -10,10 +10,12 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from .._law import CASADI
+from ..angles import wrap_smooth
 from ..errors import ParameterError
 from ..graph import Label
 from ..linear import linearize, lqr_gain
-from ..models import GraphStructure, model_for_structure, shape_numeric
+from ..models import GraphStructure, controls_numeric, model_for_structure, shape_numeric
 from ..simulate import IntegratorMethod, Trajectory, call_integrator, simulate
 from ..system import CBSystem
 from .stations import (
@@ -45,9 +47,7 @@ def _closed_loop(
     kappa, theta, rho = model.shape(x)
     d_th, d_k = theta[b] - q[2 * n + 4], kappa[b] - q[2 * n]
     err = ca.vertcat(
-        ca.atan2(ca.sin(d_th), ca.cos(d_th)),
-        rho[b] / rho[ref] - q[2 * n + 5],
-        ca.atan2(ca.sin(d_k), ca.cos(d_k)),
+        wrap_smooth(d_th, CASADI), rho[b] / rho[ref] - q[2 * n + 5], wrap_smooth(d_k, CASADI)
     )
     raw = q[2 * n] + ca.dot(q[2 * n + 1 : 2 * n + 4], err)
     alpha_b = ca.fmin(ca.fmax(raw, q[2 * n + 6]), q[2 * n + 7])
@@ -331,5 +331,4 @@ def _controls(system: CBSystem, xs: np.ndarray, b: int, alpha_b: np.ndarray) -> 
     """u_b along a closed-loop run (paper eq. 6 with the commanded alpha_b)."""
     g = system.graph
     kappa, theta, rho = shape_numeric(xs.reshape(len(xs), g.n, 3), np.asarray(g.targets))
-    k, th, r = kappa[:, b], theta[:, b], rho[:, b]
-    return system.mu[b] * np.sin(k - alpha_b) + (np.sin(k) + np.sin(th)) / r
+    return controls_numeric(kappa[:, b], theta[:, b], rho[:, b], alpha_b, system.mu[b])

@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from .._law import CASADI
+from ..angles import wrap_smooth
 from ..errors import ParameterError
 from ..graph import Label
 from ..models import GraphStructure, model_for_structure, shape_numeric
@@ -87,9 +89,8 @@ def _steering_nlp(
     d_k = kappa[b] - a[big_n - 1]
     tol = pp[2 * n + 4]
     terminal = ca.vertcat(
-        (ca.atan2(ca.sin(d_th), ca.cos(d_th)) ** 2 + (rho[b] / rho[ref] - pp[2 * n + 2]) ** 2)
-        / tol**2,
-        ca.atan2(ca.sin(d_k), ca.cos(d_k)) / tol,
+        (wrap_smooth(d_th, CASADI) ** 2 + (rho[b] / rho[ref] - pp[2 * n + 2]) ** 2) / tol**2,
+        wrap_smooth(d_k, CASADI) / tol,
     )
     w = ca.vertcat(ca.vec(xs), a)
     g = ca.vertcat(gaps, ca.vec(path_grid), ca.vec(path_start), terminal)

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..angles import wrap
 from ..equilibria import Equilibrium, circling
 from ..errors import ParameterError
 from ..graph import Label
@@ -148,16 +149,12 @@ def station_error(station: BranchStation, states: np.ndarray) -> np.ndarray:
     b, ref = graph.index(station.label), graph.components[0].reference
     return np.stack(
         [
-            _wrap(theta[..., b] - station.theta),
+            wrap(theta[..., b] - station.theta),
             rho[..., b] / rho[..., ref] - station.rho_tilde,
-            _wrap(kappa[..., b] - station.alpha),
+            wrap(kappa[..., b] - station.alpha),
         ],
         axis=-1,
     )
-
-
-def _wrap(a):
-    return np.arctan2(np.sin(a), np.cos(a))
 
 
 def _centre(station: BranchStation, x: np.ndarray) -> np.ndarray:

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..angles import wrap
+
 
 @dataclass(frozen=True)
 class Boundary:
@@ -53,7 +55,7 @@ class Boundary:
             for axis, want in ((x, self.x_of(p)), (y, self.y_of(p))):
                 d = float(p[axis]) - want
                 if self.periodic:
-                    d = (d + np.pi) % (2 * np.pi) - np.pi
+                    d = wrap(d)
                 if abs(d) > 1e-9:
                     return f"{axis} is not the boundary's axis quantity"
         return None

@@ -1,0 +1,208 @@
+"""The CB pursuit law, written once for every back end (private module).
+
+The shape variables of an arc (paper eq. 3), the CB steering law (paper eq. 6)
+and the shape dynamics it induces (paper eqs. 2, 7, 8, 11-16) are written here
+once, against a tiny *ops* namespace: elementwise arithmetic comes from the
+operands themselves, and the namespace adds ``sin``, ``cos``, ``sqrt``,
+``atan2`` and a gather ``take(v, idx)`` (``v[idx]`` along the agents). One
+source then yields
+
+- CasADi expressions (`CASADI`: SX or MX column vectors, one vectorised
+  expression over all agents): `cbopt.models.CBModel` builds every model from
+  them, among them the full model, the fast right-hand side of `cbopt.rhs`
+  (bearing angles hoisted) and their exact Jacobians;
+- numpy arrays (`NUMPY`: shape (..., n), gathered along the last axis): the
+  numpy twins of `cbopt._shape_numeric` and the safe-step bound of
+  `cbopt.sampling`;
+- expressions of any other back end with such a namespace (numpy object
+  arrays of heyoka expressions support the arithmetic and the gather as they are).
+
+Conventions are those of `cbopt.models`: agent i pursues ``targets[i]`` and every
+arc is named by its pursuer; kappa is the angle from i's heading to the line of
+sight i -> j, theta (the paper's theta_ji) the angle from j's heading to the line
+of sight j -> i, both counter-clockwise; ``rho = |r_j - r_i|``. The bearing angles
+enter as ``cos alpha`` and ``sin alpha``, so a back end that evaluates the law
+often computes them once.
+
+Variants of the law (a saturated turn rate, parameter mismatch, heterogeneous
+speeds) belong here: `steering` (and, for speeds, `arcs` and
+`line_of_sight_rate`) change once, and every model and twin follows.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import casadi as ca
+import numpy as np
+
+
+class NumpyOps:
+    """The ops of numpy arrays of shape (..., n): gathers along the last axis."""
+
+    sin = staticmethod(np.sin)
+    cos = staticmethod(np.cos)
+    sqrt = staticmethod(np.sqrt)
+    atan2 = staticmethod(np.arctan2)
+
+    @staticmethod
+    def take(v: np.ndarray, idx) -> np.ndarray:
+        """``v[..., idx]``."""
+        return v[..., np.asarray(idx, dtype=np.intp)]
+
+
+class CasadiOps:
+    """The ops of CasADi SX or MX column vectors."""
+
+    sin = staticmethod(ca.sin)
+    cos = staticmethod(ca.cos)
+    sqrt = staticmethod(ca.sqrt)
+    atan2 = staticmethod(ca.atan2)
+
+    @staticmethod
+    def take(v, idx):
+        """``v[idx]`` as a column (CasADi returns a row for a 1 x 1 input)."""
+        idx = [int(i) for i in idx]
+        return ca.reshape(v[idx], len(idx), 1)
+
+
+NUMPY = NumpyOps()
+CASADI = CasadiOps()
+
+
+class Arcs(NamedTuple):
+    """Every arc ``i -> targets[i]`` of a full state (paper eq. 3).
+
+    Attributes
+    ----------
+    dx, dy
+        The arc vector ``r_target - r_i``.
+    rho, inv_rho
+        Its length and the inverse.
+    hx, hy
+        The pursuer's unit heading ``(cos phi_i, sin phi_i)`` (its velocity).
+    sin_kappa, cos_kappa, sin_theta, cos_theta
+        Sines and cosines of the shape angles kappa_i and theta_i.
+    """
+
+    dx: Any
+    dy: Any
+    rho: Any
+    inv_rho: Any
+    hx: Any
+    hy: Any
+    sin_kappa: Any
+    cos_kappa: Any
+    sin_theta: Any
+    cos_theta: Any
+
+
+def arc_vectors(ops, px, py, targets) -> tuple[Any, Any]:
+    """``r_target - r_i`` of every arc, as its x and y components."""
+    return ops.take(px, targets) - px, ops.take(py, targets) - py
+
+
+def target_bearing(hxt, hyt, dx, dy, inv_rho) -> tuple[Any, Any]:
+    """``(sin theta, cos theta)``: from the target's unit heading to the line of sight back."""
+    return (hyt * dx - hxt * dy) * inv_rho, -(hxt * dx + hyt * dy) * inv_rho
+
+
+def arcs(ops, px, py, phi, targets) -> Arcs:
+    """The arcs of positions ``(px, py)`` and headings ``phi`` (radians)."""
+    dx, dy = arc_vectors(ops, px, py, targets)
+    rho = ops.sqrt(dx * dx + dy * dy)
+    inv_rho = 1.0 / rho
+    hx, hy = ops.cos(phi), ops.sin(phi)
+    sin_kappa = (hx * dy - hy * dx) * inv_rho
+    cos_kappa = (hx * dx + hy * dy) * inv_rho
+    sin_theta, cos_theta = target_bearing(
+        ops.take(hx, targets), ops.take(hy, targets), dx, dy, inv_rho
+    )
+    return Arcs(dx, dy, rho, inv_rho, hx, hy, sin_kappa, cos_kappa, sin_theta, cos_theta)
+
+
+def line_of_sight_rate(sin_kappa, sin_theta, inv_rho):
+    """``(sin kappa + sin theta) / rho``: the line of sight's turn rate (paper eq. 2)."""
+    return (sin_kappa + sin_theta) * inv_rho
+
+
+def steering(sin_kappa, cos_kappa, sin_theta, inv_rho, cos_alpha, sin_alpha, mu):
+    """The CB law ``u = mu sin(kappa - alpha) + (sin kappa + sin theta)/rho`` (paper eq. 6).
+
+    The turn rate (radians per unit time) that holds the bearing ``kappa = alpha``:
+    gain ``mu`` (1 / time) towards the bearing plus the line of sight's own rate.
+    """
+    bearing = sin_kappa * cos_alpha - cos_kappa * sin_alpha  # sin(kappa - alpha)
+    return mu * bearing + line_of_sight_rate(sin_kappa, sin_theta, inv_rho)
+
+
+def full_dynamics(ops, px, py, phi, cos_alpha, sin_alpha, mu, targets):
+    """Unit-speed closed loop (paper eqs. 1, 6): ``x', y', phi'`` and the arcs.
+
+    Returns
+    -------
+    hx, hy, u
+        Each agent's velocity ``(cos phi, sin phi)`` and turn rate.
+    Arcs
+        The shape of every arc (for outputs that share the expressions).
+    """
+    a = arcs(ops, px, py, phi, targets)
+    u = steering(a.sin_kappa, a.cos_kappa, a.sin_theta, a.inv_rho, cos_alpha, sin_alpha, mu)
+    return a.hx, a.hy, u, a
+
+
+def shape_rates(ops, sin_k, cos_k, sin_t, cos_t, inv_rho, cos_alpha, sin_alpha, mu, targets):
+    """``kappa', theta', rho'`` of every arc in real time (paper eqs. 2, 7).
+
+    ``kappa_i' = w_i - u_i``, ``theta_i' = w_i - u_target(i)`` with ``w`` the line
+    of sight's rate, ``rho_i' = -(cos kappa_i + cos theta_i)``.
+    """
+    w = line_of_sight_rate(sin_k, sin_t, inv_rho)
+    u = steering(sin_k, cos_k, sin_t, inv_rho, cos_alpha, sin_alpha, mu)
+    return w - u, w - ops.take(u, targets), -(cos_k + cos_t)
+
+
+def manifold_rates(ops, sin_t, cos_t, inv_rho, cos_alpha, sin_alpha, targets):
+    """``theta', rho'`` on the CB manifold ``kappa = alpha`` (paper eqs. 8, 11).
+
+    `shape_rates` at ``kappa = alpha``: the bearing term of `steering` vanishes
+    (exactly), so ``u = w`` and the gains drop out.
+    """
+    _, theta_dot, rho_dot = shape_rates(
+        ops, sin_alpha, cos_alpha, sin_t, cos_t, inv_rho, cos_alpha, sin_alpha, 0.0, targets
+    )
+    return theta_dot, rho_dot
+
+
+def rescaled_rates(ops, theta_dot, rho_tilde, rho_dot, component, references):
+    """Rates in each component's rescaled time tau (paper eqs. 12-16).
+
+    From the rates of `manifold_rates` evaluated at the scale-free lengths
+    ``rho_tilde`` (reference arcs 1): ``theta' `` as it is, ``rho_tilde_i' =
+    rho_i' - rho_tilde_i rho_ref'`` and ``lambda' = rho_ref'`` (``lambda = ln
+    rho_ref``), per component.
+    """
+    ref_rate = ops.take(rho_dot, references)
+    return theta_dot, rho_dot - rho_tilde * ops.take(ref_rate, component), ref_rate
+
+
+def manifold_heading(ex, ey, cos_alpha, sin_alpha) -> tuple[Any, Any]:
+    """Unit velocity on the CB manifold: the line of sight ``(ex, ey)`` turned by -alpha."""
+    return cos_alpha * ex + sin_alpha * ey, -sin_alpha * ex + cos_alpha * ey
+
+
+def similarity_shape(ops, wx, wy, cos_alpha, sin_alpha, targets):
+    """Shape of similarity coordinates ``w`` (all n agents) on the CB manifold.
+
+    Returns
+    -------
+    sin_theta, cos_theta, rho_tilde, vx, vy
+        theta and the arc lengths in the reference arc's unit, and each agent's
+        unit velocity in the similarity frame (`manifold_heading`).
+    """
+    dx, dy = arc_vectors(ops, wx, wy, targets)
+    r = ops.sqrt(dx * dx + dy * dy)
+    inv_r = 1.0 / r
+    vx, vy = manifold_heading(dx * inv_r, dy * inv_r, cos_alpha, sin_alpha)
+    sin_t, cos_t = target_bearing(ops.take(vx, targets), ops.take(vy, targets), dx, dy, inv_r)
+    return sin_t, cos_t, r, vx, vy
