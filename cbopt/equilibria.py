@@ -53,6 +53,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._law import NUMPY
 from .angles import format_angle, wrap
 from .graph import Label, PursuitGraph
 from .initial import state_from_shape
@@ -240,20 +241,55 @@ def _stations(system: CBSystem, theta: np.ndarray, rt: np.ndarray, lags=None) ->
     return out
 
 
+def station_signs(sines, reference: int):
+    """Which stations exist: ``sin(alpha_i - tau)`` beyond `ANGLE_TOL`, reference's sign.
+
+    The existence test of the circling (``tau = tau_c``) and pure-shape stations
+    (module docstring): per agent, true (1) where ``|sin(alpha_i - tau)| >
+    ANGLE_TOL`` with the sign of the reference agent's. Elementwise, so `sines`
+    may be a numpy array or a CasADi SX vector (then the result is an SX vector
+    of 0 and 1, e.g. for compiled maps).
+
+    Examples
+    --------
+    >>> station_signs(np.array([0.5, 0.2, -0.1]), 0).tolist()
+    [True, True, False]
+    """
+    return (sines * sines[reference] > 0) * (abs(sines) > ANGLE_TOL)
+
+
+def pure_shape_tau(total: float, k: int, m: int) -> float:
+    """``tau_k = (sum_cycle alpha - k pi) / m`` of an m-cycle whose alphas sum to `total`."""
+    return (total - k * math.pi) / m
+
+
+def pure_shape_station(alpha, tau, reference: int, ops):
+    """Unwrapped theta, ``sin(alpha_i - tau)`` and rho_tilde of the pure-shape stations.
+
+    ``theta_i = pi - alpha_i + 2 tau``, ``rho_tilde_i = sin(alpha_i - tau) /
+    sin(alpha_ref - tau)`` (Prop 3.2, every branch and chain agent; circling is
+    ``tau = 0``). `ops` provides ``sin`` (numpy, or CasADi for symbolic alphas).
+    """
+    sines = ops.sin(alpha - tau)
+    return math.pi - alpha + 2.0 * tau, sines, sines / sines[reference]
+
+
 def _sign_failure(system: CBSystem, s: np.ndarray, what: str) -> str:
-    """Name the first agent whose value in `s` lacks the reference's sign, or ''."""
+    """Name the first agent that fails `station_signs` (its value in `s`), or ''."""
     g = system.graph
     ref = g.components[0].reference
-    if abs(s[ref]) <= ANGLE_TOL:
+    ok = station_signs(s, ref)
+    if not ok[ref]:
         return f"{what} of the reference agent {g.label(ref)} is zero"
     for i in g.depth_order:
+        if ok[i]:
+            continue
         if abs(s[i]) <= ANGLE_TOL:
             return f"{what} of agent {g.label(i)} is zero (degenerate station)"
-        if np.sign(s[i]) != np.sign(s[ref]):
-            return (
-                f"{what} of agent {g.label(i)} ({s[i]:+.4g}) has the opposite sign to the "
-                f"reference agent {g.label(ref)}'s ({s[ref]:+.4g})"
-            )
+        return (
+            f"{what} of agent {g.label(i)} ({s[i]:+.4g}) has the opposite sign to the "
+            f"reference agent {g.label(ref)}'s ({s[ref]:+.4g})"
+        )
     return ""
 
 
@@ -387,9 +423,8 @@ def circling(system: CBSystem, component: int = 0) -> Equilibrium:
             component,
         )
     ref = g.components[0].reference
-    s_ref = math.sin(alpha[ref])
-    theta = wrap(np.pi - alpha)
-    rt = np.sin(alpha) / s_ref
+    theta, sines, rt = pure_shape_station(alpha, 0.0, ref, NUMPY)  # circling: tau = 0
+    theta, s_ref = wrap(theta), float(sines[ref])
     sense = 1.0 if s_ref > 0 else -1.0
     lag = np.mod(sense * 2.0 * alpha, 2 * np.pi)
     lag_ref = _lags_behind_reference(g, lag)
@@ -457,14 +492,14 @@ def pure_shape(system: CBSystem, k: int, component: int = 0) -> Equilibrium:
     cyc, alpha = _cycle(system)
     g = system.graph
     m = len(cyc)
-    tau = float((np.sum(alpha[cyc]) - k * np.pi) / m)
-    s = np.sin(alpha - tau)
+    tau = float(pure_shape_tau(float(np.sum(alpha[cyc])), k, m))
+    ref = g.components[0].reference
+    with np.errstate(divide="ignore", invalid="ignore"):  # rt is only used if it exists
+        theta, s, rt = pure_shape_station(alpha, tau, ref, NUMPY)
     failure = _sign_failure(system, s, f"sin(alpha - tau_{k})")
     if failure:
         return Equilibrium("pure_shape", k, False, failure, system, component, tau)
-    ref = g.components[0].reference
-    theta = wrap(np.pi - alpha + 2.0 * tau)
-    rt = s / s[ref]
+    theta = wrap(theta)
     lam = 2.0 * math.sin(tau) * math.sin(alpha[ref] - tau)
     k_c, _, tau_c = _sum_rule(alpha[cyc])
     same = abs(tau_c) <= ANGLE_TOL and (k - k_c) % m == 0  # the circling test, module doc

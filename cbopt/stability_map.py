@@ -15,8 +15,10 @@ enter). At each point the equilibrium is the 2-cycle's pure-shape equilibrium
 pi)/2``; ``alpha_sum = pi`` is circling), with agent 3 at ``theta_3 = pi -
 alpha_3 + 2 tau``, ``rho_tilde_3 = sin(alpha_3 - tau)/sin(alpha_1 - tau)``. It
 exists iff every ``sin(alpha_i - tau)`` is nonzero (beyond
-`cbopt.equilibria.TOL`) with the reference agent's sign, as in
-`cbopt.equilibria.pure_shape`.
+`cbopt.equilibria.TOL`) with the reference agent's sign. tau, the stations and
+the existence test are `cbopt.equilibria`'s own (`pure_shape_tau`,
+`pure_shape_station`, `station_signs`, the definitions behind
+`cbopt.equilibria.pure_shape`), evaluated symbolically.
 
 The linearisation is agent 3's own 2x2 block in ``(theta_3, rho_tilde_3)`` of
 the rescaled-time pure-shape Jacobian, exactly the block `cbopt.stability.stability`
@@ -42,8 +44,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ._law import CASADI
 from .compiled import compiled
-from .equilibria import TOL
+from .equilibria import TOL, pure_shape_station, pure_shape_tau, station_signs
 from .errors import ParameterError
 from .graph import PursuitGraph
 from .models import model_for
@@ -299,15 +302,14 @@ def branch_kernel() -> ca.Function:
     alpha = [ca.SX(0.0)] * n
     alpha[one], alpha[two], alpha[b] = (s + d) / 2, (s - d) / 2, ab
     alpha = ca.vertcat(*alpha)
-    tau = (s - math.pi) / 2  # Prop 3.2, k = 1
-    sines = ca.sin(alpha - tau)
-    rho_tilde = ca.vertcat(*[1.0 if i == ref else sines[i] / sines[ref] for i in range(n)])
-    theta = math.pi - alpha + 2 * tau
+    tau = pure_shape_tau(s, 1, 2)  # Prop 3.2, k = 1 (the only admissible one)
+    theta, sines, rho_tilde = pure_shape_station(alpha, tau, ref, CASADI)
     jac_state, _ = jac(theta, rho_tilde, alpha)
     block = jac_state[[b, n + b], [b, n + b]]
+    signs = station_signs(sines, ref)
     exists = ca.SX(1.0)
     for i in range(n):
-        exists = exists * (sines[i] * sines[ref] > 0) * (ca.fabs(sines[i]) > TOL)
+        exists = exists * signs[i]
     trace, det = block[0, 0] + block[1, 1], block[0, 0] * block[1, 1] - block[0, 1] * block[1, 0]
     half = trace / 2
     disc = half * half - det
