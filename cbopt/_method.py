@@ -1,6 +1,8 @@
-"""Which integrations `cbopt.simulate` can carry out: options, RK4 stability, stiffness.
+"""How `cbopt.simulate` integrates: the method object and what it can carry out.
 
-Private module; the names are re-exported by `cbopt.simulate`. `check_method`
+Private module; the names are re-exported by `cbopt.simulate`. An
+`IntegratorMethod` says how to integrate (plugin, tolerances, step limits,
+multistep family); every tool that integrates takes one. `check_method`
 refuses, before anything is integrated, a request whose method cannot produce a
 solution: tolerances outside `RTOL_RANGE`, fixed-step RK4 beyond its stability
 limit (it would return bounded nonsense, never a NaN) and CVODES on a problem so
@@ -9,8 +11,10 @@ stiff it would grind for hours before failing.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from numbers import Integral, Real
 
 import numpy as np
@@ -27,11 +31,93 @@ RK4_STABILITY = 2.5
 bearing at rate ``mu`` (eigenvalue ``-mu`` of the CB law, paper eq. 6) and RK4 is
 stable for ``|h lambda| < 2.785`` on the negative real axis; the margin covers the
 ``1/rho`` terms. Beyond it RK4 returns bounded nonsense, never a NaN."""
+BDF_MIN_AGENTS = 200
+"""``multistep="auto"`` uses BDF from this many agents on, Adams below (see `simulate`)."""
 STIFF_LIMIT = 1e6
 """Largest ``max(mu) * duration`` CVODES is run with. Its functional iteration (no
 Jacobian) needs about one step per ``1/mu`` time units, measured ~10 us each for four
 agents: ``mu = 1e4`` over ``t = 100`` (the limit) takes ~10 s, ``mu = 1e6`` over
 ``t = 200`` would take over half an hour."""
+
+
+@dataclass(frozen=True)
+class IntegratorMethod:
+    """How to integrate: CasADi plugin, tolerances, step limits, multistep family.
+
+    The defaults are `cbopt.simulate.simulate`'s. Validate one for a run with
+    `check` (`check_method`).
+
+    Attributes
+    ----------
+    name : {"cvodes", "rk"}
+        CVODES (adaptive) or fixed-step RK4.
+    rtol, atol : float
+        CVODES tolerances, each in `RTOL_RANGE`.
+    max_num_steps : int
+        CVODES step limit per output interval.
+    steps_per_interval : int
+        RK4 steps between consecutive output times.
+    multistep : {"auto", "adams", "bdf"}
+        CVODES's family, both with functional iteration (which never evaluates
+        a Jacobian); ``"auto"`` is resolved per system size by `for_agents`.
+
+    Examples
+    --------
+    >>> IntegratorMethod(rtol=1e-10).for_agents(4).multistep
+    'adams'
+    """
+
+    name: str = "cvodes"
+    rtol: float = 1e-8
+    atol: float = 1e-10
+    max_num_steps: int = 200_000
+    steps_per_interval: int = 20
+    multistep: str = "auto"
+
+    def for_agents(self, n: int) -> IntegratorMethod:
+        """This method with ``multistep="auto"`` resolved for n agents (`multistep_for`)."""
+        family = multistep_for(n, self.multistep)
+        return self if family == self.multistep else dataclasses.replace(self, multistep=family)
+
+    def check(self, mu: Sequence[float], timepts: Sequence[float] | np.ndarray) -> None:
+        """`check_method` of these settings for gains `mu` over `timepts`."""
+        check_method(
+            mu,
+            timepts,
+            method=self.name,
+            rtol=self.rtol,
+            atol=self.atol,
+            steps_per_interval=self.steps_per_interval,
+            max_num_steps=self.max_num_steps,
+            multistep=self.multistep,
+        )
+
+    def options(self, intervals: int = 1) -> dict:
+        """CasADi integrator options for an output grid of `intervals` intervals."""
+        if self.name == "cvodes":
+            if self.multistep not in ("adams", "bdf"):
+                raise ValueError(f"resolve multistep {self.multistep!r} first (for_agents)")
+            return {
+                "reltol": self.rtol,
+                "abstol": self.atol,
+                "max_num_steps": self.max_num_steps,
+                "disable_internal_warnings": True,
+                "show_eval_warnings": False,
+                "linear_multistep_method": self.multistep,
+                "nonlinear_solver_iteration": "functional",
+            }
+        # CasADi counts RK steps over the whole horizon, not per output interval
+        return {
+            "number_of_finite_elements": self.steps_per_interval * intervals,
+            "show_eval_warnings": False,
+        }
+
+
+def multistep_for(n: int, multistep: str = "auto") -> str:
+    """CVODES family for n agents: `multistep` itself unless ``"auto"`` (see `simulate`)."""
+    if multistep != "auto":
+        return multistep
+    return "bdf" if n >= BDF_MIN_AGENTS else "adams"
 
 
 def check_method(

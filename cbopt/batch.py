@@ -30,11 +30,13 @@ calling process be killed.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import math
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -45,60 +47,53 @@ from .pools import end_with_parent, process_pool
 from .sampling import OUTPUT_BUDGET, arc_lengths_squared, refine_grid, subdivision, vouched
 from .shared import attached, create_block, owned_view
 from .simulate import (
-    MULTISTEP,
     IntegratorMethod,
     Trajectory,
     call_integrator,
     integrator_for,
-    multistep_for,
+    method_from,
     simulate,
 )
 from .system import CBSystem
+from .trajectory import BatchResult as BatchResult
 
 MAX_SUB = 16
 """Most sub-samples per output interval in a stacked run (closer cases leave the stack)."""
 GUARD_FACTOR = 20.0
 """A case leaves the stack once an arc is within this many collision distances."""
+STACK_MAX_STEPS = 5_000
+"""CVODES step limit per output interval of a stacked run (at most the method's own):
+a stack that needs more is split, and its cases end up finished alone."""
 
 
 @dataclass(frozen=True)
-class BatchResult:
-    """The runs of `simulate_batch` (arrays are read-only).
+class _Settings:
+    """What every group and stack of one `simulate_batch` call shares."""
 
-    Attributes
-    ----------
-    graph : PursuitGraph
-        The graph every case shares.
-    time : ndarray, shape (K,)
-        Output times (real time).
-    states : ndarray, shape (C, K, n, 3)
-        Position x, position y and heading (radians, unwrapped) of every agent
-        of every case; after a case's collision its rows repeat the state at the
-        collision (see `end_time`).
-    status : tuple of str
-        Per case: ``"success"``, ``"collision"`` or ``"failed"``.
-    end_time : ndarray, shape (C,)
-        Time each case ended (``time[-1]`` unless it collided or failed).
-    runs : dict
-        Case index -> `Trajectory` for the cases finished on their own (they came
-        close to a collision), from the time they left the stack, with the
-        collision details.
-    stats : dict
-        Stacked runs, cases re-run, integrator settings, workers.
-    """
+    method: IntegratorMethod  # per case, multistep resolved for one case's size
+    collision_distance: float
+    chunk: int
+    max_stack: int
 
-    graph: PursuitGraph
-    time: np.ndarray
-    states: np.ndarray
-    status: tuple[str, ...]
+
+@dataclass(frozen=True)
+class _Job:
+    """One group of cases for one process."""
+
+    system: CBSystem
+    alpha: np.ndarray
+    mu: np.ndarray
+    x0: np.ndarray
+    t: np.ndarray
+    settings: _Settings
+
+
+class _GroupResult(NamedTuple):
+    states: np.ndarray | None  # None: written into the shared block
+    status: list[str]
     end_time: np.ndarray
-    runs: dict = field(default_factory=dict)
-    stats: dict = field(default_factory=dict)
-
-    @property
-    def final_states(self) -> np.ndarray:
-        """States at each case's end, shape (C, n, 3)."""
-        return self.states[:, -1]
+    runs: dict
+    stacked_calls: int
 
 
 def stacked_graph(graph: PursuitGraph, cases: int) -> PursuitGraph:
@@ -115,8 +110,10 @@ def _stacked_structure(graph: PursuitGraph, cases: int) -> GraphStructure:
     return GraphStructure.of(stacked_graph(graph, cases))
 
 
-def _as_cases(values, cases: int, n: int, what: str) -> np.ndarray:
-    arr = np.asarray(values, dtype=float)
+def _as_cases(values, default, cases: int, n: int, what: str) -> np.ndarray:
+    arr = np.asarray(default if values is None else values, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
     if arr.ndim == 1 and arr.shape == (n,):
         arr = np.broadcast_to(arr, (cases, n))
     if arr.shape != (cases, n):
@@ -126,46 +123,59 @@ def _as_cases(values, cases: int, n: int, what: str) -> np.ndarray:
     return np.ascontiguousarray(arr)
 
 
+def _initial_states(initial_states, n: int) -> np.ndarray:
+    x0 = np.asarray(initial_states, dtype=float)
+    if x0.ndim == 3 and x0.shape[1:] == (n, 3):
+        x0 = x0.reshape(x0.shape[0], 3 * n)
+    if x0.ndim != 2 or x0.shape[1] != 3 * n or x0.shape[0] < 1:
+        raise SimulationError(
+            f"initial_states must have shape (cases, {3 * n}) or (cases, {n}, 3), "
+            f"got {np.shape(initial_states)}"
+        )
+    return x0
+
+
 def simulate_batch(
-    graph: PursuitGraph,
-    alpha: Sequence | np.ndarray,
+    system: CBSystem,
     initial_states: np.ndarray,
     timepts: Sequence[float] | np.ndarray,
     *,
-    mu: Sequence | np.ndarray | float = 1.0,
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
+    alpha: Sequence | np.ndarray | None = None,
+    mu: Sequence | np.ndarray | float | None = None,
+    method: str | IntegratorMethod = "cvodes",
     collision_distance: float = 1e-3,
-    multistep: str = "auto",
+    rtol: float | None = None,
+    atol: float | None = None,
+    multistep: str | None = None,
     workers: int = 1,
     executor=None,
     max_stack: int = 250,
     chunk: int = 100,
 ) -> BatchResult:
-    """Simulate many cases of one graph (paper eqs. 1, 6) as stacked systems.
+    """Simulate many cases of one system (paper eqs. 1, 6) as stacked systems.
 
     Parameters
     ----------
-    graph : PursuitGraph
-        The graph of every case (n agents).
-    alpha : array_like, shape (n,) or (C, n)
-        Bearing angles (radians) per agent, shared or per case.
+    system : CBSystem
+        The graph (n agents) and, unless overridden per case, the bearing
+        angles and gains of every case.
     initial_states : array_like, shape (C, 3n) or (C, n, 3)
         Full state of each case at ``timepts[0]`` (layout of `cbopt.models`).
     timepts : array_like, shape (K,)
         Increasing output times, real time.
-    mu : float or array_like, shape (n,) or (C, n)
-        Gains.
-    rtol, atol : float
-        Tolerances per case, as in `simulate`. CVODES controls a weighted RMS
-        norm over the whole stacked state, so a stack of C cases is integrated
-        at ``rtol / sqrt(C)`` and ``atol / sqrt(C)``: then no case's error can
-        exceed what its own run would allow.
+    alpha, mu : array_like, shape (n,) or (C, n), optional
+        Per-case bearing angles (radians) and gains instead of the system's
+        (`mu` may also be one number for every agent).
+    method : IntegratorMethod or "cvodes"
+        As in `cbopt.simulate.simulate`, with `rtol`, `atol` and `multistep`
+        as keywords for a method name (only CVODES stacks). The tolerances are
+        per case: CVODES controls a weighted RMS norm over the whole stacked
+        state, so a stack of C cases is integrated at ``rtol / sqrt(C)`` and
+        ``atol / sqrt(C)``; then no case's error can exceed what its own run
+        would allow. ``multistep="auto"`` decides for one case's size (stacking
+        adds no stiffness).
     collision_distance : float
         A case ends with status ``"collision"`` when one of its arcs reaches this.
-    multistep : {"auto", "adams", "bdf"}
-        CVODES method family (``"auto"``: as `simulate` decides for one case's
-        size, since stacking adds no stiffness).
     workers : int
         Share of the cases per process: the cases are split into `workers`
         groups. With ``executor=None`` and ``workers > 1`` a process pool is
@@ -195,50 +205,36 @@ def simulate_batch(
 
     Examples
     --------
-    >>> from cbopt.graph import PursuitGraph
-    >>> g = PursuitGraph((1, 2), (1, 0))
+    >>> from cbopt import cb_system
+    >>> s = cb_system("1>2,2>1", alpha=[1.0, 2.0])
     >>> x0 = np.array([[0, 0, 0, 1, 0, 1.0], [0, 0, 0, 2, 0, 1.0]])
-    >>> res = simulate_batch(g, [1.0, 2.0], x0, np.linspace(0, 5, 11))
+    >>> res = simulate_batch(s, x0, np.linspace(0, 5, 11))
     >>> res.status, res.states.shape
     (('collision', 'success'), (2, 11, 2, 3))
     >>> res.end_time.round(3).tolist()  # the closer start collides at t = 3.599
     [3.599, 5.0]
     """
-    n = graph.n
-    x0 = np.asarray(initial_states, dtype=float)
-    if x0.ndim == 3 and x0.shape[1:] == (n, 3):
-        x0 = x0.reshape(x0.shape[0], 3 * n)
-    if x0.ndim != 2 or x0.shape[1] != 3 * n or x0.shape[0] < 1:
-        raise SimulationError(
-            f"initial_states must have shape (cases, {3 * n}) or (cases, {n}, 3), "
-            f"got {np.shape(initial_states)}"
-        )
+    n = system.n
+    x0 = _initial_states(initial_states, n)
     cases = x0.shape[0]
-    alpha_c = _as_cases(alpha, cases, n, "alpha")
-    mu_c = _as_cases(np.full(n, float(mu)) if np.ndim(mu) == 0 else mu, cases, n, "mu")
+    alpha_c = _as_cases(alpha, system.alpha, cases, n, "alpha")
+    mu_c = _as_cases(mu, system.mu, cases, n, "mu")
     t = np.asarray(timepts, dtype=float).reshape(-1)
     if t.size < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
         raise SimulationError("timepts must be at least 2 finite, strictly increasing times")
-    if multistep not in MULTISTEP:
-        raise SimulationError(
-            f"unknown multistep {multistep!r}; choose one of {', '.join(MULTISTEP)}"
-        )
     if not all(isinstance(v, int) and v >= 1 for v in (workers, max_stack, chunk)):
         raise SimulationError("workers, max_stack and chunk must be positive integers")
-    _check_cases(graph, x0, mu_c, rtol, atol, collision_distance)
-    settings = (
-        float(rtol),
-        float(atol),
-        float(collision_distance),
-        multistep,
-        int(chunk),
-        int(max_stack),
-    )
+    how = method_from(method, rtol=rtol, atol=atol, multistep=multistep)
+    if how.name != "cvodes":
+        raise SimulationError(f"simulate_batch stacks cases for CVODES only, got {how.name!r}")
+    _check_cases(system.graph, x0, mu_c, collision_distance)
+    how.check(mu_c.reshape(-1), t)
+    settings = _Settings(how.for_agents(n), float(collision_distance), chunk, max_stack)
     groups = np.array_split(np.arange(cases), min(cases, workers))
-    jobs = [(graph, alpha_c[g], mu_c[g], x0[g], t, settings) for g in groups]
+    jobs = [_Job(system, alpha_c[g], mu_c[g], x0[g], t, settings) for g in groups]
     if executor is None and len(jobs) == 1:
-        parts = [_run_group(*jobs[0])]
-        states = parts[0][0]
+        parts = [_run_group(jobs[0])]
+        states = parts[0].states
     else:
         shape = (cases, len(t), n, 3)
         own = executor is None
@@ -248,28 +244,26 @@ def simulate_batch(
         finally:
             if own:
                 pool.shutdown()
-    status = tuple(s for p in parts for s in p[1])
-    end_time = np.concatenate([p[2] for p in parts])
-    runs, stacked = {}, 0
-    for g, p in zip(groups, parts, strict=True):
-        runs.update({int(g[k]): traj for k, traj in p[3].items()})
-        stacked += p[4]
-    for a in (states, end_time):
-        a.setflags(write=False)
+    runs = {
+        int(g[k]): traj for g, p in zip(groups, parts, strict=True) for k, traj in p.runs.items()
+    }
     stats = {
         "cases": cases,
-        "stacked_runs": stacked,
+        "stacked_runs": sum(p.stacked_calls for p in parts),
         "rerun_cases": len(runs),
         "workers": workers,
-        "rtol": rtol,
-        "atol": atol,
+        "method": how.name,
+        "rtol": how.rtol,
+        "atol": how.atol,
+        "multistep": settings.method.multistep,
         "collision_distance": collision_distance,
     }
-    t.setflags(write=False)
-    return BatchResult(graph, t, states, status, end_time, runs, stats)
+    status = tuple(s for p in parts for s in p.status)
+    end_time = np.concatenate([p.end_time for p in parts])
+    return BatchResult(system, alpha_c, mu_c, t, states, status, end_time, runs, stats)
 
 
-def _check_cases(graph, x0, mu, rtol, atol, d_c) -> None:
+def _check_cases(graph, x0, mu, d_c) -> None:
     """Vectorised input checks of every case (what `simulate` checks per run)."""
     if not np.all(np.isfinite(x0)):
         case = int(np.nonzero(~np.all(np.isfinite(x0), axis=1))[0][0])
@@ -280,8 +274,8 @@ def _check_cases(graph, x0, mu, rtol, atol, d_c) -> None:
             f"gain mu of agent {graph.label(agent)} in case {case} must be > 0, "
             f"got {mu[case, agent]}"
         )
-    if not (rtol > 0 and atol > 0 and math.isfinite(d_c) and d_c > 0):
-        raise SimulationError("rtol, atol and collision_distance must be finite and > 0")
+    if not (math.isfinite(d_c) and d_c > 0):
+        raise SimulationError("collision_distance must be finite and > 0")
     close = arc_lengths_squared(x0, graph.targets) <= d_c**2
     if close.any():
         case, arc = (int(v[0]) for v in np.nonzero(close))
@@ -289,10 +283,6 @@ def _check_cases(graph, x0, mu, rtol, atol, d_c) -> None:
             f"case {case}: agents {graph.label(arc)} and {graph.label(graph.targets[arc])} "
             f"start within the collision distance {d_c:g}"
         )
-
-
-def _system(graph: PursuitGraph, alpha: np.ndarray, mu: np.ndarray) -> CBSystem:
-    return CBSystem(graph, tuple(float(a) for a in alpha), tuple(float(m) for m in mu))
 
 
 def _run_groups(pool, jobs, groups, shape):
@@ -306,12 +296,12 @@ def _run_groups(pool, jobs, groups, shape):
     size = int(np.prod(shape)) * 8
     shm = create_block(size, "cbopt-batch") if isinstance(pool, ProcessPoolExecutor) else None
     if shm is None:
-        parts = [f.result() for f in [pool.submit(_run_group, *job) for job in jobs]]
-        return np.concatenate([p[0] for p in parts]), parts
+        parts = [f.result() for f in [pool.submit(_run_group, job) for job in jobs]]
+        return np.concatenate([p.states for p in parts]), parts
     try:
         starts = [int(g[0]) for g in groups]
         out = [(shm.name, shape, start) for start in starts]
-        futures = [pool.submit(_run_group, *job, out=o) for job, o in zip(jobs, out, strict=True)]
+        futures = [pool.submit(_run_group, job, out=o) for job, o in zip(jobs, out, strict=True)]
         parts = [f.result() for f in futures]
     except BaseException:
         shm.close()
@@ -322,32 +312,32 @@ def _run_groups(pool, jobs, groups, shape):
     return owned_view(shm, shape), parts
 
 
-def _run_group(graph, alpha, mu, x0, t, settings, out=None):
+def _run_group(job: _Job, out=None) -> _GroupResult:
     """Simulate one group of cases (in this process), stack by stack.
 
     `out` = (block name, shape, first case): write the states into rows
-    ``first..`` of the shared block instead of returning them (the first result
-    is then None); the worker then also ends with its parent process.
+    ``first..`` of the shared block instead of returning them (the result's
+    states are then None); the worker then also ends with its parent process.
     """
     if out is None:
-        acc = _simulate_group(graph, alpha, mu, x0, t, settings, None)
-        return acc.states, acc.status, acc.end_time, acc.runs, acc.stacked_calls
+        acc = _simulate_group(job, None)
+        return _GroupResult(acc.states, acc.status, acc.end_time, acc.runs, acc.stacked_calls)
     end_with_parent()
     name, shape, first = out
     with attached(name) as shm:
-        rows = np.ndarray(shape, dtype=float, buffer=shm.buf)[first : first + x0.shape[0]]
-        acc = _simulate_group(graph, alpha, mu, x0, t, settings, rows)
+        rows = np.ndarray(shape, dtype=float, buffer=shm.buf)[first : first + job.x0.shape[0]]
+        acc = _simulate_group(job, rows)
         acc.states = rows = None  # drop the views before the block is closed
-    return None, acc.status, acc.end_time, acc.runs, acc.stacked_calls
+    return _GroupResult(None, acc.status, acc.end_time, acc.runs, acc.stacked_calls)
 
 
-def _simulate_group(graph, alpha, mu, x0, t, settings, rows) -> _Accumulator:
-    chunk, max_stack = settings[-2:]
-    cases, n = x0.shape[0], graph.n
-    acc = _Accumulator(cases, len(t), n, t, rows)
-    cap = max(1, min(max_stack, OUTPUT_BUDGET // ((MAX_SUB * chunk + 1) * 3 * n)))
+def _simulate_group(job: _Job, rows) -> _Accumulator:
+    cases, n, s = job.x0.shape[0], job.system.n, job.settings
+    acc = _Accumulator(cases, len(job.t), n, job.t, rows)
+    cap = max(1, min(s.max_stack, OUTPUT_BUDGET // ((MAX_SUB * s.chunk + 1) * 3 * n)))
     for idx in np.array_split(np.arange(cases), math.ceil(cases / cap)):
-        _run_stack(graph, alpha[idx], mu[idx], x0[idx], t, idx, 0, acc, settings)
+        stack = _Job(job.system, job.alpha[idx], job.mu[idx], job.x0[idx], job.t, s)
+        _run_stack(stack, idx, 0, acc)
     return acc
 
 
@@ -361,9 +351,12 @@ class _Accumulator:
         self.runs: dict[int, Trajectory] = {}
         self.stacked_calls = 0
 
-    def finish_alone(self, case: int, system: CBSystem, x: np.ndarray, t, k: int, opts) -> None:
+    def finish_alone(self, case: int, system: CBSystem, x: np.ndarray, k: int, job: _Job) -> None:
         """Integrate `case` alone from sample k (state x) to the end, rigorously."""
-        traj = simulate(system, x, t[k:], **opts)
+        s = job.settings
+        traj = simulate(
+            system, x, job.t[k:], method=s.method, collision_distance=s.collision_distance
+        )
         self.runs[case] = traj
         m = len(traj.time)
         self.states[case, k : k + m] = traj.states
@@ -372,8 +365,8 @@ class _Accumulator:
         self.end_time[case] = traj.time[-1]
 
 
-def _run_stack(graph, alpha, mu, x0, t, idx, k0, acc: _Accumulator, settings) -> None:
-    """One stacked system from sample `k0` (states `x0`), `chunk` intervals at a time.
+def _run_stack(job: _Job, idx: np.ndarray, k0: int, acc: _Accumulator) -> None:
+    """One stacked system from sample `k0` (states ``job.x0``), `chunk` intervals at a time.
 
     After each chunk, a case leaves the stack and is finished alone from the
     chunk's start when its arcs came within `GUARD_FACTOR` collision
@@ -383,32 +376,26 @@ def _run_stack(graph, alpha, mu, x0, t, idx, k0, acc: _Accumulator, settings) ->
     it cannot make the stacked system stiff. A chunk whose stacked call fails
     is redone as two half stacks.
     """
-    rtol, atol, d_c, multistep, chunk, _ = settings
-    cases, n = x0.shape[0], graph.n
+    graph, t, s = job.system.graph, job.t, job.settings
+    cases, n, d_c = job.x0.shape[0], graph.n, s.collision_distance
     structure = _stacked_structure(graph, cases)
-    family = multistep_for(n, multistep)
-    # CVODES bounds a weighted RMS norm over all cases: tighten by sqrt(cases) so
-    # that every case keeps the local accuracy of its own run at (rtol, atol)
-    scale = math.sqrt(cases)
-    how = IntegratorMethod("cvodes", rtol / scale, atol / scale, 5_000, 20, family)
-    opts = {"rtol": rtol, "atol": atol, "collision_distance": d_c, "multistep": multistep}
-    x, a, m = x0.copy(), alpha.copy(), mu.copy()
-    acc.states[idx, k0] = x0.reshape(cases, n, 3)
+    how = _stacked_method(s.method, cases)
+    x, a, m = job.x0.copy(), job.alpha.copy(), job.mu.copy()
+    acc.states[idx, k0] = job.x0.reshape(cases, n, 3)
     live = np.ones(cases, bool)
     k, guard = k0, GUARD_FACTOR * d_c
     while k < len(t) - 1 and live.any():
         donor = int(np.argmax(live))
         x[~live], a[~live], m[~live] = x[donor], a[donor], m[donor]
-        tc = t[k : min(k + chunk, len(t) - 1) + 1]
+        tc = t[k : min(k + s.chunk, len(t) - 1) + 1]
         rho0 = float(np.sqrt(arc_lengths_squared(x[live], graph.targets).min()))
         sub = subdivision(tc, rho0, MAX_SUB)
         fine = refine_grid(tc, sub)
         out = _stacked_run(structure, how, a, m, x, fine)
         acc.stacked_calls += 1
         if out is None and live.sum() > 1:
-            alive = np.nonzero(live)[0]
-            for half in np.array_split(alive, 2):
-                _run_stack(graph, a[half], m[half], x[half], t, idx[half], k, acc, settings)
+            for half in np.array_split(np.nonzero(live)[0], 2):
+                _run_stack(_Job(job.system, a[half], m[half], x[half], t, s), idx[half], k, acc)
             return
         ok = np.zeros(cases, bool)
         if out is not None:
@@ -418,9 +405,25 @@ def _run_stack(graph, alpha, mu, x0, t, idx, k0, acc: _Accumulator, settings) ->
             acc.states[idx[good], k + 1 : k + len(tc)] = out4[sub::sub, good].swapaxes(0, 1)
             x[good] = out4[-1, good].reshape(-1, 3 * n)
         for j in np.nonzero(live & ~ok)[0]:
-            acc.finish_alone(int(idx[j]), _system(graph, a[j], m[j]), x[j], t, k, opts)
+            case = CBSystem(graph, tuple(map(float, a[j])), tuple(map(float, m[j])))
+            acc.finish_alone(int(idx[j]), case, x[j], k, job)
             live[j] = False
         k += len(tc) - 1
+
+
+def _stacked_method(method: IntegratorMethod, cases: int) -> IntegratorMethod:
+    """The method of a stack of `cases`: tolerances / sqrt(cases), `STACK_MAX_STEPS`.
+
+    CVODES bounds a weighted RMS norm over all cases: tightening by sqrt(cases)
+    keeps every case at the local accuracy of its own run.
+    """
+    scale = math.sqrt(cases)
+    return dataclasses.replace(
+        method,
+        rtol=method.rtol / scale,
+        atol=method.atol / scale,
+        max_num_steps=min(method.max_num_steps, STACK_MAX_STEPS),
+    )
 
 
 def _stacked_run(structure, how, alpha, mu, x0, t) -> np.ndarray | None:

@@ -29,10 +29,12 @@ short).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._results import plain, read_only
 from ._shape_numeric import similarity_features, similarity_lengths
 from .angles import wrap
 from .equilibria import equilibria
@@ -42,6 +44,12 @@ from .simulate import IntegratorMethod, Trajectory, call_integrator, integrator_
 from .stability import stability
 
 KINDS = ("rectilinear", "circling", "pure_shape", "periodic", "collision", "undetermined")
+
+
+CONTINUATION_METHOD = IntegratorMethod(
+    "cvodes", rtol=1e-10, atol=1e-12, max_num_steps=5_000, steps_per_interval=1, multistep="adams"
+)
+"""How `classify` continues a run in rescaled time (CVODES, tolerances tighter than a run's)."""
 
 
 @dataclass(frozen=True)
@@ -54,7 +62,7 @@ class Outcome:
         One of `KINDS`.
     message : str
         One sentence a person can read.
-    numbers : dict
+    numbers : mapping
         ``manifold_error`` (max ``|kappa - alpha|`` at the end of the run, rad),
         ``shape_drift`` (max change of the shape over the last quarter of the
         continuation), ``lambda_dot`` (d ln rho_ref / d tau = d rho_ref / dt),
@@ -63,16 +71,29 @@ class Outcome:
         (rescaled time continued in all), ``tau_horizon_cap_hit``; when the horizon
         was adapted ``slowest_rate_tau`` and ``candidate`` (module docstring);
         for periodic runs ``period_tau``, ``period_spread``, ``amplitude``;
-        for collisions ``time`` / ``tau`` and ``agents``.
+        for collisions ``time`` / ``tau`` and ``agents``. Read-only.
     """
 
     kind: str
     message: str
-    numbers: dict = field(default_factory=dict)
+    numbers: Mapping = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "numbers", read_only(self.numbers))
+
+    @property
+    def success(self) -> bool:
+        """Whether the run was classified (any kind but ``undetermined``)."""
+        return self.kind != "undetermined"
+
+    @property
+    def stats(self) -> Mapping:
+        """The numbers behind the verdict (`numbers`, read-only)."""
+        return self.numbers
 
     def as_dict(self) -> dict:
         """JSON-ready form."""
-        return {"kind": self.kind, "message": self.message, "numbers": dict(self.numbers)}
+        return {"kind": self.kind, "message": self.message, "numbers": plain(self.numbers)}
 
 
 def classify(
@@ -85,6 +106,7 @@ def classify(
     shape_tol: float = 1e-6,
     rate_tol: float = 1e-6,
     periodic_tol: float = 2e-3,
+    method: IntegratorMethod = CONTINUATION_METHOD,
 ) -> Outcome:
     """Classify a run (see the module docstring).
 
@@ -107,6 +129,8 @@ def classify(
         ``|lambda_dot|`` and heading spread below this count as zero.
     periodic_tol : float
         Relative spread of return times and return states of a periodic orbit.
+    method : IntegratorMethod
+        How the continuation in rescaled time is integrated (CVODES only).
 
     Examples
     --------
@@ -117,27 +141,10 @@ def classify(
     >>> classify(traj).kind
     'circling'
     """
-    if traj.status == "collision":
-        c = traj.collision
-        return Outcome(
-            "collision",
-            traj.message,
-            {"time": c.time, "agents": list(c.agents), "distance": c.distance},
-        )
-    if traj.status != "success":
-        return Outcome("undetermined", f"the run did not finish: {traj.message}", {})
-    system = traj.system
-    alpha = np.asarray(system.alpha)
-    manifold_error = float(np.max(np.abs(wrap(traj.kappa[-1] - alpha))))
-    numbers: dict = {"manifold_error": manifold_error}
-    if manifold_error > manifold_tol:
-        return Outcome(
-            "undetermined",
-            f"not on the CB manifold by t = {traj.t_final:g} (|kappa - alpha| = "
-            f"{manifold_error:.2g}); simulate longer",
-            numbers,
-        )
-    continuation = _Continuation(traj)
+    numbers, early = _before_continuation(traj, manifold_tol)
+    if early is not None:
+        return early
+    continuation = _Continuation(traj, method)
     w = continuation.start
     horizon, done = min(tau_horizon, tau_cap), 0.0
     numbers["tau_horizon_cap_hit"] = False
@@ -145,36 +152,8 @@ def classify(
         run = continuation.run(w, horizon)
         done += horizon
         numbers["tau_horizon"] = done
-        if run.collided and not run.real_collision:
-            ahead = continuation.real_time_check(run)
-            if ahead is not None:
-                numbers.update(ahead.numbers)
-                return ahead
-            rt, log_rho = continuation._lengths(run.w[-1:])
-            numbers.update(
-                {
-                    "tau": run.tau_collision,
-                    "agents": list(run.agents),
-                    "rho_tilde": float(rt.min()),
-                    "distance": float(np.exp(log_rho.min())),
-                }
-            )
-            return Outcome(
-                "undetermined",
-                f"agent {run.agents[0]} closes on agent {run.agents[1]} relative to the "
-                f"reference arc (rho_tilde {rt.min():.2g} at tau + {run.tau_collision:.3g}) "
-                f"without reaching it in real time (distance {np.exp(log_rho.min()):.3g}): "
-                "no pure-shape equilibrium for this arc",
-                numbers,
-            )
         if run.collided:
-            numbers.update({"tau": run.tau_collision, "agents": list(run.agents)})
-            return Outcome(
-                "collision",
-                f"collision ahead: agent {run.agents[0]} reaches agent {run.agents[1]} "
-                f"in rescaled time (after the simulated run)",
-                numbers,
-            )
+            return _collision_ahead(continuation, run, numbers)
         verdict = _decide(run, numbers, shape_tol, rate_tol, periodic_tol)
         if verdict is not None:
             return verdict
@@ -187,6 +166,64 @@ def classify(
             numbers["tau_horizon_cap_hit"] = True
         if horizon <= 0.0:
             break
+    return _unsettled(numbers, tau_cap)
+
+
+def _before_continuation(traj: Trajectory, manifold_tol: float) -> tuple[dict, Outcome | None]:
+    """The numbers so far, and the outcome if the run decides it without continuing."""
+    if traj.status == "collision":
+        c = traj.collision
+        numbers = {"time": c.time, "agents": list(c.agents), "distance": c.distance}
+        return numbers, Outcome("collision", traj.message, numbers)
+    if traj.status != "success":
+        return {}, Outcome("undetermined", f"the run did not finish: {traj.message}", {})
+    alpha = np.asarray(traj.system.alpha)
+    manifold_error = float(np.max(np.abs(wrap(traj.kappa[-1] - alpha))))
+    numbers: dict = {"manifold_error": manifold_error}
+    if manifold_error > manifold_tol:
+        message = (
+            f"not on the CB manifold by t = {traj.t_final:g} (|kappa - alpha| = "
+            f"{manifold_error:.2g}); simulate longer"
+        )
+        return numbers, Outcome("undetermined", message, numbers)
+    return numbers, None
+
+
+def _collision_ahead(continuation: _Continuation, run: _Run, numbers: dict) -> Outcome:
+    """The outcome of a continuation stopped by a (real or relative) collision."""
+    if run.real_collision:
+        numbers.update({"tau": run.tau_collision, "agents": list(run.agents)})
+        return Outcome(
+            "collision",
+            f"collision ahead: agent {run.agents[0]} reaches agent {run.agents[1]} "
+            f"in rescaled time (after the simulated run)",
+            numbers,
+        )
+    ahead = continuation.real_time_check(run)
+    if ahead is not None:
+        return Outcome(ahead.kind, ahead.message, {**numbers, **ahead.numbers})
+    rt, log_rho = continuation.lengths(run.w[-1:])
+    closest = float(np.exp(log_rho.min()))
+    numbers.update(
+        {
+            "tau": run.tau_collision,
+            "agents": list(run.agents),
+            "rho_tilde": float(rt.min()),
+            "distance": closest,
+        }
+    )
+    return Outcome(
+        "undetermined",
+        f"agent {run.agents[0]} closes on agent {run.agents[1]} relative to the "
+        f"reference arc (rho_tilde {rt.min():.2g} at tau + {run.tau_collision:.3g}) "
+        f"without reaching it in real time (distance {closest:.3g}): "
+        "no pure-shape equilibrium for this arc",
+        numbers,
+    )
+
+
+def _unsettled(numbers: dict, tau_cap: float) -> Outcome:
+    """The outcome when no horizon settled the shape."""
     slow = ""
     if "candidate" in numbers:
         slow = (
@@ -218,13 +255,13 @@ class _Run:
 class _Continuation:
     """Rescaled-time continuation of a run in similarity coordinates."""
 
-    def __init__(self, traj: Trajectory) -> None:
+    def __init__(self, traj: Trajectory, method: IntegratorMethod) -> None:
         self.system = traj.system
         self.structure = GraphStructure.of(traj.graph)
         self.model = model_for(traj.graph)
         n = self.system.n
         self.samples = int(min(20_000, max(2_000, 2e6 / n)))
-        self.method = IntegratorMethod("cvodes", 1e-10, 1e-12, 5_000, 1)
+        self.method = method
         self.nf = self.structure.free.size
         w0 = np.asarray(self.model.similarity_from_full(traj.final_state))
         refs = list(self.structure.references)
@@ -288,12 +325,12 @@ class _Continuation:
             except RuntimeError:
                 failed = True
             if failed:  # the 1/rho_tilde singularity: judge by the last good state
-                rt, log_rho = self._lengths(y[None, :])
+                rt, log_rho = self.lengths(y[None, :])
                 real = bool(log_rho.min() <= self.log_dc + np.log(100.0))
                 return self._collision(
                     np.vstack(parts), horizon / chunks * c, horizon / chunks, real
                 )
-            rt, log_rho = self._lengths(seg)
+            rt, log_rho = self.lengths(seg)
             if log_rho.min() <= self.log_dc or rt.min() < 1e-5:
                 return self._collision(
                     seg, horizon / chunks * c, horizon / chunks, bool(log_rho.min() <= self.log_dc)
@@ -312,7 +349,7 @@ class _Continuation:
         real arc length and report a collision if one happens.
         """
         y = run.w[-1]
-        _, log_rho = self._lengths(y[None, :])
+        _, log_rho = self.lengths(y[None, :])
         closest = float(np.exp(log_rho.min()))
         if closest > 1e3 * np.exp(self.log_dc):
             return None
@@ -335,7 +372,7 @@ class _Continuation:
             {"tau": run.tau_collision, "agents": list(c.agents), "extra_time": c.time},
         )
 
-    def _lengths(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def lengths(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """rho_tilde and ln(real arc length) of states ``y = [vec(w); lambda]``."""
         rt = similarity_lengths(y[:, : 2 * self.nf], self.structure)
         comp = np.asarray(self.structure.component)
@@ -368,7 +405,7 @@ class _Continuation:
         (or the integrator fails on the singularity); otherwise the arc only
         vanishes relative to the reference (``real = False``).
         """
-        rt, _ = self._lengths(y)
+        rt, _ = self.lengths(y)
         arc = int(np.unravel_index(np.argmin(rt), rt.shape)[1])
         g = self.system.graph
         agents = (g.label(arc), g.label(g.targets[arc]))

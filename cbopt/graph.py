@@ -340,6 +340,21 @@ class PursuitGraph:
     def __str__(self) -> str:
         return self.to_string()
 
+    def __repr__(self) -> str:
+        """The graph in the user's labels, ``PursuitGraph.from_string('1>2,2>1')``.
+
+        Long graphs show their first arcs and the count of agents.
+
+        Examples
+        --------
+        >>> PursuitGraph((1, 2, 3), (1, 0, 0))
+        PursuitGraph.from_string('1>2,2>1,3>1')
+        """
+        text = self.to_string()
+        if len(text) <= 80:
+            return f"PursuitGraph.from_string({text!r})"
+        return f"<PursuitGraph of {self.n} agents: {text[:60].rsplit(',', 1)[0]!r}, ...>"
+
     def add_agent(self, label: Label, target: Label) -> PursuitGraph:
         """A new graph with agent `label` pursuing `target`, appended last.
 

@@ -31,17 +31,19 @@ import dataclasses
 import functools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
+from ._method import BDF_MIN_AGENTS as BDF_MIN_AGENTS
 from ._method import METHODS as METHODS
 from ._method import MULTISTEP as MULTISTEP
 from ._method import RK4_STABILITY as RK4_STABILITY
 from ._method import RTOL_RANGE as RTOL_RANGE
 from ._method import STIFF_LIMIT as STIFF_LIMIT
+from ._method import IntegratorMethod as IntegratorMethod
 from ._method import check_method as check_method
+from ._method import multistep_for as multistep_for
 from .errors import SimulationError
 from .models import (
     CBModel,
@@ -77,12 +79,11 @@ __all__ = [
     "call_integrator",
     "check_method",
     "integrator_for",
+    "method_from",
     "multistep_for",
     "simulate",
 ]
 
-BDF_MIN_AGENTS = 200
-"""``multistep="auto"`` uses BDF from this many agents on, Adams below (see `simulate`)."""
 RESAMPLE_MAX = 4096
 """Most samples an unsafe output sample is re-sampled into before the careful path."""
 TIGHT_CHUNK = 100.0
@@ -96,40 +97,6 @@ approach, or genuinely stiff) is redone by the careful path with the full
 
 
 # ----------------------------------------------------------------- integrators
-@dataclass(frozen=True)
-class IntegratorMethod:
-    """How to integrate: CasADi plugin, tolerances, step limits, multistep family.
-
-    ``multistep`` is CVODES's ``"adams"`` or ``"bdf"`` (both with functional
-    iteration, which never evaluates a Jacobian).
-    """
-
-    name: str
-    rtol: float
-    atol: float
-    max_num_steps: int
-    steps_per_interval: int
-    multistep: str = "adams"
-
-    def options(self, intervals: int = 1) -> dict:
-        """CasADi integrator options for an output grid of `intervals` intervals."""
-        if self.name == "cvodes":
-            return {
-                "reltol": self.rtol,
-                "abstol": self.atol,
-                "max_num_steps": self.max_num_steps,
-                "disable_internal_warnings": True,
-                "show_eval_warnings": False,
-                "linear_multistep_method": self.multistep,
-                "nonlinear_solver_iteration": "functional",
-            }
-        # CasADi counts RK steps over the whole horizon, not per output interval
-        return {
-            "number_of_finite_elements": self.steps_per_interval * intervals,
-            "show_eval_warnings": False,
-        }
-
-
 @functools.lru_cache(maxsize=128)
 def integrator_for(
     structure: GraphStructure, kind: str, method: IntegratorMethod, grid: tuple[float, ...]
@@ -145,6 +112,7 @@ def integrator_for(
     """
     model: CBModel = model_for_structure(structure)
     n = structure.n
+    method = method.for_agents(n)
     if kind == "fast":
         f, how = fast_dynamics(structure)
         sym = ca.SX if how == "sx" else ca.MX
@@ -205,13 +173,13 @@ def simulate(
     initial_state: Sequence[float] | np.ndarray,
     timepts: Sequence[float] | np.ndarray,
     *,
-    method: str = "cvodes",
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
+    method: str | IntegratorMethod = "cvodes",
     collision_distance: float = 1e-3,
-    max_num_steps: int = 200_000,
-    steps_per_interval: int = 20,
-    multistep: str = "auto",
+    rtol: float | None = None,
+    atol: float | None = None,
+    max_num_steps: int | None = None,
+    steps_per_interval: int | None = None,
+    multistep: str | None = None,
 ) -> Trajectory:
     """Simulate the full CB pursuit model (paper eqs. 1, 6).
 
@@ -223,27 +191,29 @@ def simulate(
         Positions and headings at ``timepts[0]`` (see `cbopt.initial`).
     timepts : array_like, shape (K,)
         Increasing output times, real time.
-    method : {"cvodes", "rk"}
-        CVODES (adaptive Adams, default) or fixed-step RK4 with
+    method : IntegratorMethod or {"cvodes", "rk"}
+        How to integrate: an `IntegratorMethod`, or its name with the settings
+        below as keywords (each defaults to `IntegratorMethod`'s). CVODES is
+        adaptive (Adams by default); ``"rk"`` is fixed-step RK4 with
         `steps_per_interval` steps between output times. A request the method
         cannot integrate is refused up front (`check_method`): RK4 beyond its
         stability limit, CVODES on a problem too stiff to finish.
-    rtol, atol : float
-        CVODES tolerances, each in `RTOL_RANGE`.
     collision_distance : float
         The run stops with status ``"collision"`` when any arc's length reaches
         this (same unit as positions).
-    max_num_steps : int
-        CVODES step limit per output interval.
-    steps_per_interval : int
-        RK4 steps between consecutive output times.
-    multistep : {"auto", "adams", "bdf"}
-        CVODES's method family. ``"auto"`` takes Adams below `BDF_MIN_AGENTS`
-        agents and BDF from there on: measured at rtol 1e-8, Adams needs 30 %
-        fewer RHS evaluations than BDF on Fig 2b (n = 4) and is 30x more
-        accurate, while on large formations its step is held back by the
-        stability of its corrector (1971 vs 697 evaluations on a 1000-agent
-        polygon, at errors 4e-9 vs 3e-8).
+    rtol, atol : float, optional
+        CVODES tolerances, each in `RTOL_RANGE` (default 1e-8 and 1e-10).
+    max_num_steps : int, optional
+        CVODES step limit per output interval (default 200,000).
+    steps_per_interval : int, optional
+        RK4 steps between consecutive output times (default 20).
+    multistep : {"auto", "adams", "bdf"}, optional
+        CVODES's method family (default ``"auto"``: Adams below
+        `BDF_MIN_AGENTS` agents and BDF from there on). Measured at rtol 1e-8,
+        Adams needs 30 % fewer RHS evaluations than BDF on Fig 2b (n = 4) and
+        is 30x more accurate, while on large formations its step is held back
+        by the stability of its corrector (1971 vs 697 evaluations on a
+        1000-agent polygon, at errors 4e-9 vs 3e-8).
 
     Returns
     -------
@@ -252,7 +222,8 @@ def simulate(
     Raises
     ------
     SimulationError
-        On malformed inputs or options, before anything is integrated.
+        On malformed inputs or options (also settings given both in an
+        `IntegratorMethod` and as keywords), before anything is integrated.
 
     Examples
     --------
@@ -262,32 +233,58 @@ def simulate(
     >>> traj = simulate(s, random_state(s.graph, seed=0), np.linspace(0, 5, 11))
     >>> traj.status, traj.collision.agents, round(traj.collision.time, 3)
     ('collision', (1, 2), 1.218)
+    >>> how = IntegratorMethod(rtol=1e-10, atol=1e-12)
+    >>> simulate(s, random_state(s.graph, seed=0), [0.0, 1.0], method=how).success
+    True
     """
     t, x0 = _check_inputs(system, initial_state, timepts, collision_distance)
-    check_method(
-        system.mu,
-        t,
-        method=method,
+    how = method_from(
+        method,
         rtol=rtol,
         atol=atol,
-        steps_per_interval=steps_per_interval,
         max_num_steps=max_num_steps,
+        steps_per_interval=steps_per_interval,
         multistep=multistep,
     )
-    multistep = multistep_for(system.n, multistep)
-    how = IntegratorMethod(
-        method, float(rtol), float(atol), int(max_num_steps), int(steps_per_interval), multistep
-    )
+    how.check(system.mu, t)
+    how = dataclasses.replace(
+        how,
+        rtol=float(how.rtol),
+        atol=float(how.atol),
+        max_num_steps=int(how.max_num_steps),
+        steps_per_interval=int(how.steps_per_interval),
+    ).for_agents(system.n)
     runner = _Runner(system, how, collision_distance)
     xs, t_out, collided, failure = runner.run(x0, t)
     return _make_trajectory(system, t_out, xs, collided, failure, runner, how)
 
 
-def multistep_for(n: int, multistep: str = "auto") -> str:
-    """CVODES family for n agents: `multistep` itself unless ``"auto"`` (see `simulate`)."""
-    if multistep != "auto":
-        return multistep
-    return "bdf" if n >= BDF_MIN_AGENTS else "adams"
+def method_from(method: str | IntegratorMethod, **settings) -> IntegratorMethod:
+    """The `IntegratorMethod` of `simulate`'s `method` and keyword settings.
+
+    `settings` left at None take the method's own (or `IntegratorMethod`'s
+    defaults for a method name); a setting given besides a method object is
+    refused, so nothing is silently overridden.
+
+    Examples
+    --------
+    >>> how = method_from("rk", steps_per_interval=8, rtol=None)
+    >>> how.name, how.steps_per_interval, how.rtol
+    ('rk', 8, 1e-08)
+    """
+    given = {k: v for k, v in settings.items() if v is not None}
+    if isinstance(method, IntegratorMethod):
+        if given:
+            raise SimulationError(
+                f"give {', '.join(sorted(given))} in the IntegratorMethod, not besides it"
+            )
+        return method
+    if not isinstance(method, str):
+        raise SimulationError(
+            f"method must be an IntegratorMethod or one of {', '.join(METHODS)}, "
+            f"got {type(method).__name__}"
+        )
+    return IntegratorMethod(method, **given)
 
 
 def _check_inputs(system, initial_state, timepts, collision_distance):

@@ -62,6 +62,21 @@ class CBSystem:
             if not (math.isfinite(m) and m > 0):
                 raise ParameterError(f"gain mu for agent {label} must be finite and > 0, got {m}")
 
+    def __repr__(self) -> str:
+        """Graph in the user's labels, alphas and gains (long lists cut short).
+
+        Examples
+        --------
+        >>> from cbopt import cb_system
+        >>> cb_system("1>2,2>1", alpha=[1.0, 2.0])
+        CBSystem(PursuitGraph.from_string('1>2,2>1'), alpha=(1, 2), mu=(1, 1))
+        """
+
+        def values(v: tuple[float, ...]) -> str:
+            return f"({', '.join(f'{x:.6g}' for x in v[:6])}{', ...' if len(v) > 6 else ''})"
+
+        return f"CBSystem({self.graph!r}, alpha={values(self.alpha)}, mu={values(self.mu)})"
+
     @property
     def n(self) -> int:
         """Number of agents."""

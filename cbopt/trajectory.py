@@ -1,4 +1,4 @@
-"""Results of a simulation: `Trajectory` (one run) and `Collision` (where it stopped).
+"""Results of simulations: `Trajectory` (one run), `Collision` (where it stopped), `BatchResult`.
 
 Arrays follow the layout of `cbopt.models` (agent i's state is x, y, heading phi;
 world frame; real time). Shape variables and controls are computed from the
@@ -8,10 +8,14 @@ states on first access.
 from __future__ import annotations
 
 import functools
+from collections import Counter
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 
+from ._results import brief, freeze_arrays, read_only
 from .errors import SimulationError
 from .graph import Label, PursuitGraph
 from .models import shape_controls_numeric
@@ -41,9 +45,9 @@ class Collision:
         return {"time": self.time, "agents": list(self.agents), "distance": self.distance}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class Trajectory:
-    """A simulated run of one `CBSystem` (arrays are read-only).
+    """A simulated run of one `CBSystem` (arrays and `stats` are read-only).
 
     Attributes
     ----------
@@ -59,8 +63,8 @@ class Trajectory:
         Human-readable summary of how the run ended.
     collision : Collision or None
         Set when status is ``"collision"``.
-    stats : dict
-        Integrator choice, tolerances, number of refinements.
+    stats : mapping
+        Integrator choice, tolerances, number of refinements (read-only).
 
     The shape variables `kappa`, `theta`, `rho` and the steering `controls`
     are computed from `states` on first access (then kept).
@@ -72,7 +76,26 @@ class Trajectory:
     status: str
     message: str
     collision: Collision | None = None
-    stats: dict = field(default_factory=dict)
+    stats: Mapping = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "stats", read_only(self.stats))
+        freeze_arrays(self, "time", "states")
+
+    @property
+    def success(self) -> bool:
+        """Whether the run reached its last time (no collision, no integrator failure)."""
+        return self.status == "success"
+
+    def __repr__(self) -> str:
+        return brief(
+            "Trajectory",
+            graph=self.graph.to_string() if self.graph.n <= 12 else f"{self.graph.n} agents",
+            status=self.status,
+            samples=len(self.time),
+            t_final=self.t_final,
+            message=self.message,
+        )
 
     @functools.cached_property
     def _shape_controls(self) -> tuple[np.ndarray, ...]:
@@ -124,22 +147,100 @@ class Trajectory:
         return self.states[-1].reshape(-1).copy()
 
     def window(self, t0: float, t1: float) -> Trajectory:
-        """The samples with ``t0 <= time <= t1`` as a new Trajectory (same run)."""
+        """The samples with ``t0 <= time <= t1`` as a new Trajectory (same run).
+
+        A window that ends before the run's collision is a success (the
+        collision lies outside it); its message says so.
+        """
         keep = (self.time >= t0) & (self.time <= t1)
         if keep.sum() < 2:
             raise SimulationError(f"fewer than 2 samples in [{t0:g}, {t1:g}]")
-        arrays = {k: getattr(self, k)[keep] for k in ("time", "states")}
-        cut = self.collision if self.collision and self.collision.time <= t1 else None
-        status = self.status if cut or self.status != "collision" else "success"
-        return Trajectory(
-            self.system,
-            status=status,
-            message=self.message,
-            collision=cut,
-            stats=self.stats,
-            **arrays,
-        )
+        time, states = self.time[keep], self.states[keep]
+        status, message, collision = self.status, self.message, self.collision
+        if self.collision is not None and self.collision.time > time[-1]:
+            status, collision = "success", None
+            message = (
+                f"samples t = {time[0]:.6g} to {time[-1]:.6g} of a run that went on to a "
+                f"collision at t = {self.collision.time:.6g}"
+            )
+        return Trajectory(self.system, time, states, status, message, collision, self.stats)
 
     def agent(self, label: Label) -> np.ndarray:
         """Samples (K, 3) of one agent: x, y, phi."""
         return self.states[:, self.graph.index(label), :]
+
+
+@dataclass(frozen=True, repr=False)
+class BatchResult:
+    """The runs of `simulate_batch` (arrays and mappings are read-only).
+
+    Attributes
+    ----------
+    system : CBSystem
+        The system every case shares (its graph; per-case parameters below).
+    alpha, mu : ndarray, shape (C, n)
+        Bearing angles (radians) and gains of every case.
+    time : ndarray, shape (K,)
+        Output times (real time).
+    states : ndarray, shape (C, K, n, 3)
+        Position x, position y and heading (radians, unwrapped) of every agent
+        of every case; after a case's collision its rows repeat the state at the
+        collision (see `end_time`).
+    status : tuple of str
+        Per case: ``"success"``, ``"collision"`` or ``"failed"``.
+    end_time : ndarray, shape (C,)
+        Time each case ended (``time[-1]`` unless it collided or failed).
+    runs : mapping
+        Case index -> `Trajectory` for the cases finished on their own (they came
+        close to a collision), from the time they left the stack, with the
+        collision details.
+    stats : mapping
+        Stacked runs, cases re-run, integrator settings, workers.
+    """
+
+    system: CBSystem
+    alpha: np.ndarray
+    mu: np.ndarray
+    time: np.ndarray
+    states: np.ndarray
+    status: tuple[str, ...]
+    end_time: np.ndarray
+    runs: Mapping = field(default_factory=dict)
+    stats: Mapping = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "runs", MappingProxyType(dict(self.runs)))
+        object.__setattr__(self, "stats", read_only(self.stats))
+        freeze_arrays(self, "alpha", "mu", "time", "states", "end_time")
+
+    @property
+    def graph(self) -> PursuitGraph:
+        """The graph every case shares."""
+        return self.system.graph
+
+    @property
+    def success(self) -> bool:
+        """Whether every case reached the last time (no collision, no failure)."""
+        return all(s == "success" for s in self.status)
+
+    @property
+    def message(self) -> str:
+        """How the cases ended, counted."""
+        counts = Counter(self.status)
+        parts = [f"{counts[k]} {k}" for k in ("success", "collision", "failed") if counts[k]]
+        return f"{len(self.status)} cases to t = {self.time[-1]:.6g}: {', '.join(parts)}"
+
+    @property
+    def final_states(self) -> np.ndarray:
+        """States at each case's end, shape (C, n, 3)."""
+        return self.states[:, -1]
+
+    def __repr__(self) -> str:
+        g = self.graph
+        return brief(
+            "BatchResult",
+            graph=g.to_string() if g.n <= 12 else f"{g.n} agents",
+            cases=len(self.status),
+            samples=len(self.time),
+            message=self.message,
+        )

@@ -290,6 +290,11 @@ def test_bad_multistep_is_rejected(fig2b):
 
 
 # ------------------------------------------------------------------- batch
+def _shared(graph):
+    """The system the batch cases share (each case gives its own alphas)."""
+    return cb_system(graph, FIG2B_ALPHA)
+
+
 def _alone(graph, alpha, x0, t, **kw):
     return simulate(CBSystem(graph, tuple(map(float, alpha)), (1.0,) * graph.n), x0, t, **kw)
 
@@ -302,7 +307,7 @@ def cases30():
 def test_batch_matches_single_runs(cases30):
     graph, alpha, x0 = cases30
     t = np.linspace(0.0, 20.0, 21)
-    res = simulate_batch(graph, alpha, x0, t)
+    res = simulate_batch(_shared(graph), x0, t, alpha=alpha)
     assert res.status == ("success",) * 30
     assert res.states.shape == (30, 21, 4, 3)
     np.testing.assert_array_equal(res.end_time, np.full(30, 20.0))
@@ -337,7 +342,7 @@ def test_batch_reports_a_collision_and_keeps_the_others(cases30):
     hit = 4
     alphas = np.insert(alpha[:8], hit, a_hit, axis=0)
     states = np.insert(x0[:8], hit, x_hit, axis=0)
-    res = simulate_batch(graph, alphas, states, t)
+    res = simulate_batch(_shared(graph), states, t, alpha=alphas)
     want = ["success"] * 9
     want[hit] = "collision"
     assert res.status == tuple(want)
@@ -371,7 +376,7 @@ def test_batch_hands_a_late_collision_over_to_simulate(cases30):
     alone = simulate(case, x_hit, t)
     assert alone.status == "collision" and 2.0 < alone.collision.time < 18.0
     alphas, states = np.vstack([alpha[1:4], a_hit]), np.vstack([x0[1:4], x_hit])
-    res = simulate_batch(graph, alphas, states, t, chunk=1)
+    res = simulate_batch(_shared(graph), states, t, alpha=alphas, chunk=1)
     assert res.status == ("success",) * 3 + ("collision",)
     assert abs(res.end_time[3] - alone.collision.time) <= 1e-6
     run = res.runs[3]
@@ -388,10 +393,12 @@ def test_two_workers_give_the_same_results_as_one():
     graph, alpha, x0 = fig2b_cases(20, seed=1)
     t = np.linspace(0.0, 5.0, 6)
     # max_stack=10: both calls integrate the same two stacks of ten cases
-    one = simulate_batch(graph, alpha, x0, t, workers=1, max_stack=10)
+    one = simulate_batch(_shared(graph), x0, t, alpha=alpha, workers=1, max_stack=10)
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=2, mp_context=ctx) as pool:
-        two = simulate_batch(graph, alpha, x0, t, workers=2, executor=pool, max_stack=10)
+        two = simulate_batch(
+            _shared(graph), x0, t, alpha=alpha, workers=2, executor=pool, max_stack=10
+        )
     assert one.status == two.status == ("success",) * 20
     assert two.stats["workers"] == 2
     assert np.max(np.abs(one.states - two.states)) <= 1e-12
@@ -407,7 +414,9 @@ def test_two_workers_give_the_same_results_as_one():
     assert not two.states.flags.writeable
     np.testing.assert_array_equal(pickle.loads(pickle.dumps(two.states)), two.states)
     # any other executor (e.g. Dask's Client) gets the states back by value
-    three = simulate_batch(graph, alpha, x0, t, workers=2, executor=_InlineExecutor(), max_stack=10)
+    three = simulate_batch(
+        _shared(graph), x0, t, alpha=alpha, workers=2, executor=_InlineExecutor(), max_stack=10
+    )
     np.testing.assert_array_equal(three.states, two.states)
 
 
@@ -424,7 +433,7 @@ class _InlineExecutor:
 
 def test_batch_result_arrays_are_read_only(cases30):
     graph, alpha, x0 = cases30
-    res = simulate_batch(graph, alpha[:3], x0[:3], [0.0, 1.0, 2.0])
+    res = simulate_batch(_shared(graph), x0[:3], [0.0, 1.0, 2.0], alpha=alpha[:3])
     for a in (res.time, res.states, res.end_time, res.final_states):
         assert not a.flags.writeable
         with pytest.raises(ValueError):
@@ -456,7 +465,7 @@ def test_batch_rejects_bad_input(cases30, change, match):
     kw = {"alpha": alpha[:3], "initial_states": x0[:3], "timepts": [0.0, 1.0]}
     kw.update(change(kw["alpha"], kw["initial_states"]))
     with pytest.raises(SimulationError, match=match):
-        simulate_batch(graph, kw.pop("alpha"), kw.pop("initial_states"), kw.pop("timepts"), **kw)
+        simulate_batch(_shared(graph), kw.pop("initial_states"), kw.pop("timepts"), **kw)
 
 
 def test_batch_rejects_a_case_starting_inside_the_collision_distance(cases30):
@@ -464,7 +473,7 @@ def test_batch_rejects_a_case_starting_inside_the_collision_distance(cases30):
     states = x0[:3].copy()
     states[1, 9:11] = states[1, 0:2] + [5e-4, 0.0]  # agent 4 within 1e-3 of agent 1
     with pytest.raises(SimulationError, match="case 1: agents 4 and 1 start within the collision"):
-        simulate_batch(graph, alpha[:3], states, [0.0, 1.0])
+        simulate_batch(_shared(graph), states, [0.0, 1.0], alpha=alpha[:3])
 
 
 def test_compiled_arc_minima_match_numpy_and_keep_nan():

@@ -461,10 +461,12 @@ with process_pool(2) as pool:
 
 BATCH_PARENT = """
 import numpy as np
+from cbopt import cb_system
 from cbopt.batch import simulate_batch
 from cbopt.bench.batch import fig2b_cases
 graph, alpha, x0 = fig2b_cases(200, seed=1)
-simulate_batch(graph, alpha, x0, np.linspace(0.0, 4000.0, 4001), workers=2, max_stack=50)
+system = cb_system(graph, alpha[0])
+simulate_batch(system, x0, np.linspace(0.0, 4000.0, 4001), alpha=alpha, workers=2, max_stack=50)
 """
 
 linux_only = pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="reads /proc")

@@ -28,6 +28,7 @@ from cbopt.plotting import (
     save_steering_figure,
 )
 from cbopt.steering import (
+    ShootingOptions,
     branch_station,
     corotating_positions,
     heading_model,
@@ -126,7 +127,9 @@ def steered(request):
     s = cb_system(*FIG2B)
     st = branch_station(s, 4, alpha=PI / 6)
     x0 = station_state(st, (1.5, -0.3))
-    res = steer_to_station(s, 4, x0, st, 3.0, segments=10, u_max=u_max, safety_distance=d_safe)
+    res = steer_to_station(
+        s, 4, x0, st, 3.0, u_max=u_max, safety_distance=d_safe, options=ShootingOptions(segments=10)
+    )
     return res, x0, active
 
 
@@ -221,7 +224,9 @@ def test_steering_rejects_a_station_inside_the_safety_distance():
     nearest = int(np.argmin(gap))
     assert gap[nearest] < 0.2
     with pytest.raises(ParameterError, match=rf"lies {gap[nearest]:.3g} from agent {nearest + 1}"):
-        steer_to_station(s, 4, start, target, 6.0, segments=4, u_max=3.0, safety_distance=0.2)
+        steer_to_station(
+            s, 4, start, target, 6.0, u_max=3.0, safety_distance=0.2, options=ShootingOptions(4)
+        )
     # below that gap the request is admitted: the check is the station's, not a blanket refusal
     # (a few IPOPT iterations show the NLP is built and run; solving it is not the point)
     res = steer_to_station(
@@ -230,10 +235,9 @@ def test_steering_rejects_a_station_inside_the_safety_distance():
         start,
         target,
         6.0,
-        segments=4,
         u_max=3.0,
         safety_distance=0.05,
-        ipopt_options={"ipopt.max_iter": 3},
+        options=ShootingOptions(segments=4, ipopt_options={"ipopt.max_iter": 3}),
     )
     assert res.station.lag == target.lag
     assert res.stats["ipopt_status"] == "Maximum_Iterations_Exceeded"

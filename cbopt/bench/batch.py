@@ -79,9 +79,10 @@ def bench_batch(
     """
     graph, alpha, x0 = fig2b_cases(cases)
     t = np.linspace(0.0, 100.0, 101)
+    system = cb_system(graph, FIG2B_ALPHA)
 
     def run_cbopt():
-        return simulate_batch(graph, alpha, x0, t)
+        return simulate_batch(system, x0, t, alpha=alpha)
 
     with _single_threaded():
         t0 = time.perf_counter()
@@ -141,13 +142,14 @@ def bench_batch_workers(
     """
     graph, alpha, x0 = fig2b_cases(cases)
     t = np.linspace(0.0, 100.0, 101)
+    system = cb_system(graph, FIG2B_ALPHA)
     with process_pool(workers) as pool:
 
         def run_pool():
-            return simulate_batch(graph, alpha, x0, t, workers=workers, executor=pool)
+            return simulate_batch(system, x0, t, alpha=alpha, workers=workers, executor=pool)
 
         def run_one():
-            return simulate_batch(graph, alpha, x0, t)
+            return simulate_batch(system, x0, t, alpha=alpha)
 
         for _ in range(2 * workers):  # warm every worker (a task may land on any)
             a = run_pool()

@@ -38,10 +38,12 @@ from .examples import write_summary as write_summary
 from .feedback import FeedbackResult as FeedbackResult
 from .feedback import heading_model as heading_model
 from .feedback import hold_station as hold_station
+from .shooting import ShootingOptions as ShootingOptions
 from .shooting import SteeringResult as SteeringResult
 from .shooting import steer_to_station as steer_to_station
 from .stations import BranchStation as BranchStation
 from .stations import branch_station as branch_station
 from .stations import corotating_positions as corotating_positions
 from .stations import station_error as station_error
+from .stations import station_lags as station_lags
 from .stations import station_state as station_state

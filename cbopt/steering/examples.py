@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import pathlib
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -14,6 +15,7 @@ from .feedback import (
     hold_station,
 )
 from .shooting import (
+    ShootingOptions,
     SteeringResult,
     steer_to_station,
 )
@@ -35,10 +37,10 @@ def transient_example(hessian: str = "exact") -> SteeringResult:
     """
     system = cb_system(*FIG2B)
     x0 = branch_station(system, 4, alpha=PI / 6).equilibrium.full_state()
+    options = ShootingOptions(segments=20, hessian=hessian, method="rk")
     return steer_to_station(
-        system, 4, x0, math.radians(200.0), 6.0, segments=20, u_max=3.0,
-        safety_distance=0.2, hessian=hessian, method="rk",
-    )  # fmt: skip
+        system, 4, x0, math.radians(200.0), 6.0, u_max=3.0, safety_distance=0.2, options=options
+    )
 
 
 def feedback_example(design: str = "shape", t_final: float = 60.0) -> FeedbackResult:
@@ -55,7 +57,7 @@ def write_summary(result: SteeringResult | FeedbackResult, path) -> pathlib.Path
 
 
 def _jsonable(obj):
-    if isinstance(obj, dict):
+    if isinstance(obj, Mapping):
         return {str(k): _jsonable(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
         return [_jsonable(v) for v in obj]

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -16,8 +17,9 @@ from ..errors import ParameterError
 from ..graph import Label
 from ..linear import linearize, lqr_gain
 from ..models import GraphStructure, controls_numeric, model_for_structure, shape_numeric
-from ..simulate import IntegratorMethod, Trajectory, call_integrator, simulate
+from ..simulate import IntegratorMethod, call_integrator, simulate
 from ..system import CBSystem
+from .results import FeedbackResult as FeedbackResult
 from .stations import (
     BranchStation,
     branch_station,
@@ -80,106 +82,10 @@ def heading_model(a_b: np.ndarray, b_b: np.ndarray, mu: float, rho_ref: float = 
     return a3, np.array([0.0, 0.0, k])
 
 
-@dataclass(frozen=True)
-class FeedbackResult:
-    """A station held by LQR feedback on alpha_b, against the open loop.
-
-    Attributes
-    ----------
-    success : bool
-        The closed loop ran to ``t_final`` and ends with station error <= tol.
-    message : str
-    station : BranchStation
-    design : str
-        ``"shape"``: LQR on ``(theta_b, rho_tilde_b)`` with ``(A_b, B_b)``;
-        ``"heading"``: LQR on ``(theta_b, rho_tilde_b, kappa_b)`` with `heading_model`.
-    gain : ndarray, shape (2,) or (3,)
-        The law ``alpha_b = alpha* + gain @ (x_b - x_b*)`` with ``x_b = (theta_b,
-        rho_b/rho_ref[, kappa_b])``; ``gain = -K`` of `control.lqr`.
-    a_b, b_b : ndarray (2, 2), (2,)
-        The agent's own block and input column (rescaled time) from
-        `cbopt.linear.linearize` (states ``theta``, ``rho_tilde``; input ``alpha``).
-    design_a, design_b : ndarray
-        The model the gain was designed on (``a_b, b_b`` or `heading_model`).
-    q, r, riccati : ndarray
-        LQR weights and the Riccati solution.
-    open_loop_eigenvalues : ndarray of complex (2,)
-        ``eig(A_b)``.
-    closed_loop_poles, lqr_poles : ndarray of complex
-        ``eig(design_a + design_b gain)`` (numpy) and python-control's, tau.
-    heading_poles : ndarray of complex (3,)
-        The linear closed loop including the heading lag (whatever the design):
-        what the nonlinear run decays like near the station.
-    alpha_limits : (float, float)
-        Saturation of ``alpha_b`` (rad).
-    time : ndarray (K,)
-        Real time (= tau: the equilibrium has reference arc 1).
-    closed_states : ndarray (K, n, 3)
-    closed_error, open_error : ndarray (K, 3)
-        `station_error` columns, closed loop and open loop (constant ``alpha*``).
-    closed_alpha : ndarray (K,)
-        The commanded ``alpha_b(t)``.
-    open_loop : Trajectory
-        The open-loop run (`cbopt.simulate`) from the same start.
-    initial_error, final_error, open_final_error, open_max_error : float
-        Norms of the (theta, rho_tilde) station error.
-    settling_time : float
-        Last sample time with closed-loop error > tol (0 if none; inf at the end).
-    tol : float
-    stats : dict
-    """
-
-    success: bool
-    message: str
-    station: BranchStation
-    design: str
-    gain: np.ndarray
-    a_b: np.ndarray
-    b_b: np.ndarray
-    design_a: np.ndarray
-    design_b: np.ndarray
-    q: np.ndarray
-    r: np.ndarray
-    riccati: np.ndarray
-    open_loop_eigenvalues: np.ndarray
-    closed_loop_poles: np.ndarray
-    lqr_poles: np.ndarray
-    heading_poles: np.ndarray
-    alpha_limits: tuple[float, float]
-    time: np.ndarray
-    closed_states: np.ndarray
-    closed_error: np.ndarray
-    closed_alpha: np.ndarray
-    open_loop: Trajectory
-    open_error: np.ndarray
-    initial_error: float
-    final_error: float
-    open_final_error: float
-    open_max_error: float
-    settling_time: float
-    tol: float
-    stats: dict = field(default_factory=dict)
-
-    def as_dict(self) -> dict:
-        """JSON-ready summary (complex numbers as [re, im])."""
-
-        def pairs(v):
-            return [[float(z.real), float(z.imag)] for z in np.asarray(v, dtype=complex)]
-
-        keys = ("success", "message", "design", "initial_error", "final_error",
-                "open_final_error", "open_max_error", "settling_time", "tol")  # fmt: skip
-        out = {k: getattr(self, k) for k in keys}
-        for k in ("gain", "a_b", "b_b", "q", "r"):
-            out[k] = getattr(self, k).tolist()
-        for k in ("open_loop_eigenvalues", "closed_loop_poles", "lqr_poles", "heading_poles"):
-            out[k] = pairs(getattr(self, k))
-        out.update(
-            station=self.station.as_dict(),
-            alpha_limits=list(self.alpha_limits),
-            open_loop_status=self.open_loop.status,
-            stats=self.stats,
-        )
-        return out
+HOLD_METHOD = IntegratorMethod(
+    "cvodes", rtol=1e-9, atol=1e-11, max_num_steps=200_000, steps_per_interval=1, multistep="adams"
+)
+"""How `hold_station` integrates its closed and open loops (its `rtol` and `atol` replace these)."""
 
 
 def hold_station(
@@ -252,46 +158,23 @@ def hold_station(
     """
     st = lag if isinstance(lag, BranchStation) else branch_station(system, label, lag)
     eq = st.equilibrium
-    graph, n = eq.system.graph, eq.system.n
-    b = graph.index(label)
-    label = graph.label(b)
+    b = eq.system.graph.index(label)
     if design not in DESIGNS:
         raise ParameterError(f"design must be one of {', '.join(DESIGNS)}, got {design!r}")
     if not (math.isfinite(t_final) and t_final > 0 and samples >= 2 and tol > 0):
         raise ParameterError("t_final and tol must be > 0 and samples >= 2")
-    lin = linearize(eq, inputs=[label])
-    i = lin.states.index(f"theta[{label}]")
-    a_b, b_b = np.array(lin.a[i : i + 2, i : i + 2]), np.array(lin.b[i : i + 2, 0])
-    mu = eq.system.mu[b]
-    a3, b3 = heading_model(a_b, b_b, mu)
-    a_d, b_d = (a_b, b_b) if design == "shape" else (a3, b3)
-    nz = len(b_d)
-    q_m = np.eye(nz) if q is None else np.atleast_2d(np.asarray(q, dtype=float))
-    r_m = np.atleast_2d(np.asarray(r, dtype=float))
-    if q_m.shape != (nz, nz) or r_m.shape != (1, 1):
-        raise ParameterError(f"q must be {nz} x {nz} and r a scalar for design {design!r}")
-    k_lqr, riccati, lqr_poles = lqr_gain(a_d, b_d[:, None], q_m, r_m)
-    gain = -k_lqr.ravel()
-    gain3 = np.r_[gain, 0.0][:3]
+    lqr = _Design.of(st, design, q, r)
     if alpha_limits is None:
         alpha_limits = (st.alpha - np.pi / 4, st.alpha + np.pi / 4)
     lo, hi = (float(v) for v in alpha_limits)
     if not lo <= st.alpha <= hi:
         raise ParameterError(f"alpha_limits {lo, hi} exclude alpha* = {st.alpha:.6g}")
+    method = dataclasses.replace(HOLD_METHOD, rtol=float(rtol), atol=float(atol))
     x0 = station_state(st, perturbation)
     timepts = np.linspace(0.0, t_final, int(samples))
-    how = IntegratorMethod("cvodes", float(rtol), float(atol), 200_000, 1)
-    grid = tuple((timepts[1:] / t_final).tolist())
-    integ, law = _closed_loop(GraphStructure.of(graph), b, how, grid)
-    qv = np.concatenate([eq.system.p, [st.alpha, *gain3, st.theta, st.rho_tilde, lo, hi, t_final]])
-    failure = ""
-    try:
-        xs = np.vstack([x0, call_integrator(integ, x0, qv, len(grid))])
-    except RuntimeError as exc:
-        xs, failure = np.repeat(x0[None], len(timepts), axis=0), f"closed loop failed: {exc}"
-    closed_alpha = np.asarray(law.map(len(timepts))(xs.T, qv)).ravel()
+    xs, closed_alpha, failure = _closed_run(st, b, lqr, (lo, hi), x0, timepts, method)
     closed_err = station_error(st, xs)
-    open_loop = simulate(eq.system, x0, timepts, rtol=rtol, atol=atol)
+    open_loop = simulate(eq.system, x0, timepts, method=method.for_agents(eq.system.n))
     open_err = station_error(st, open_loop.states)
     norm_c, norm_o = np.hypot(*closed_err[:, :2].T), np.hypot(*open_err[:, :2].T)
     above = np.nonzero(norm_c > tol)[0]
@@ -299,32 +182,109 @@ def hold_station(
     if above.size and above[-1] == len(timepts) - 1:
         settling = math.inf
     ok = not failure and bool(norm_c[-1] <= tol)
-    heading_poles = np.linalg.eigvals(a3 + np.outer(b3, gain3))
     message = failure or (
-        f"agent {label} {'holds' if ok else 'does not hold'} its station "
+        f"agent {st.label} {'holds' if ok else 'does not hold'} its station "
         f"{math.degrees(st.lag):.1f} deg behind agent {st.pursues} (margin at constant alpha "
         f"{st.margin:+.3g}, closed-loop margin with the heading lag "
-        f"{-heading_poles.real.max():+.3g}): "
+        f"{-lqr.heading_poles.real.max():+.3g}): "
         f"error {norm_c[0]:.2e} -> {norm_c[-1]:.2e} by t = {t_final:g}; open loop "
         f"{norm_o[0]:.2e} -> {norm_o[-1]:.2e} ({open_loop.status})"
     )
     u_b = _controls(eq.system, xs, b, closed_alpha)
     stats = {
-        "integrator": {"method": "cvodes", "rtol": rtol, "atol": atol},
+        "integrator": {"method": method.name, "rtol": method.rtol, "atol": method.atol},
         "saturated_fraction": float(np.mean((closed_alpha <= lo) | (closed_alpha >= hi))),
         "closed_max_abs_u": float(np.max(np.abs(u_b))),
         "open_loop_message": open_loop.message,
     }
-    arrays = (gain, a_b, b_b, a_d, b_d, q_m, r_m, riccati, timepts, closed_err, closed_alpha)
-    for arr in (*arrays, open_err):
-        arr.setflags(write=False)
     return FeedbackResult(
-        ok, message, st, design, gain, a_b, b_b, a_d, b_d, q_m, r_m, riccati,
-        np.linalg.eigvals(a_b), np.linalg.eigvals(a_d + np.outer(b_d, gain)), lqr_poles,
-        heading_poles, (lo, hi), timepts, xs.reshape(-1, n, 3), closed_err, closed_alpha,
-        open_loop, open_err, float(norm_c[0]), float(norm_c[-1]), float(norm_o[-1]),
-        float(norm_o.max()), settling, float(tol), stats,
-    )  # fmt: skip
+        success=ok,
+        message=message,
+        station=st,
+        design=design,
+        **lqr.fields(),
+        alpha_limits=(lo, hi),
+        time=timepts,
+        closed_states=xs.reshape(-1, eq.system.n, 3),
+        closed_error=closed_err,
+        closed_alpha=closed_alpha,
+        open_loop=open_loop,
+        open_error=open_err,
+        initial_error=float(norm_c[0]),
+        final_error=float(norm_c[-1]),
+        open_final_error=float(norm_o[-1]),
+        open_max_error=float(norm_o.max()),
+        settling_time=settling,
+        tol=float(tol),
+        stats=stats,
+    )
+
+
+@dataclass(frozen=True)
+class _Design:
+    """The LQR design of `hold_station` on the agent's own block (rescaled time)."""
+
+    gain: np.ndarray
+    a_b: np.ndarray
+    b_b: np.ndarray
+    design_a: np.ndarray
+    design_b: np.ndarray
+    q: np.ndarray
+    r: np.ndarray
+    riccati: np.ndarray
+    lqr_poles: np.ndarray
+    heading_poles: np.ndarray
+
+    @classmethod
+    def of(cls, st: BranchStation, design: str, q, r) -> _Design:
+        eq = st.equilibrium
+        label = st.label
+        lin = linearize(eq, inputs=[label])
+        i = lin.states.index(f"theta[{label}]")
+        a_b, b_b = np.array(lin.a[i : i + 2, i : i + 2]), np.array(lin.b[i : i + 2, 0])
+        a3, b3 = heading_model(a_b, b_b, eq.system.mu[eq.system.graph.index(label)])
+        a_d, b_d = (a_b, b_b) if design == "shape" else (a3, b3)
+        nz = len(b_d)
+        q_m = np.eye(nz) if q is None else np.atleast_2d(np.asarray(q, dtype=float))
+        r_m = np.atleast_2d(np.asarray(r, dtype=float))
+        if q_m.shape != (nz, nz) or r_m.shape != (1, 1):
+            raise ParameterError(f"q must be {nz} x {nz} and r a scalar for design {design!r}")
+        k_lqr, riccati, lqr_poles = lqr_gain(a_d, b_d[:, None], q_m, r_m)
+        gain = -k_lqr.ravel()
+        heading_poles = np.linalg.eigvals(a3 + np.outer(b3, np.r_[gain, 0.0][:3]))
+        return cls(gain, a_b, b_b, a_d, b_d, q_m, r_m, riccati, lqr_poles, heading_poles)
+
+    @property
+    def gain3(self) -> np.ndarray:
+        """The gain on ``(theta, rho_tilde, kappa)`` (kappa's 0 for the shape design)."""
+        return np.r_[self.gain, 0.0][:3]
+
+    def fields(self) -> dict:
+        """The `FeedbackResult` fields of the design."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        out["open_loop_eigenvalues"] = np.linalg.eigvals(self.a_b)
+        out["closed_loop_poles"] = np.linalg.eigvals(
+            self.design_a + np.outer(self.design_b, self.gain)
+        )
+        return out
+
+
+def _closed_run(st, b: int, lqr: _Design, limits, x0, timepts, method: IntegratorMethod):
+    """The closed loop from x0: states (K, 3n), commanded alpha_b (K,), failure message."""
+    eq = st.equilibrium
+    t_final = float(timepts[-1])
+    grid = tuple((timepts[1:] / t_final).tolist())
+    how = method.for_agents(eq.system.n)
+    integ, law = _closed_loop(GraphStructure.of(eq.system.graph), b, how, grid)
+    qv = np.concatenate(
+        [eq.system.p, [st.alpha, *lqr.gain3, st.theta, st.rho_tilde, *limits, t_final]]
+    )
+    failure = ""
+    try:
+        xs = np.vstack([x0, call_integrator(integ, x0, qv, len(grid))])
+    except RuntimeError as exc:
+        xs, failure = np.repeat(x0[None], len(timepts), axis=0), f"closed loop failed: {exc}"
+    return xs, np.asarray(law.map(len(timepts))(xs.T, qv)).ravel(), failure
 
 
 def _controls(system: CBSystem, xs: np.ndarray, b: int, alpha_b: np.ndarray) -> np.ndarray:

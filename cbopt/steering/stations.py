@@ -183,8 +183,11 @@ def corotating_positions(station: BranchStation, states: np.ndarray) -> np.ndarr
     return np.stack([z.real, z.imag], axis=-1)
 
 
-def _lags(station: BranchStation, states: np.ndarray) -> np.ndarray:
-    """Lag of b behind its target about the circle's centre, [0, 2 pi)."""
+def station_lags(station: BranchStation, states: np.ndarray) -> np.ndarray:
+    """Lag of the station's agent behind its target about the circle's centre, [0, 2 pi).
+
+    `states` are full states (K, 3n) or (K, n, 3) (or one state); returns (K,).
+    """
     g = station.equilibrium.system.graph
     pos = corotating_positions(station, states)[:, g.index(station.label)]
     sgn = 1.0 if station.sense == "ccw" else -1.0

@@ -84,7 +84,7 @@ TRANSIENT_METRICS = {
 
 def transient_task(params: Mapping[str, object]) -> dict:
     """Steer ``agent`` from its ``start_alpha`` station to ``lag`` by ``t_final``."""
-    from ..steering import branch_station, steer_to_station
+    from ..steering import ShootingOptions, branch_station, steer_to_station
 
     system = system_from_params(params)
     label = params["agent"]
@@ -95,11 +95,11 @@ def transient_task(params: Mapping[str, object]) -> dict:
         x0.full_state(),
         float(params["lag"]),
         float(params["t_final"]),
-        segments=int(params["segments"]),
         u_max=float(params["u_max"]),
         safety_distance=float(params["safety"]),
-        hessian=str(params["hessian"]),
-        method="rk",
+        options=ShootingOptions(
+            segments=int(params["segments"]), hessian=str(params["hessian"]), method="rk"
+        ),
     )
     d = res.as_dict()
     keep = (
