@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["brief", "freeze_arrays", "plain", "read_only"]
+__all__ = ["brief", "freeze_arrays", "graph_text", "plain", "read_only"]
 
 
 def read_only(mapping: Mapping | None) -> MappingProxyType:
@@ -54,11 +54,17 @@ def plain(value: Any) -> Any:
 
 
 def freeze_arrays(obj: object, *names: str) -> None:
-    """Make the named numpy array attributes of `obj` read-only (in place)."""
+    """Replace the named numpy array attributes of `obj` by read-only views.
+
+    Views, so an array the caller passed in stays writable for the caller.
+    For frozen dataclasses, in ``__post_init__``.
+    """
     for name in names:
         value = getattr(obj, name)
         if isinstance(value, np.ndarray):
-            value.flags.writeable = False
+            view = value.view()
+            view.flags.writeable = False
+            object.__setattr__(obj, name, view)
 
 
 def brief(name: str, **fields: object) -> str:
@@ -79,3 +85,8 @@ def brief(name: str, **fields: object) -> str:
             shown = repr(value)
         parts.append(f"{key}={shown}")
     return f"{name}({', '.join(parts)})"
+
+
+def graph_text(graph) -> str:
+    """A `cbopt.graph.PursuitGraph` for a repr: its arcs up to 12 agents, else its size."""
+    return graph.to_string() if graph.n <= 12 else f"{graph.n} agents"

@@ -77,7 +77,7 @@ class DemoResult:
             "expected": self.scenario.expected,
             "outcome": self.outcome.kind,
             "message": self.outcome.message,
-            "numbers": self.outcome.numbers,
+            "numbers": dict(self.outcome.numbers),
             "status": self.trajectory.status,
             "t_final": self.trajectory.t_final,
         }

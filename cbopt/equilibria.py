@@ -49,11 +49,14 @@ quantity whose scale does not grow with the formation:
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 
 from ._law import NUMPY
+from ._results import brief, graph_text, read_only
 from .angles import format_angle, wrap
 from .graph import Label, PursuitGraph
 from .initial import state_from_shape
@@ -108,7 +111,7 @@ class Station:
         return out
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class Equilibrium:
     """One special solution of one component, or why it does not exist.
 
@@ -132,10 +135,10 @@ class Equilibrium:
     theta, rho_tilde : ndarray, shape (n_c,)
         Per arc of the component (its own agent order); rectilinear ``rho_tilde``
         is one representative of the continuum.
-    stations : dict
-        Label -> `Station`.
-    details : dict
-        Kind-specific numbers: circling ``radius_tilde`` (R / rho_ref),
+    stations : mapping
+        Label -> `Station` (read-only).
+    details : mapping
+        Read-only kind-specific numbers: circling ``radius_tilde`` (R / rho_ref),
         ``turn_rate_tau`` (d phi / d tau), ``sense`` ("ccw" or "cw"); rectilinear
         ``continuum_dim`` (free side-length directions besides the scale) and
         ``collinear``; pure shape ``same_as_circling``.
@@ -151,8 +154,42 @@ class Equilibrium:
     lambda_dot: float = 0.0
     theta: np.ndarray = field(default_factory=lambda: np.zeros(0))
     rho_tilde: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    stations: dict = field(default_factory=dict)
-    details: dict = field(default_factory=dict)
+    stations: Mapping = field(default_factory=dict)
+    details: Mapping = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "stations", MappingProxyType(dict(self.stations)))
+        object.__setattr__(self, "details", read_only(self.details))
+        for name in ("theta", "rho_tilde"):
+            value = np.array(getattr(self, name), dtype=float)
+            value.flags.writeable = False
+            object.__setattr__(self, name, value)
+
+    @property
+    def success(self) -> bool:
+        """Whether the equilibrium exists (`exists`)."""
+        return self.exists
+
+    @property
+    def message(self) -> str:
+        """Why it does not exist (`reason`), or that it does."""
+        k = "" if self.k is None else f" (k = {self.k})"
+        return self.reason or f"the {self.kind} equilibrium{k} exists"
+
+    @property
+    def stats(self) -> Mapping:
+        """The kind-specific numbers (`details`, read-only)."""
+        return self.details
+
+    def __repr__(self) -> str:
+        return brief(
+            "Equilibrium",
+            kind=self.kind,
+            k=self.k,
+            exists=self.exists,
+            graph=graph_text(self.system.graph),
+            message=self.message,
+        )
 
     def full_state(
         self, scale: float = 1.0, frame: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -314,15 +351,15 @@ def rectilinear(system: CBSystem, component: int = 0) -> Equilibrium:
     if not ok:
         j = int(np.argmax(gaps))
         return Equilibrium(
-            "rectilinear",
-            None,
-            False,
-            f"the cycle's bearing directions exp(j alpha) lie in a closed half-plane "
+            kind="rectilinear",
+            k=None,
+            exists=False,
+            reason=f"the cycle's bearing directions exp(j alpha) lie in a closed half-plane "
             f"(largest gap {format_angle(largest)} >= 180 deg after "
             f"{format_angle(float(ang[j]))}): no side lengths close the cycle with all "
             "headings equal",
-            system,
-            component,
+            system=system,
+            component=component,
         )
     rho_cycle = _closure_lengths(vec)
     n = g.n
@@ -336,18 +373,16 @@ def rectilinear(system: CBSystem, component: int = 0) -> Equilibrium:
         "cycle_continuum_dim": len(cyc) - rank - 1,
     }
     return Equilibrium(
-        "rectilinear",
-        None,
-        True,
-        "",
-        system,
-        component,
-        None,
-        0.0,
-        theta,
-        rt,
-        _stations(system, theta, rt),
-        details,
+        kind="rectilinear",
+        k=None,
+        exists=True,
+        reason="",
+        system=system,
+        component=component,
+        theta=theta,
+        rho_tilde=rt,
+        stations=_stations(system, theta, rt),
+        details=details,
     )
 
 
@@ -411,16 +446,17 @@ def circling(system: CBSystem, component: int = 0) -> Equilibrium:
     # the signs pure_shape tests at this tau (identical when the sum rule holds)
     failure = _sign_failure(system, np.sin(alpha - tau_c if summed else alpha), "sin(alpha)")
     if failure:
-        return Equilibrium("circling", None, False, failure, system, component)
+        return Equilibrium("circling", None, exists=False, reason=failure, system=system,
+                           component=component)  # fmt: skip
     if not summed or not 1 <= abs(k) <= m - 1:
         return Equilibrium(
-            "circling",
-            None,
-            False,
-            f"the cycle's alphas sum to {float(np.sum(alpha[cyc])):.6g} rad, not a multiple "
+            kind="circling",
+            k=None,
+            exists=False,
+            reason=f"the cycle's alphas sum to {float(np.sum(alpha[cyc])):.6g} rad, not a multiple "
             f"k*pi (off by {off:+.3g} rad, more than m * {ANGLE_TOL:g})",
-            system,
-            component,
+            system=system,
+            component=component,
         )
     ref = g.components[0].reference
     theta, sines, rt = pure_shape_station(alpha, 0.0, ref, NUMPY)  # circling: tau = 0
@@ -437,18 +473,17 @@ def circling(system: CBSystem, component: int = 0) -> Equilibrium:
         "lambda_dot_computed": 2.0 * math.sin(tau_c) * math.sin(alpha[ref] - tau_c),
     }
     return Equilibrium(
-        "circling",
-        abs(k),
-        True,
-        "",
-        system,
-        component,
-        0.0,
-        0.0,
-        theta,
-        rt,
-        _stations(system, theta, rt, (lag, lag_ref)),
-        details,
+        kind="circling",
+        k=abs(k),
+        exists=True,
+        reason="",
+        system=system,
+        component=component,
+        tau=0.0,
+        theta=theta,
+        rho_tilde=rt,
+        stations=_stations(system, theta, rt, (lag, lag_ref)),
+        details=details,
     )
 
 
@@ -498,22 +533,23 @@ def pure_shape(system: CBSystem, k: int, component: int = 0) -> Equilibrium:
         theta, s, rt = pure_shape_station(alpha, tau, ref, NUMPY)
     failure = _sign_failure(system, s, f"sin(alpha - tau_{k})")
     if failure:
-        return Equilibrium("pure_shape", k, False, failure, system, component, tau)
+        return Equilibrium("pure_shape", k, exists=False, reason=failure, system=system,
+                           component=component, tau=tau)  # fmt: skip
     theta = wrap(theta)
     lam = 2.0 * math.sin(tau) * math.sin(alpha[ref] - tau)
     k_c, _, tau_c = _sum_rule(alpha[cyc])
     same = abs(tau_c) <= ANGLE_TOL and (k - k_c) % m == 0  # the circling test, module doc
     return Equilibrium(
-        "pure_shape",
-        k,
-        True,
-        "",
-        system,
-        component,
-        tau,
-        lam,
-        theta,
-        rt,
-        _stations(system, theta, rt),
-        {"same_as_circling": same},
+        kind="pure_shape",
+        k=k,
+        exists=True,
+        reason="",
+        system=system,
+        component=component,
+        tau=tau,
+        lambda_dot=lam,
+        theta=theta,
+        rho_tilde=rt,
+        stations=_stations(system, theta, rt),
+        details={"same_as_circling": same},
     )

@@ -42,12 +42,15 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import NamedTuple
 
 import casadi as ca
 import control as ct
 import numpy as np
 
+from ._results import freeze_arrays
 from .equilibria import Equilibrium
 from .graph import Label
 from .models import GraphStructure, _maybe_expand, model_for, model_for_structure
@@ -274,18 +277,46 @@ def poles(lin: Linearization, time: str = "tau", rho_ref: float = 1.0) -> np.nda
     return np.asarray(ct.poles(lin.to_statespace(time, rho_ref)), dtype=complex)
 
 
-def damping_table(lin: Linearization, time: str = "tau", rho_ref: float = 1.0) -> list[dict]:
-    """Natural frequency, damping ratio and time constant of every pole.
+@dataclass(frozen=True)
+class DampingTable:
+    """Natural frequency, damping ratio and time constant of every pole (read-only).
 
-    Computed by `control.damp`: ``wn = |p|`` and ``zeta = -Re(p)/|p|`` (``nan``
-    for a pole at 0). ``time_constant = -1/Re(p)`` in the chosen time unit: > 0 for
-    a decaying mode (its e-folding time), < 0 for a growing one, ``inf`` when
+    From `control.damp`: ``wn = |p|`` and ``zeta = -Re(p)/|p|`` (``nan`` for a pole
+    at 0); ``time_constant = -1/Re(p)`` in the table's time unit: > 0 for a
+    decaying mode (its e-folding time), < 0 for a growing one, ``inf`` when
     ``Re(p) = 0``.
 
-    Returns
-    -------
-    list of dict
-        One row ``{"pole": complex, "wn", "zeta", "time_constant"}`` per pole.
+    Attributes
+    ----------
+    poles : ndarray of complex
+    wn, zeta, time_constant : ndarray of float
+        One entry per pole, in the order of `poles`.
+    time : {"tau", "t"}
+        The time unit (rescaled or real time).
+    """
+
+    poles: np.ndarray
+    wn: np.ndarray
+    zeta: np.ndarray
+    time_constant: np.ndarray
+    time: str
+
+    def __post_init__(self) -> None:
+        freeze_arrays(self, "poles", "wn", "zeta", "time_constant")
+
+    def __len__(self) -> int:
+        return len(self.poles)
+
+    def rows(self) -> list[dict]:
+        """One row ``{"pole": complex, "wn", "zeta", "time_constant"}`` per pole."""
+        return [
+            {"pole": complex(p), "wn": float(w), "zeta": float(z), "time_constant": float(tc)}
+            for p, w, z, tc in zip(self.poles, self.wn, self.zeta, self.time_constant, strict=True)
+        ]
+
+
+def damping_table(lin: Linearization, time: str = "tau", rho_ref: float = 1.0) -> DampingTable:
+    """Natural frequency, damping ratio and time constant of every pole (`control.damp`).
 
     Examples
     --------
@@ -293,24 +324,38 @@ def damping_table(lin: Linearization, time: str = "tau", rho_ref: float = 1.0) -
     >>> from cbopt import cb_system
     >>> from cbopt.equilibria import circling
     >>> s = cb_system("1>2,2>1,3>1", [math.pi / 3, 2 * math.pi / 3, 0.4])
-    >>> rows = damping_table(linearize(circling(s)))
-    >>> sorted(rows[0])
-    ['pole', 'time_constant', 'wn', 'zeta']
+    >>> table = damping_table(linearize(circling(s)))
+    >>> len(table), sorted(table.rows()[0])
+    (2, ['pole', 'time_constant', 'wn', 'zeta'])
     """
     with np.errstate(invalid="ignore", divide="ignore"):
         wn, zeta, pls = ct.damp(lin.to_statespace(time, rho_ref), doprint=False)
-    rows = []
-    for p, w, z in zip(np.asarray(pls, dtype=complex), wn, zeta, strict=True):
-        re = float(p.real)
-        rows.append(
-            {
-                "pole": complex(p),
-                "wn": float(w),
-                "zeta": float(z),
-                "time_constant": -1.0 / re if re != 0.0 else math.inf,
-            }
-        )
-    return rows
+    pls = np.asarray(pls, dtype=complex)
+    re = pls.real
+    with np.errstate(divide="ignore"):
+        tc = np.where(re != 0.0, -1.0 / np.where(re != 0.0, re, 1.0), math.inf)
+    return DampingTable(pls, np.asarray(wn, float), np.asarray(zeta, float), tc, time)
+
+
+class LinearResponses(NamedTuple):
+    """Responses of a linear model, each a `control.TimeResponseData`.
+
+    Attributes
+    ----------
+    time_unit : {"tau", "t"}
+    step : control.TimeResponseData or None
+        Unit (1 rad) step of each input alpha (`control.step_response`, not
+        squeezed): ``outputs[i, j, k]`` is output i's response to a step of
+        input j at ``time[k]``, named by ``output_labels`` and ``input_labels``.
+        None without inputs.
+    initial : control.TimeResponseData or None
+        Free response from the initial state (`control.initial_response`, with
+        the states): ``states[i, k]``, ``outputs[i, k]``. None without one.
+    """
+
+    time_unit: str
+    step: ct.TimeResponseData | None
+    initial: ct.TimeResponseData | None
 
 
 def responses(
@@ -319,10 +364,11 @@ def responses(
     initial_state: Mapping[str, float] | Sequence[float] | None = None,
     time: str = "tau",
     rho_ref: float = 1.0,
-) -> dict:
+) -> LinearResponses:
     """Step responses to every input and the free response from a state.
 
-    Uses `control.step_response` and `control.initial_response`.
+    Uses `control.step_response` and `control.initial_response`; the signals
+    carry the model's names (module docstring).
 
     Parameters
     ----------
@@ -338,10 +384,7 @@ def responses(
 
     Returns
     -------
-    dict
-        ``{"time_unit", "step": {"time", "outputs": {input: {output: y}}},
-        "initial": None or {"time", "states": {name: z}, "outputs": {name: y}}}``.
-        Step responses are for a unit (1 rad) step of one alpha.
+    LinearResponses
 
     Examples
     --------
@@ -350,33 +393,18 @@ def responses(
     >>> from cbopt.equilibria import circling
     >>> s = cb_system("1>2,2>1,3>1", [math.pi / 3, 2 * math.pi / 3, 0.4])
     >>> r = responses(linearize(circling(s)), 40.0, {"theta[3]": 0.1})
-    >>> sorted(r["step"]["outputs"]["alpha[3]"])
-    ['rho_tilde_err[3]', 'theta_err[3]']
-    >>> bool(abs(r["initial"]["states"]["theta[3]"][-1]) < 1e-3)
+    >>> r.step.input_labels, r.step.output_labels
+    (['alpha[3]'], ['theta_err[3]', 'rho_tilde_err[3]'])
+    >>> bool(abs(r.initial.states[r.initial.state_labels.index("theta[3]"), -1]) < 1e-3)
     True
     """
     sys = lin.to_statespace(time, rho_ref)
-    out: dict = {"time_unit": time, "step": {"time": np.zeros(0), "outputs": {}}, "initial": None}
-    if lin.inputs:
-        step = ct.step_response(sys, timepts, squeeze=False)
-        y = np.asarray(step.outputs)  # (noutputs, ninputs, ntimes)
-        out["step"] = {
-            "time": np.asarray(step.time),
-            "outputs": {
-                inp: {o: y[i, j] for i, o in enumerate(lin.outputs)}
-                for j, inp in enumerate(lin.inputs)
-            },
-        }
+    step = ct.step_response(sys, timepts, squeeze=False) if lin.inputs else None
+    free = None
     if initial_state is not None:
         x0 = _initial_vector(lin, initial_state)
         free = ct.initial_response(sys, timepts, x0, return_states=True, squeeze=False)
-        xs, ys = np.asarray(free.states), np.asarray(free.outputs)
-        out["initial"] = {
-            "time": np.asarray(free.time),
-            "states": {s: xs[i] for i, s in enumerate(lin.states)},
-            "outputs": {o: ys[i] for i, o in enumerate(lin.outputs)},
-        }
-    return out
+    return LinearResponses(time, step, free)
 
 
 def _initial_vector(lin: Linearization, initial_state) -> np.ndarray:
@@ -394,7 +422,67 @@ def _initial_vector(lin: Linearization, initial_state) -> np.ndarray:
     return x0
 
 
-def controllability(lin: Linearization) -> dict:
+@dataclass(frozen=True)
+class AgentControllability:
+    """Controllability of one branch agent's own pair by its own alpha.
+
+    Attributes
+    ----------
+    label : Label
+    rank : int
+        Rank of the 2x2 controllability matrix ``[B_b, A_b B_b]``.
+    controllable : bool
+        ``rank == 2``.
+    ctrb_det : float
+        Its determinant (``2 sin(alpha_b) / rho_tilde_b^2`` on a circling equilibrium).
+    """
+
+    label: Label
+    rank: int
+    controllable: bool
+    ctrb_det: float
+
+    def as_dict(self) -> dict:
+        """JSON form ``{"rank", "controllable", "ctrb_det"}``."""
+        return {"rank": self.rank, "controllable": self.controllable, "ctrb_det": self.ctrb_det}
+
+
+@dataclass(frozen=True)
+class Controllability:
+    """Controllability of a linear model and of each branch agent's own block.
+
+    Attributes
+    ----------
+    rank : int
+        Rank of `control.ctrb` of ``(A, B)``.
+    n_states : int
+    controllable : bool
+        ``rank == n_states``.
+    uncontrollable_states : int
+        ``n_states - rank``.
+    agents : mapping
+        Label -> `AgentControllability` of every branch agent among the inputs
+        (read-only).
+    """
+
+    rank: int
+    n_states: int
+    controllable: bool
+    uncontrollable_states: int
+    agents: Mapping = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "agents", MappingProxyType(dict(self.agents)))
+
+    def as_dict(self) -> dict:
+        """JSON form with the attributes, agents as ``{label: {"rank", ...}}``."""
+        out = {k: getattr(self, k) for k in ("rank", "n_states", "controllable")}
+        out["uncontrollable_states"] = self.uncontrollable_states
+        out["agents"] = {lab: a.as_dict() for lab, a in self.agents.items()}
+        return out
+
+
+def controllability(lin: Linearization) -> Controllability:
     """Controllability of the whole model and of each branch agent's own block.
 
     The whole model uses `control.ctrb` of ``(A, B)``. For each branch agent b
@@ -403,14 +491,6 @@ def controllability(lin: Linearization) -> dict:
     ``alpha_b``) is tested: can ``alpha_b`` alone steer b's station when the agents
     ahead of it hold theirs? Time scaling does not change ranks.
 
-    Returns
-    -------
-    dict
-        ``{"rank", "n_states", "controllable", "uncontrollable_states",
-        "agents": {label: {"rank", "controllable", "ctrb_det"}}}`` where
-        ``ctrb_det`` is the determinant of the 2x2 controllability matrix
-        (``2 sin(alpha_b) / rho_tilde_b^2`` on a circling equilibrium).
-
     Examples
     --------
     >>> import math
@@ -418,7 +498,7 @@ def controllability(lin: Linearization) -> dict:
     >>> from cbopt.equilibria import circling
     >>> s = cb_system("1>2,2>3,3>1,4>1", [math.pi/3, math.pi/4, 5*math.pi/12, math.pi/6])
     >>> rep = controllability(linearize(circling(s)))
-    >>> rep["rank"], rep["agents"][4]["controllable"]
+    >>> rep.rank, rep.agents[4].controllable
     (2, True)
     """
     n = lin.a.shape[0]
@@ -436,14 +516,8 @@ def controllability(lin: Linearization) -> dict:
         col = lin.b[i : i + 2, j : j + 1]
         wc = np.asarray(ct.ctrb(block, col))
         r = int(np.linalg.matrix_rank(wc))
-        agents[lab] = {"rank": r, "controllable": r == 2, "ctrb_det": float(np.linalg.det(wc))}
-    return {
-        "rank": rank,
-        "n_states": n,
-        "controllable": rank == n,
-        "uncontrollable_states": n - rank,
-        "agents": agents,
-    }
+        agents[lab] = AgentControllability(lab, r, r == 2, float(np.linalg.det(wc)))
+    return Controllability(rank, n, rank == n, n - rank, agents)
 
 
 def lqr_gain(a, b, q, r) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -8,6 +8,7 @@ orbits); `write_paper_report` writes them with the paper's figures to
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
@@ -15,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ._paper_text import FIG2A_CORRECTION, HOLDS_AS_PRINTED, NOT_IN_PAPER, STATEMENTS
+from ._results import brief, read_only
 from .classify import classify
 from .demo import FIG2, FIG2_GRAPH, run_scenario
 from .equilibria import circling, equilibria, pure_shape, rectilinear
@@ -28,7 +30,7 @@ from .system import cb_system
 PI = math.pi
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class Claim:
     """One statement of the paper checked by cbopt.
 
@@ -46,8 +48,8 @@ class Claim:
         What cbopt computed, with the numbers.
     holds : bool
         Whether the corrected statement holds in cbopt's computation.
-    numbers : dict
-        The values behind `computed`.
+    numbers : mapping
+        The values behind `computed` (read-only).
     figures : tuple of str
         File names (beside the report) that illustrate the claim.
     """
@@ -57,8 +59,29 @@ class Claim:
     correction: str
     computed: str
     holds: bool
-    numbers: dict = field(default_factory=dict)
+    numbers: Mapping = field(default_factory=dict)
     figures: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "numbers", read_only(self.numbers))
+
+    @property
+    def success(self) -> bool:
+        """Whether the (corrected) statement holds (`holds`)."""
+        return self.holds
+
+    @property
+    def message(self) -> str:
+        """What cbopt computed (`computed`)."""
+        return self.computed
+
+    @property
+    def stats(self) -> Mapping:
+        """The values behind `computed` (`numbers`, read-only)."""
+        return self.numbers
+
+    def __repr__(self) -> str:
+        return brief("Claim", key=self.key, holds=self.holds, computed=self.computed)
 
 
 def _pi_text(rad: float) -> str:

@@ -158,7 +158,7 @@ def _section(e, r, path, save_plane, damping_table, linearize) -> list[str]:
         closed = np.sort_complex(closed_form_branch_eigenvalues(e, lab))
         for v, cf in zip(np.sort_complex(modes.eigenvalues_tau), closed, strict=True):
             out.append(f"| agent {lab} | {_c(v)} | {_c(v / r.rho_ref)} | {_c(cf)} |")
-    rows = damping_table(linearize(e), time="tau") if r.eigenvalues_tau.size else []
+    rows = damping_table(linearize(e), time="tau").rows() if r.eigenvalues_tau.size else []
     if rows:
         out += [
             "",

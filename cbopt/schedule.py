@@ -17,12 +17,13 @@ one target. A cycle may shrink this way but never below two agents.
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from ._limits import short_text
+from ._results import brief, read_only
 from .angles import parse_angle, parse_number
 from .errors import SimulationError
 from .graph import Label, parse_label
@@ -73,7 +74,7 @@ class Loss:
 Event = Join | Loss
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class ScheduledRun:
     """Result of `simulate_schedule`: one `Trajectory` per interval between events.
 
@@ -97,6 +98,32 @@ class ScheduledRun:
     message: str
     collision: Collision | None
     not_applied: tuple[Event, ...] = ()
+
+    @property
+    def success(self) -> bool:
+        """Whether every segment ran to its end (no collision, no integrator failure)."""
+        return self.status == "success"
+
+    @property
+    def stats(self) -> Mapping:
+        """Segments run, events applied and not applied, the last segment's integrator."""
+        return read_only(
+            {
+                "segments": len(self.segments),
+                "events_applied": len(self.events),
+                "events_not_applied": len(self.not_applied),
+                **self.final.stats,
+            }
+        )
+
+    def __repr__(self) -> str:
+        return brief(
+            "ScheduledRun",
+            segments=len(self.segments),
+            events=len(self.events),
+            status=self.status,
+            message=self.message,
+        )
 
     @property
     def final(self) -> Trajectory:
@@ -169,11 +196,11 @@ def simulate_schedule(
             segments.append(traj)
             if traj.status != "success":
                 return ScheduledRun(
-                    tuple(segments),
-                    ordered[:k],
-                    traj.status,
-                    traj.message,
-                    traj.collision,
+                    segments=tuple(segments),
+                    events=ordered[:k],
+                    status=traj.status,
+                    message=traj.message,
+                    collision=traj.collision,
                     not_applied=ordered[k:],
                 )
             state = traj.final_state
@@ -181,7 +208,7 @@ def simulate_schedule(
             current, state = _apply(ordered[k], current, state)
             k += 1
     last = segments[-1]
-    return ScheduledRun(tuple(segments), ordered, last.status, last.message, None)
+    return ScheduledRun(tuple(segments), ordered, last.status, last.message, collision=None)
 
 
 def _check_schedule(system: CBSystem, events: Sequence[Event], t: np.ndarray) -> None:

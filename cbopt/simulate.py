@@ -575,8 +575,6 @@ def _make_trajectory(system, t_out, xs, arc, failure, runner: _Runner, how: Inte
         status, message = "failed", failure
     else:
         status, message = "success", f"integrated to t = {time[-1]:.6g}"
-    for a in (time, states):
-        a.setflags(write=False)
     stats = {
         "collision_distance": runner.d_c,
         "method": how.name,

@@ -34,10 +34,13 @@ reference length (instantaneous for spirals, whose scale changes).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 
+from ._results import brief, freeze_arrays, graph_text, read_only
 from .equilibria import Equilibrium, equilibria
 from .graph import Label
 from .models import model_for
@@ -68,8 +71,11 @@ class AgentModes:
     neutral: int
     margin: float
 
+    def __post_init__(self) -> None:
+        freeze_arrays(self, "block", "eigenvalues_tau")
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, repr=False)
 class StabilityReport:
     """Linear stability of one equilibrium.
 
@@ -91,8 +97,8 @@ class StabilityReport:
     tol : float
     rho_ref : float
         Reference arc length assumed for the real-time eigenvalues.
-    agents : dict
-        Label -> `AgentModes` for every branch agent.
+    agents : mapping
+        Label -> `AgentModes` for every branch agent (read-only).
     cycle_jacobian : ndarray
         Exact Jacobian of the cycle block in similarity coordinates.
     """
@@ -107,8 +113,52 @@ class StabilityReport:
     max_real: float
     tol: float
     rho_ref: float
-    agents: dict = field(default_factory=dict)
+    agents: Mapping = field(default_factory=dict)
     cycle_jacobian: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "agents", MappingProxyType(dict(self.agents)))
+        freeze_arrays(self, "eigenvalues_tau", "cycle_eigenvalues_tau", "neutral_eigenvalues")
+        freeze_arrays(self, "cycle_jacobian")
+
+    @property
+    def success(self) -> bool:
+        """Whether the spectrum is finite (the verdict is then one of `VERDICTS`)."""
+        return bool(np.all(np.isfinite(self.eigenvalues_tau)))
+
+    @property
+    def message(self) -> str:
+        """The verdict with its margin."""
+        if not self.success:
+            return f"the Jacobian of the {self.equilibrium.kind} equilibrium is not finite"
+        return (
+            f"{self.verdict}: largest non-neutral real part {self.max_real:+.6g} per unit tau "
+            f"({self.neutral_modes} neutral)"
+        )
+
+    @property
+    def stats(self) -> Mapping:
+        """How the verdict was reached: tolerance, reference length, block sizes."""
+        return read_only(
+            {
+                "tol": self.tol,
+                "rho_ref": self.rho_ref,
+                "cycle_block": int(self.cycle_jacobian.shape[0]),
+                "branch_blocks": len(self.agents),
+                "neutral_modes": self.neutral_modes,
+            }
+        )
+
+    def __repr__(self) -> str:
+        eq = self.equilibrium
+        return brief(
+            "StabilityReport",
+            kind=eq.kind,
+            k=eq.k,
+            graph=graph_text(eq.system.graph),
+            verdict=self.verdict,
+            max_real=self.max_real,
+        )
 
     @property
     def eigenvalues_t(self) -> np.ndarray:
@@ -229,18 +279,18 @@ def stability(equilibrium: Equilibrium, tol: float = 1e-8, rho_ref: float = 1.0)
         )
     )
     return StabilityReport(
-        equilibrium,
-        verdict,
-        np.asarray(all_eig, dtype=complex),
-        cyc_eig,
-        len(neutral),
-        reason,
-        np.asarray(neutral, dtype=complex),
-        max_real,
-        tol,
-        rho_ref,
-        agents,
-        cyc_j,
+        equilibrium=equilibrium,
+        verdict=verdict,
+        eigenvalues_tau=np.asarray(all_eig, dtype=complex),
+        cycle_eigenvalues_tau=cyc_eig,
+        neutral_modes=len(neutral),
+        neutral_reason=reason,
+        neutral_eigenvalues=np.asarray(neutral, dtype=complex),
+        max_real=max_real,
+        tol=tol,
+        rho_ref=rho_ref,
+        agents=agents,
+        cycle_jacobian=cyc_j,
     )
 
 

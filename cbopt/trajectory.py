@@ -15,7 +15,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ._results import brief, freeze_arrays, read_only
+from ._results import brief, freeze_arrays, graph_text, read_only
 from .errors import SimulationError
 from .graph import Label, PursuitGraph
 from .models import shape_controls_numeric
@@ -90,7 +90,7 @@ class Trajectory:
     def __repr__(self) -> str:
         return brief(
             "Trajectory",
-            graph=self.graph.to_string() if self.graph.n <= 12 else f"{self.graph.n} agents",
+            graph=graph_text(self.graph),
             status=self.status,
             samples=len(self.time),
             t_final=self.t_final,
@@ -236,10 +236,9 @@ class BatchResult:
         return self.states[:, -1]
 
     def __repr__(self) -> str:
-        g = self.graph
         return brief(
             "BatchResult",
-            graph=g.to_string() if g.n <= 12 else f"{g.n} agents",
+            graph=graph_text(self.graph),
             cases=len(self.status),
             samples=len(self.time),
             message=self.message,

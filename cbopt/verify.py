@@ -15,11 +15,13 @@ Two independent checks of an `Equilibrium`:
 from __future__ import annotations
 
 import functools
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
+from ._results import read_only
 from .angles import wrap
 from .equilibria import Equilibrium
 from .models import GraphStructure, model_for, model_for_structure
@@ -53,6 +55,25 @@ class Verification:
     root_residual: float
     root_method: str
     ok: bool
+
+    @property
+    def success(self) -> bool:
+        """Whether both checks hold (`ok`)."""
+        return self.ok
+
+    @property
+    def message(self) -> str:
+        """Both checks in one sentence."""
+        return (
+            f"{'confirmed' if self.ok else 'not confirmed'}: shape drift {self.shape_drift:.2e} "
+            f"over tau = {self.horizon:g}, rootfinder ({self.root_method}) "
+            f"{self.root_error:.2e} from the equilibrium (residual {self.root_residual:.2e})"
+        )
+
+    @property
+    def stats(self) -> Mapping:
+        """The numbers behind `ok` (every field), read-only."""
+        return read_only(dict(self.__dict__))
 
     def as_dict(self) -> dict:
         """JSON form."""

@@ -373,7 +373,7 @@ def test_random_graphs_input_columns(eq):
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_damping_table(name):
     lin = linearize(case(name))
-    rows = damping_table(lin)
+    rows = damping_table(lin).rows()
     assert_same_multiset([r["pole"] for r in rows], np.linalg.eigvals(lin.a), 1e-9)
     for r in rows:
         p = r["pole"]
@@ -385,7 +385,7 @@ def test_damping_table(name):
 
 def test_damping_zero_pole_is_nan_zeta():
     eq = rectilinear(cb_system(PROP41, [0.7, 0.7 + PI, 0.5]))
-    rows = damping_table(linearize(eq))
+    rows = damping_table(linearize(eq)).rows()
     zero = min(rows, key=lambda r: abs(r["pole"]))
     assert abs(zero["pole"]) < 1e-12
     assert zero["wn"] < 1e-12
@@ -405,7 +405,7 @@ def test_real_time_divides_poles_by_rho_ref(rho_ref):
     np.testing.assert_allclose(sys.A, lin.a / rho_ref)
     np.testing.assert_allclose(sys.B, lin.b / rho_ref)
     np.testing.assert_array_equal(sys.C, lin.c)
-    rows_t, rows_tau = damping_table(lin, "t", rho_ref), damping_table(lin)
+    rows_t, rows_tau = damping_table(lin, "t", rho_ref).rows(), damping_table(lin).rows()
     for rt_, rtau in zip(
         sorted(rows_t, key=lambda r: (r["pole"].real, r["pole"].imag)),
         sorted(rows_tau, key=lambda r: (r["pole"].real, r["pole"].imag)),
@@ -422,11 +422,12 @@ def test_step_final_value_is_dc_gain(name):
     assert poles(lin).real.max() < 0
     dc = -lin.c @ np.linalg.solve(lin.a, lin.b)
     horizon = 40.0 / -poles(lin).real.max()  # e^-40 of the slowest mode left
-    r = responses(lin, np.linspace(0.0, horizon, 2001))
-    for j, inp in enumerate(lin.inputs):
-        for i, out in enumerate(lin.outputs):
-            y = r["step"]["outputs"][inp][out]
-            assert y.shape == r["step"]["time"].shape
+    step = responses(lin, np.linspace(0.0, horizon, 2001)).step
+    assert step.input_labels == list(lin.inputs) and step.output_labels == list(lin.outputs)
+    for j, _inp in enumerate(lin.inputs):
+        for i, _out in enumerate(lin.outputs):
+            y = step.outputs[i, j]
+            assert y.shape == step.time.shape
             assert y[0] == pytest.approx(0.0, abs=1e-14)
             assert y[-1] == pytest.approx(dc[i, j], abs=1e-8)
 
@@ -437,11 +438,12 @@ def test_initial_response_matches_expm_and_nonlinear():
     lin = linearize(eq)
     tpts = np.linspace(0.0, 10.0, 101)
     z0 = np.array([1e-4, -2e-4])
-    r = responses(lin, tpts, {"theta[3]": z0[0], "rho_tilde[3]": z0[1]})
+    free = responses(lin, tpts, {"theta[3]": z0[0], "rho_tilde[3]": z0[1]}).initial
     ref = np.column_stack([expm(lin.a * t) @ z0 for t in tpts])
-    np.testing.assert_allclose(r["initial"]["states"]["theta[3]"], ref[0], atol=1e-12)
-    np.testing.assert_allclose(r["initial"]["outputs"]["rho_tilde_err[3]"], ref[1], atol=1e-12)
-    np.testing.assert_allclose(r["initial"]["time"], tpts)
+    np.testing.assert_allclose(free.states[free.state_labels.index("theta[3]")], ref[0], atol=1e-12)
+    out = free.output_labels.index("rho_tilde_err[3]")
+    np.testing.assert_allclose(free.outputs[out], ref[1], atol=1e-12)
+    np.testing.assert_allclose(free.time, tpts)
     # nonlinear: a 2-cycle has no shape state, so the branch ODE alone is exact
     model = model_for(eq.system.graph)
     alpha = np.asarray(eq.system.alpha)
@@ -500,8 +502,8 @@ def test_free_response_matches_nonlinear_similarity_dynamics(name):
 def test_initial_state_as_vector_and_errors():
     lin = linearize(case("fig2b_circling"))
     r = responses(lin, 5.0, [0.0, 0.0, 0.1, 0.0])
-    assert set(r["initial"]["states"]) == set(lin.states)
-    assert r["time_unit"] == "tau"
+    assert r.initial.state_labels == list(lin.states)
+    assert r.initial.states[2, 0] == 0.1 and r.time_unit == "tau"
     with pytest.raises(ValueError, match="initial_state needs 4 values"):
         responses(lin, 5.0, [0.1])
     with pytest.raises(ValueError, match="unknown state 'theta\\[9\\]'"):
@@ -513,28 +515,31 @@ def test_real_time_response_is_time_scaled():
     rho = 3.0
     r_tau = responses(lin, np.linspace(0, 10, 51), {"theta[4]": 0.1})
     r_t = responses(lin, rho * np.linspace(0, 10, 51), {"theta[4]": 0.1}, time="t", rho_ref=rho)
-    assert r_t["time_unit"] == "t"
-    np.testing.assert_allclose(
-        r_t["initial"]["states"]["theta[4]"], r_tau["initial"]["states"]["theta[4]"], atol=1e-12
-    )
+    assert r_t.time_unit == "t"
+    np.testing.assert_allclose(r_t.initial.states, r_tau.initial.states, atol=1e-12)
 
 
 # ------------------------------------------------------------------ controllability
 def test_fig2b_controllable_from_alpha4_own_block():
     eq = case("fig2b_circling")
     rep = controllability(linearize(eq))
-    assert rep["agents"][4]["controllable"] and rep["agents"][4]["rank"] == 2
+    assert rep.agents[4].controllable and rep.agents[4].rank == 2
     rt = eq.rho_tilde[3]
-    assert rep["agents"][4]["ctrb_det"] == pytest.approx(2 * math.sin(PI / 6) / rt**2)
+    assert rep.agents[4].ctrb_det == pytest.approx(2 * math.sin(PI / 6) / rt**2)
     # the cycle does not feel a branch agent's alpha
-    assert rep["n_states"] == 4 and rep["rank"] == 2 and not rep["controllable"]
-    assert rep["uncontrollable_states"] == 2
+    assert rep.n_states == 4 and rep.rank == 2 and not rep.controllable
+    assert rep.uncontrollable_states == 2
+    assert rep.as_dict()["agents"][4] == {
+        "rank": 2,
+        "controllable": True,
+        "ctrb_det": rep.agents[4].ctrb_det,
+    }
 
 
 def test_cycle_inputs_make_the_whole_model_controllable():
     rep = controllability(linearize(case("fig2b_circling"), inputs=[3, 4]))
-    assert rep["rank"] == 4 and rep["controllable"]
-    assert list(rep["agents"]) == [4]
+    assert rep.rank == 4 and rep.controllable
+    assert list(rep.agents) == [4]
 
 
 @SETTINGS
@@ -549,10 +554,10 @@ def test_random_graphs_own_block_ctrb_det(eq):
         _, th, rt, big_l = branch_block_closed_form(a_b, a_ref, eq.tau)
         s, c = math.sin(a_b), math.cos(a_b)
         want = (math.sin(th) + s**3 - s * c * math.cos(th) + big_l * s * c * rt) / rt**2
-        got = rep["agents"][graph.label(b)]
-        assert got["ctrb_det"] == pytest.approx(want, abs=1e-9)
+        got = rep.agents[graph.label(b)]
+        assert got.ctrb_det == pytest.approx(want, abs=1e-9)
         if abs(want) > 1e-6:
-            assert got["controllable"] and got["rank"] == 2
+            assert got.controllable and got.rank == 2
 
 
 # ------------------------------------------------------------------ errors and layering
@@ -582,5 +587,5 @@ def test_pure_cycle_has_no_inputs_or_outputs():
     assert lin.states == ("w_x[3]", "w_y[3]") and lin.inputs == () and lin.outputs == ()
     assert_same_multiset(poles(lin), stability(eq).eigenvalues_tau, 1e-9)
     r = responses(lin, 5.0, [0.1, 0.0])
-    assert r["step"]["outputs"] == {} and r["initial"]["outputs"] == {}
-    assert controllability(lin)["rank"] == 0
+    assert r.step is None and r.initial.noutputs == 0
+    assert controllability(lin).rank == 0

@@ -146,7 +146,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "outcome": outcome.kind,
         "outcome_message": outcome.message,
-        "outcome_numbers": outcome.numbers,
+        "outcome_numbers": dict(outcome.numbers),
         "status": run.status,
         "message": run.message,
         "t_final": traj.t_final,

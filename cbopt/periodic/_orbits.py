@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
+from .._results import brief, freeze_arrays, read_only
 from ..angles import wrap
 from ..errors import ParameterError
 from ..graph import Label
@@ -54,7 +56,7 @@ def _integrator(
 
 
 # ------------------------------------------------------------------ orbits
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class Orbit:
     """One orbit of eq. halfPiDynamics through a given point.
 
@@ -92,8 +94,8 @@ class Orbit:
         False if no two crossings were found or the motion contradicts E.
     message : str
         How the orbit was classified, or what failed.
-    stats : dict
-        ``rtol``, ``atol``, ``sigma``; ``target_arc_term`` (b's target's
+    stats : mapping
+        Read-only: ``rtol``, ``atol``, ``sigma``; ``target_arc_term`` (b's target's
         ``(sin alpha_j + sin theta_j)/rho_tilde_j``, = 2 sin alpha_ref);
         ``crossing_theta``, ``crossing_rho`` (the two crossings: rho_tilde's extremes);
         ``closure_error`` (max ``|z(period) - z(0)|``, theta less the winding; large only
@@ -117,7 +119,17 @@ class Orbit:
     crossings: tuple[float, ...]
     success: bool
     message: str
-    stats: dict = field(default_factory=dict)
+    stats: Mapping = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "stats", read_only(self.stats))
+        freeze_arrays(self, "tau", "theta", "rho_tilde")
+
+    def __repr__(self) -> str:
+        return brief(
+            "Orbit", kind=self.kind, period_tau=self.period_tau, success=self.success,
+            message=self.message,
+        )  # fmt: skip
 
 
 def _kind_from_energy(energy: float, sigma: float, tol: float) -> str:
@@ -286,7 +298,7 @@ def orbit_through(
         raise ParameterError(f"rho_ref must be finite and > 0, got {rho_ref}")
     if not (rtol > 0 and atol > 0 and samples >= 2 and max_periods > 0 and rho_stop > 0):
         raise ParameterError("rtol, atol, max_periods and rho_stop must be > 0, samples >= 2")
-    method = IntegratorMethod("cvodes", float(rtol), float(atol), 1_000_000, 1)
+    method = IntegratorMethod("cvodes", float(rtol), float(atol), 1_000_000, 1, multistep="adams")
     flow = _Flow(system, label, method)
     with np.errstate(over="ignore", invalid="ignore"):
         e0 = float(conserved_quantity(theta0, rho0, st.alpha_ref, st.sign))

@@ -69,14 +69,14 @@ Design
   carries the new `CBSystem`.
 """
 
-from .common import AgentTable as AgentTable
-from .common import Candidate as Candidate
-from .common import MultiPlacement as MultiPlacement
-from .common import PlacedAgent as PlacedAgent
-from .common import Placement as Placement
 from .common import branch_values as branch_values
 from .many import cover as cover
 from .many import place_agents as place_agents
+from .results import AgentTable as AgentTable
+from .results import Candidate as Candidate
+from .results import MultiPlacement as MultiPlacement
+from .results import PlacedAgent as PlacedAgent
+from .results import Placement as Placement
 from .single import place_agent as place_agent
 from .single import place_pure_shape as place_pure_shape
 from .single import place_rectilinear as place_rectilinear

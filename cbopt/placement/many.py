@@ -24,8 +24,6 @@ from .common import (
     EDGE,
     EXACT,
     TWO_PI,
-    AgentTable,
-    MultiPlacement,
     _Circle,
     _circle,
     _half_range,
@@ -47,6 +45,7 @@ from .fixed import (
     solve_fixed,
 )
 from .inputs import fixed_parents, new_graph, parse_requests
+from .results import AgentTable, MultiPlacement
 
 
 # ------------------------------------------------------------------ many agents

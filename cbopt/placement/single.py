@@ -18,8 +18,6 @@ from .common import (
     EDGE,
     EXACT,
     TWO_PI,
-    Candidate,
-    Placement,
     _circle,
     _feasible,
     _half_range,
@@ -32,6 +30,7 @@ from .common import (
     degenerate_station,
     fa,
 )
+from .results import Candidate, Placement
 
 
 # ------------------------------------------------------------------ one agent

@@ -186,9 +186,11 @@ def initial_state(system: CBSystem, params: Mapping[str, object]) -> np.ndarray:
 
 
 def sim_options(params: Mapping[str, object]) -> dict:
-    """Keyword options of `cbopt.simulate` named by a case."""
-    keys = ("method", "rtol", "atol", "collision_distance")
-    return {k: params[k] for k in keys}
+    """Keyword options of `cbopt.simulate` named by a case: its method and collision distance."""
+    from ..simulate import IntegratorMethod
+
+    method = IntegratorMethod(str(params["method"]), rtol=params["rtol"], atol=params["atol"])
+    return {"method": method, "collision_distance": params["collision_distance"]}
 
 
 def simulate_task(params: Mapping[str, object]) -> dict:
@@ -214,7 +216,7 @@ def simulate_task(params: Mapping[str, object]) -> dict:
         "collision": traj.collision.as_dict() if traj.collision else None,
         "rho_min": float(traj.rho[-1].min()),
         "rho_max": float(traj.rho[-1].max()),
-        "numbers": outcome.numbers if outcome else {},
+        "numbers": dict(outcome.numbers) if outcome else {},
     }
 
 

@@ -32,8 +32,8 @@ wn, zeta, poles = ct.damp(sys, doprint=False)
 for p, w, z in zip(poles, wn, zeta, strict=True):
     print(f"pole {p.real:+.4f}{p.imag:+.4f}j   wn {w:.4f}   zeta {z:.4f}")
 ctrb = controllability(lin)
-print(f"whole model controllable: {ctrb['controllable']} (rank {ctrb['rank']} of 4)")
-print(f"agent 4's own block: {ctrb['agents'][4]}")
+print(f"whole model controllable: {ctrb.controllable} (rank {ctrb.rank} of {ctrb.n_states})")
+print(f"agent 4's own block: {ctrb.agents[4]}")
 
 # %%
 # The step response of agent 4's station error to a 1-rad step in alpha_4, from
