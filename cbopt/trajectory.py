@@ -160,8 +160,8 @@ class Trajectory:
         if self.collision is not None and self.collision.time > time[-1]:
             status, collision = "success", None
             message = (
-                f"samples t = {time[0]:.6g} to {time[-1]:.6g} of a run that went on to a "
-                f"collision at t = {self.collision.time:.6g}"
+                f"samples t = {time[0]:.6g} to {time[-1]:.6g} (the run collides later, at "
+                f"t = {self.collision.time:.6g})"
             )
         return Trajectory(self.system, time, states, status, message, collision, self.stats)
 

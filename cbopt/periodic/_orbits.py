@@ -10,6 +10,7 @@ collision time.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from collections.abc import Mapping
@@ -53,6 +54,13 @@ def _integrator(
         list(grid),
         method.options(),
     )
+
+
+ORBIT_METHOD = IntegratorMethod(
+    "cvodes", rtol=1e-12, atol=1e-12, max_num_steps=1_000_000, steps_per_interval=1,
+    multistep="adams",
+)  # fmt: skip
+"""How `orbit_through` integrates (its `rtol` and `atol` replace these)."""
 
 
 # ------------------------------------------------------------------ orbits
@@ -298,15 +306,9 @@ def orbit_through(
         raise ParameterError(f"rho_ref must be finite and > 0, got {rho_ref}")
     if not (rtol > 0 and atol > 0 and samples >= 2 and max_periods > 0 and rho_stop > 0):
         raise ParameterError("rtol, atol, max_periods and rho_stop must be > 0, samples >= 2")
-    method = IntegratorMethod("cvodes", float(rtol), float(atol), 1_000_000, 1, multistep="adams")
+    method = dataclasses.replace(ORBIT_METHOD, rtol=float(rtol), atol=float(atol))
     flow = _Flow(system, label, method)
-    with np.errstate(over="ignore", invalid="ignore"):
-        e0 = float(conserved_quantity(theta0, rho0, st.alpha_ref, st.sign))
-    if not math.isfinite(e0):
-        raise ParameterError(
-            f"rho_tilde0 = {rho0:g} is too large: E = rho_tilde (1 +- sin theta) -+ "
-            "rho_tilde^2 sin alpha_ref overflows; give rho_tilde0 below 1e150"
-        )
+    e0 = _start_energy(theta0, rho0, st)
     kind = _kind_from_energy(e0, st.sigma, separatrix_tol)
     z0 = np.array([theta0, rho0])
     res = _Result(
@@ -359,6 +361,18 @@ def orbit_through(
         message=msg,
         stats=stats,
     )
+
+
+def _start_energy(theta0: float, rho0: float, st: _Setup) -> float:
+    """The conserved quantity at the start; refused where it overflows."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        e0 = float(conserved_quantity(theta0, rho0, st.alpha_ref, st.sign))
+    if not math.isfinite(e0):
+        raise ParameterError(
+            f"rho_tilde0 = {rho0:g} is too large: E = rho_tilde (1 +- sin theta) -+ "
+            "rho_tilde^2 sin alpha_ref overflows; give rho_tilde0 below 1e150"
+        )
+    return e0
 
 
 def _sample_grid(samples: int) -> tuple[float, ...]:

@@ -67,6 +67,26 @@ def _pursuit_segments(pos: np.ndarray, targets: np.ndarray, gap: float) -> np.nd
     return np.stack([pos + cut * unit, pos[targets] - cut * unit], axis=1)
 
 
+def _heading_artists(ax, state: np.ndarray, labels, colors, span: float):
+    """Heading arrows and agent labels at `state` (n, 3), for small formations."""
+    quiver = ax.quiver(
+        *state[:, :2].T,
+        np.cos(state[:, 2]),
+        np.sin(state[:, 2]),
+        color=colors,
+        angles="xy",
+        scale_units="xy",
+        scale=1.0 / (0.06 * span),
+        width=0.006,
+        zorder=5,
+    )
+    texts = [
+        ax.annotate(str(lab), xy=(0, 0), xytext=(6, 6), textcoords="offset points")
+        for lab in labels
+    ]
+    return quiver, texts
+
+
 def animate_trajectory(
     traj: Trajectory,
     path: str | pathlib.Path,
@@ -135,24 +155,7 @@ def animate_trajectory(
     pursuit = LineCollection([], colors=_PURSUIT_GREY, linewidths=0.8, zorder=1)
     ax.add_collection(pursuit, autolim=False)
     dots = ax.scatter(*at[0, :, :2].T, s=6 if many else 30, c=colors, edgecolors="k", zorder=4)
-    quiver = None
-    labels = []
-    if not many:
-        quiver = ax.quiver(
-            *at[0, :, :2].T,
-            np.cos(at[0, :, 2]),
-            np.sin(at[0, :, 2]),
-            color=colors,
-            angles="xy",
-            scale_units="xy",
-            scale=1.0 / (0.06 * span),
-            width=0.006,
-            zorder=5,
-        )
-        labels = [
-            ax.annotate(str(lab), xy=(0, 0), xytext=(6, 6), textcoords="offset points")
-            for lab in g.labels
-        ]
+    quiver, labels = (None, []) if many else _heading_artists(ax, at[0], g.labels, colors, span)
     marker = ax.plot([], [], ls="", marker="x", ms=10, mew=2.5, color="red", zorder=6)[0]
     clock = ax.set_title("", fontsize="medium")
 

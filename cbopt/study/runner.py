@@ -155,8 +155,6 @@ def run_study(
     >>> run_study(spec, results=tmp, executor="serial").pending  # doctest: +SKIP
     0
     """
-    from tqdm import tqdm
-
     start = time.perf_counter()
     plan = plan_study(spec)
     unique = plan.unique()
@@ -177,14 +175,7 @@ def run_study(
         with store.exclusive():  # runs of one study at once take turns
             manifest.write(folder / "manifest.json", plan, run)
         tally = _Tally()
-        bar = tqdm(
-            total=len(wanted),
-            desc=spec.folder,
-            unit="case",
-            disable=not progress or not wanted,
-            file=sys.stderr,
-            smoothing=0.05,
-        )
+        bar = _progress_bar(spec, len(wanted), progress)
         try:
             with Heartbeat(store.path, store.owner), ex:
                 size = size or auto_chunk(len(wanted), ex.workers)
@@ -225,6 +216,20 @@ def run_study(
         workers=ex.workers,
         chunk_size=size or 0,
         others=tally.others,
+    )
+
+
+def _progress_bar(spec: StudySpec, cases: int, progress: bool):
+    """A tqdm bar on stderr over `cases` (rate, ETA); disabled without cases or progress."""
+    from tqdm import tqdm
+
+    return tqdm(
+        total=cases,
+        desc=spec.folder,
+        unit="case",
+        disable=not progress or not cases,
+        file=sys.stderr,
+        smoothing=0.05,
     )
 
 
