@@ -260,7 +260,17 @@ def simulate_batch(
     }
     status = tuple(s for p in parts for s in p.status)
     end_time = np.concatenate([p.end_time for p in parts])
-    return BatchResult(system, alpha_c, mu_c, t, states, status, end_time, runs, stats)
+    return BatchResult(
+        system=system,
+        alpha=alpha_c,
+        mu=mu_c,
+        time=t,
+        states=states,
+        status=status,
+        end_time=end_time,
+        runs=runs,
+        stats=stats,
+    )
 
 
 def _check_cases(graph, x0, mu, d_c) -> None:

@@ -17,6 +17,7 @@ import numpy as np
 
 from ._paper_text import FIG2A_CORRECTION, HOLDS_AS_PRINTED, NOT_IN_PAPER, STATEMENTS
 from ._results import brief, read_only
+from .angles import wrap
 from .classify import classify
 from .demo import FIG2, FIG2_GRAPH, run_scenario
 from .equilibria import circling, equilibria, pure_shape, rectilinear
@@ -121,9 +122,7 @@ def claim_rectilinear() -> Claim:
     """Prop 3.1(1): the printed condition alpha_i = pi + alpha_{i-1} vs closure."""
     s = cb_system("1>2,2>3,3>1,4>1", FIG2[0].alpha)
     e = rectilinear(s)
-    printed = all(
-        abs(math.remainder(s.alpha[i] - s.alpha[i - 1] - PI, 2 * PI)) < 1e-12 for i in range(3)
-    )
+    printed = all(abs(wrap(s.alpha[i] - s.alpha[i - 1] - PI)) < 1e-12 for i in range(3))
     rt = e.rho_tilde[:3]
     return Claim(
         "prop3.1-rectilinear",

@@ -586,4 +586,12 @@ def _make_trajectory(system, t_out, xs, arc, failure, runner: _Runner, how: Inte
         "multistep": how.multistep,
         "rhs": fast_dynamics(runner.structure)[1],
     }
-    return Trajectory(system, time, states, status, message, collision, stats)
+    return Trajectory(
+        system=system,
+        time=time,
+        states=states,
+        status=status,
+        message=message,
+        collision=collision,
+        stats=stats,
+    )

@@ -163,7 +163,15 @@ class Trajectory:
                 f"samples t = {time[0]:.6g} to {time[-1]:.6g} (the run collides later, at "
                 f"t = {self.collision.time:.6g})"
             )
-        return Trajectory(self.system, time, states, status, message, collision, self.stats)
+        return Trajectory(
+            system=self.system,
+            time=time,
+            states=states,
+            status=status,
+            message=message,
+            collision=collision,
+            stats=self.stats,
+        )
 
     def agent(self, label: Label) -> np.ndarray:
         """Samples (K, 3) of one agent: x, y, phi."""

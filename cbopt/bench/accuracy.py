@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..angles import wrap
 from ..equilibria import circling
 from ..graph import cycle
 from ..initial import manifold_state, state_from_shape
@@ -133,7 +134,7 @@ def _end_error(states: np.ndarray, ref: np.ndarray) -> float:
     tgt0 = 1  # every case's reference arc is agent 1 -> agent 2 (index 0 -> 1)
     scale = float(np.hypot(*(good[tgt0, :2] - good[0, :2])))
     pos = float(np.max(np.abs(last[:, :2] - good[:, :2]))) / scale
-    head = float(np.max(np.abs(np.angle(np.exp(1j * (last[:, 2] - good[:, 2]))))))
+    head = float(np.max(np.abs(wrap(last[:, 2] - good[:, 2]))))
     return max(pos, head)
 
 

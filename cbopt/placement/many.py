@@ -268,7 +268,15 @@ def _finish(circ, lay, best, tried, sols, elapsed, tgt, m, sep, cover, extra) ->
         "build_time": sum(s.build for s in sols if not s.cached),
         "solves": len(sols),
     } | extra
-    return MultiPlacement(ok, message, agents, new, smallest, tuple(tried), stats)
+    return MultiPlacement(
+        success=ok,
+        message=message,
+        agents=agents,
+        system=new,
+        smallest_gap=smallest,
+        tried=tuple(tried),
+        stats=stats,
+    )
 
 
 def _explain_many(circ, lay, sol, err, m, sep, n_total) -> str:
@@ -405,7 +413,15 @@ def _place_fixed(circ, graph, tgt, fixed, m, start) -> MultiPlacement:
         "solves": 1,
         "method": "fixed parents: separable NLP",
     }
-    return MultiPlacement(ok, message, agents, new, smallest, (record,), stats)
+    return MultiPlacement(
+        success=ok,
+        message=message,
+        agents=agents,
+        system=new,
+        smallest_gap=smallest,
+        tried=(record,),
+        stats=stats,
+    )
 
 
 def place_agents(
