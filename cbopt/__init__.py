@@ -26,6 +26,7 @@ from .initial import state_from_shape as state_from_shape
 from .models import CBModel as CBModel
 from .models import model_for as model_for
 from .simulate import Collision as Collision
+from .simulate import IntegratorMethod as IntegratorMethod
 from .simulate import Trajectory as Trajectory
 from .simulate import simulate as simulate
 from .system import CBSystem as CBSystem

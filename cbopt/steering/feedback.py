@@ -6,7 +6,6 @@ import dataclasses
 import functools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -163,7 +162,7 @@ def hold_station(
         raise ParameterError(f"design must be one of {', '.join(DESIGNS)}, got {design!r}")
     if not (math.isfinite(t_final) and t_final > 0 and samples >= 2 and tol > 0):
         raise ParameterError("t_final and tol must be > 0 and samples >= 2")
-    lqr = _Design.of(st, design, q, r)
+    lqr = _lqr_design(st, design, q, r)
     if alpha_limits is None:
         alpha_limits = (st.alpha - np.pi / 4, st.alpha + np.pi / 4)
     lo, hi = (float(v) for v in alpha_limits)
@@ -172,7 +171,7 @@ def hold_station(
     method = dataclasses.replace(HOLD_METHOD, rtol=float(rtol), atol=float(atol))
     x0 = station_state(st, perturbation)
     timepts = np.linspace(0.0, t_final, int(samples))
-    xs, closed_alpha, failure = _closed_run(st, b, lqr, (lo, hi), x0, timepts, method)
+    xs, closed_alpha, failure = _closed_run(st, b, lqr["gain"], (lo, hi), x0, timepts, method)
     closed_err = station_error(st, xs)
     open_loop = simulate(eq.system, x0, timepts, method=method.for_agents(eq.system.n))
     open_err = station_error(st, open_loop.states)
@@ -186,7 +185,7 @@ def hold_station(
         f"agent {st.label} {'holds' if ok else 'does not hold'} its station "
         f"{math.degrees(st.lag):.1f} deg behind agent {st.pursues} (margin at constant alpha "
         f"{st.margin:+.3g}, closed-loop margin with the heading lag "
-        f"{-lqr.heading_poles.real.max():+.3g}): "
+        f"{-lqr['heading_poles'].real.max():+.3g}): "
         f"error {norm_c[0]:.2e} -> {norm_c[-1]:.2e} by t = {t_final:g}; open loop "
         f"{norm_o[0]:.2e} -> {norm_o[-1]:.2e} ({open_loop.status})"
     )
@@ -202,7 +201,7 @@ def hold_station(
         message=message,
         station=st,
         design=design,
-        **lqr.fields(),
+        **lqr,
         alpha_limits=(lo, hi),
         time=timepts,
         closed_states=xs.reshape(-1, eq.system.n, 3),
@@ -220,56 +219,43 @@ def hold_station(
     )
 
 
-@dataclass(frozen=True)
-class _Design:
-    """The LQR design of `hold_station` on the agent's own block (rescaled time)."""
-
-    gain: np.ndarray
-    a_b: np.ndarray
-    b_b: np.ndarray
-    design_a: np.ndarray
-    design_b: np.ndarray
-    q: np.ndarray
-    r: np.ndarray
-    riccati: np.ndarray
-    lqr_poles: np.ndarray
-    heading_poles: np.ndarray
-
-    @classmethod
-    def of(cls, st: BranchStation, design: str, q, r) -> _Design:
-        eq = st.equilibrium
-        label = st.label
-        lin = linearize(eq, inputs=[label])
-        i = lin.states.index(f"theta[{label}]")
-        a_b, b_b = np.array(lin.a[i : i + 2, i : i + 2]), np.array(lin.b[i : i + 2, 0])
-        a3, b3 = heading_model(a_b, b_b, eq.system.mu[eq.system.graph.index(label)])
-        a_d, b_d = (a_b, b_b) if design == "shape" else (a3, b3)
-        nz = len(b_d)
-        q_m = np.eye(nz) if q is None else np.atleast_2d(np.asarray(q, dtype=float))
-        r_m = np.atleast_2d(np.asarray(r, dtype=float))
-        if q_m.shape != (nz, nz) or r_m.shape != (1, 1):
-            raise ParameterError(f"q must be {nz} x {nz} and r a scalar for design {design!r}")
-        k_lqr, riccati, lqr_poles = lqr_gain(a_d, b_d[:, None], q_m, r_m)
-        gain = -k_lqr.ravel()
-        heading_poles = np.linalg.eigvals(a3 + np.outer(b3, np.r_[gain, 0.0][:3]))
-        return cls(gain, a_b, b_b, a_d, b_d, q_m, r_m, riccati, lqr_poles, heading_poles)
-
-    @property
-    def gain3(self) -> np.ndarray:
-        """The gain on ``(theta, rho_tilde, kappa)`` (kappa's 0 for the shape design)."""
-        return np.r_[self.gain, 0.0][:3]
-
-    def fields(self) -> dict:
-        """The `FeedbackResult` fields of the design."""
-        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
-        out["open_loop_eigenvalues"] = np.linalg.eigvals(self.a_b)
-        out["closed_loop_poles"] = np.linalg.eigvals(
-            self.design_a + np.outer(self.design_b, self.gain)
-        )
-        return out
+def _lqr_design(st: BranchStation, design: str, q, r) -> dict:
+    """The LQR design on the agent's own block (rescaled time): `FeedbackResult` fields."""
+    eq, label = st.equilibrium, st.label
+    lin = linearize(eq, inputs=[label])
+    i = lin.states.index(f"theta[{label}]")
+    a_b, b_b = np.array(lin.a[i : i + 2, i : i + 2]), np.array(lin.b[i : i + 2, 0])
+    a3, b3 = heading_model(a_b, b_b, eq.system.mu[eq.system.graph.index(label)])
+    a_d, b_d = (a_b, b_b) if design == "shape" else (a3, b3)
+    nz = len(b_d)
+    q_m = np.eye(nz) if q is None else np.atleast_2d(np.asarray(q, dtype=float))
+    r_m = np.atleast_2d(np.asarray(r, dtype=float))
+    if q_m.shape != (nz, nz) or r_m.shape != (1, 1):
+        raise ParameterError(f"q must be {nz} x {nz} and r a scalar for design {design!r}")
+    k_lqr, riccati, lqr_poles = lqr_gain(a_d, b_d[:, None], q_m, r_m)
+    gain = -k_lqr.ravel()
+    return {
+        "gain": gain,
+        "a_b": a_b,
+        "b_b": b_b,
+        "design_a": a_d,
+        "design_b": b_d,
+        "q": q_m,
+        "r": r_m,
+        "riccati": riccati,
+        "open_loop_eigenvalues": np.linalg.eigvals(a_b),
+        "closed_loop_poles": np.linalg.eigvals(a_d + np.outer(b_d, gain)),
+        "lqr_poles": lqr_poles,
+        "heading_poles": np.linalg.eigvals(a3 + np.outer(b3, _gain3(gain))),
+    }
 
 
-def _closed_run(st, b: int, lqr: _Design, limits, x0, timepts, method: IntegratorMethod):
+def _gain3(gain: np.ndarray) -> np.ndarray:
+    """The gain on ``(theta, rho_tilde, kappa)`` (kappa's 0 for the shape design)."""
+    return np.r_[gain, 0.0][:3]
+
+
+def _closed_run(st, b: int, gain: np.ndarray, limits, x0, timepts, method: IntegratorMethod):
     """The closed loop from x0: states (K, 3n), commanded alpha_b (K,), failure message."""
     eq = st.equilibrium
     t_final = float(timepts[-1])
@@ -277,7 +263,7 @@ def _closed_run(st, b: int, lqr: _Design, limits, x0, timepts, method: Integrato
     how = method.for_agents(eq.system.n)
     integ, law = _closed_loop(GraphStructure.of(eq.system.graph), b, how, grid)
     qv = np.concatenate(
-        [eq.system.p, [st.alpha, *lqr.gain3, st.theta, st.rho_tilde, *limits, t_final]]
+        [eq.system.p, [st.alpha, *_gain3(gain), st.theta, st.rho_tilde, *limits, t_final]]
     )
     failure = ""
     try:
