@@ -49,10 +49,14 @@ quantity whose scale does not grow with the formation:
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 
+from ._law import NUMPY
+from ._results import brief, graph_text, read_only
 from .angles import format_angle, wrap
 from .graph import Label, PursuitGraph
 from .initial import state_from_shape
@@ -107,7 +111,7 @@ class Station:
         return out
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class Equilibrium:
     """One special solution of one component, or why it does not exist.
 
@@ -131,10 +135,10 @@ class Equilibrium:
     theta, rho_tilde : ndarray, shape (n_c,)
         Per arc of the component (its own agent order); rectilinear ``rho_tilde``
         is one representative of the continuum.
-    stations : dict
-        Label -> `Station`.
-    details : dict
-        Kind-specific numbers: circling ``radius_tilde`` (R / rho_ref),
+    stations : mapping
+        Label -> `Station` (read-only).
+    details : mapping
+        Read-only kind-specific numbers: circling ``radius_tilde`` (R / rho_ref),
         ``turn_rate_tau`` (d phi / d tau), ``sense`` ("ccw" or "cw"); rectilinear
         ``continuum_dim`` (free side-length directions besides the scale) and
         ``collinear``; pure shape ``same_as_circling``.
@@ -150,8 +154,42 @@ class Equilibrium:
     lambda_dot: float = 0.0
     theta: np.ndarray = field(default_factory=lambda: np.zeros(0))
     rho_tilde: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    stations: dict = field(default_factory=dict)
-    details: dict = field(default_factory=dict)
+    stations: Mapping = field(default_factory=dict)
+    details: Mapping = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "stations", MappingProxyType(dict(self.stations)))
+        object.__setattr__(self, "details", read_only(self.details))
+        for name in ("theta", "rho_tilde"):
+            value = np.array(getattr(self, name), dtype=float)
+            value.flags.writeable = False
+            object.__setattr__(self, name, value)
+
+    @property
+    def success(self) -> bool:
+        """Whether the equilibrium exists (`exists`)."""
+        return self.exists
+
+    @property
+    def message(self) -> str:
+        """Why it does not exist (`reason`), or that it does."""
+        k = "" if self.k is None else f" (k = {self.k})"
+        return self.reason or f"the {self.kind} equilibrium{k} exists"
+
+    @property
+    def stats(self) -> Mapping:
+        """The kind-specific numbers (`details`, read-only)."""
+        return self.details
+
+    def __repr__(self) -> str:
+        return brief(
+            "Equilibrium",
+            kind=self.kind,
+            k=self.k,
+            exists=self.exists,
+            graph=graph_text(self.system.graph),
+            message=self.message,
+        )
 
     def full_state(
         self, scale: float = 1.0, frame: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -240,20 +278,55 @@ def _stations(system: CBSystem, theta: np.ndarray, rt: np.ndarray, lags=None) ->
     return out
 
 
+def station_signs(sines, reference: int):
+    """Which stations exist: ``sin(alpha_i - tau)`` beyond `ANGLE_TOL`, reference's sign.
+
+    The existence test of the circling (``tau = tau_c``) and pure-shape stations
+    (module docstring): per agent, true (1) where ``|sin(alpha_i - tau)| >
+    ANGLE_TOL`` with the sign of the reference agent's. Elementwise, so `sines`
+    may be a numpy array or a CasADi SX vector (then the result is an SX vector
+    of 0 and 1, e.g. for compiled maps).
+
+    Examples
+    --------
+    >>> station_signs(np.array([0.5, 0.2, -0.1]), 0).tolist()
+    [True, True, False]
+    """
+    return (sines * sines[reference] > 0) * (abs(sines) > ANGLE_TOL)
+
+
+def pure_shape_tau(total: float, k: int, m: int) -> float:
+    """``tau_k = (sum_cycle alpha - k pi) / m`` of an m-cycle whose alphas sum to `total`."""
+    return (total - k * math.pi) / m
+
+
+def pure_shape_station(alpha, tau, reference: int, ops):
+    """Unwrapped theta, ``sin(alpha_i - tau)`` and rho_tilde of the pure-shape stations.
+
+    ``theta_i = pi - alpha_i + 2 tau``, ``rho_tilde_i = sin(alpha_i - tau) /
+    sin(alpha_ref - tau)`` (Prop 3.2, every branch and chain agent; circling is
+    ``tau = 0``). `ops` provides ``sin`` (numpy, or CasADi for symbolic alphas).
+    """
+    sines = ops.sin(alpha - tau)
+    return math.pi - alpha + 2.0 * tau, sines, sines / sines[reference]
+
+
 def _sign_failure(system: CBSystem, s: np.ndarray, what: str) -> str:
-    """Name the first agent whose value in `s` lacks the reference's sign, or ''."""
+    """Name the first agent that fails `station_signs` (its value in `s`), or ''."""
     g = system.graph
     ref = g.components[0].reference
-    if abs(s[ref]) <= ANGLE_TOL:
+    ok = station_signs(s, ref)
+    if not ok[ref]:
         return f"{what} of the reference agent {g.label(ref)} is zero"
     for i in g.depth_order:
+        if ok[i]:
+            continue
         if abs(s[i]) <= ANGLE_TOL:
             return f"{what} of agent {g.label(i)} is zero (degenerate station)"
-        if np.sign(s[i]) != np.sign(s[ref]):
-            return (
-                f"{what} of agent {g.label(i)} ({s[i]:+.4g}) has the opposite sign to the "
-                f"reference agent {g.label(ref)}'s ({s[ref]:+.4g})"
-            )
+        return (
+            f"{what} of agent {g.label(i)} ({s[i]:+.4g}) has the opposite sign to the "
+            f"reference agent {g.label(ref)}'s ({s[ref]:+.4g})"
+        )
     return ""
 
 
@@ -278,15 +351,15 @@ def rectilinear(system: CBSystem, component: int = 0) -> Equilibrium:
     if not ok:
         j = int(np.argmax(gaps))
         return Equilibrium(
-            "rectilinear",
-            None,
-            False,
-            f"the cycle's bearing directions exp(j alpha) lie in a closed half-plane "
+            kind="rectilinear",
+            k=None,
+            exists=False,
+            reason=f"the cycle's bearing directions exp(j alpha) lie in a closed half-plane "
             f"(largest gap {format_angle(largest)} >= 180 deg after "
             f"{format_angle(float(ang[j]))}): no side lengths close the cycle with all "
             "headings equal",
-            system,
-            component,
+            system=system,
+            component=component,
         )
     rho_cycle = _closure_lengths(vec)
     n = g.n
@@ -300,18 +373,16 @@ def rectilinear(system: CBSystem, component: int = 0) -> Equilibrium:
         "cycle_continuum_dim": len(cyc) - rank - 1,
     }
     return Equilibrium(
-        "rectilinear",
-        None,
-        True,
-        "",
-        system,
-        component,
-        None,
-        0.0,
-        theta,
-        rt,
-        _stations(system, theta, rt),
-        details,
+        kind="rectilinear",
+        k=None,
+        exists=True,
+        reason="",
+        system=system,
+        component=component,
+        theta=theta,
+        rho_tilde=rt,
+        stations=_stations(system, theta, rt),
+        details=details,
     )
 
 
@@ -375,21 +446,21 @@ def circling(system: CBSystem, component: int = 0) -> Equilibrium:
     # the signs pure_shape tests at this tau (identical when the sum rule holds)
     failure = _sign_failure(system, np.sin(alpha - tau_c if summed else alpha), "sin(alpha)")
     if failure:
-        return Equilibrium("circling", None, False, failure, system, component)
+        return Equilibrium("circling", None, exists=False, reason=failure, system=system,
+                           component=component)  # fmt: skip
     if not summed or not 1 <= abs(k) <= m - 1:
         return Equilibrium(
-            "circling",
-            None,
-            False,
-            f"the cycle's alphas sum to {float(np.sum(alpha[cyc])):.6g} rad, not a multiple "
+            kind="circling",
+            k=None,
+            exists=False,
+            reason=f"the cycle's alphas sum to {float(np.sum(alpha[cyc])):.6g} rad, not a multiple "
             f"k*pi (off by {off:+.3g} rad, more than m * {ANGLE_TOL:g})",
-            system,
-            component,
+            system=system,
+            component=component,
         )
     ref = g.components[0].reference
-    s_ref = math.sin(alpha[ref])
-    theta = wrap(np.pi - alpha)
-    rt = np.sin(alpha) / s_ref
+    theta, sines, rt = pure_shape_station(alpha, 0.0, ref, NUMPY)  # circling: tau = 0
+    theta, s_ref = wrap(theta), float(sines[ref])
     sense = 1.0 if s_ref > 0 else -1.0
     lag = np.mod(sense * 2.0 * alpha, 2 * np.pi)
     lag_ref = _lags_behind_reference(g, lag)
@@ -402,18 +473,17 @@ def circling(system: CBSystem, component: int = 0) -> Equilibrium:
         "lambda_dot_computed": 2.0 * math.sin(tau_c) * math.sin(alpha[ref] - tau_c),
     }
     return Equilibrium(
-        "circling",
-        abs(k),
-        True,
-        "",
-        system,
-        component,
-        0.0,
-        0.0,
-        theta,
-        rt,
-        _stations(system, theta, rt, (lag, lag_ref)),
-        details,
+        kind="circling",
+        k=abs(k),
+        exists=True,
+        reason="",
+        system=system,
+        component=component,
+        tau=0.0,
+        theta=theta,
+        rho_tilde=rt,
+        stations=_stations(system, theta, rt, (lag, lag_ref)),
+        details=details,
     )
 
 
@@ -457,28 +527,29 @@ def pure_shape(system: CBSystem, k: int, component: int = 0) -> Equilibrium:
     cyc, alpha = _cycle(system)
     g = system.graph
     m = len(cyc)
-    tau = float((np.sum(alpha[cyc]) - k * np.pi) / m)
-    s = np.sin(alpha - tau)
+    tau = float(pure_shape_tau(float(np.sum(alpha[cyc])), k, m))
+    ref = g.components[0].reference
+    with np.errstate(divide="ignore", invalid="ignore"):  # rt is only used if it exists
+        theta, s, rt = pure_shape_station(alpha, tau, ref, NUMPY)
     failure = _sign_failure(system, s, f"sin(alpha - tau_{k})")
     if failure:
-        return Equilibrium("pure_shape", k, False, failure, system, component, tau)
-    ref = g.components[0].reference
-    theta = wrap(np.pi - alpha + 2.0 * tau)
-    rt = s / s[ref]
+        return Equilibrium("pure_shape", k, exists=False, reason=failure, system=system,
+                           component=component, tau=tau)  # fmt: skip
+    theta = wrap(theta)
     lam = 2.0 * math.sin(tau) * math.sin(alpha[ref] - tau)
     k_c, _, tau_c = _sum_rule(alpha[cyc])
     same = abs(tau_c) <= ANGLE_TOL and (k - k_c) % m == 0  # the circling test, module doc
     return Equilibrium(
-        "pure_shape",
-        k,
-        True,
-        "",
-        system,
-        component,
-        tau,
-        lam,
-        theta,
-        rt,
-        _stations(system, theta, rt),
-        {"same_as_circling": same},
+        kind="pure_shape",
+        k=k,
+        exists=True,
+        reason="",
+        system=system,
+        component=component,
+        tau=tau,
+        lambda_dot=lam,
+        theta=theta,
+        rho_tilde=rt,
+        stations=_stations(system, theta, rt),
+        details={"same_as_circling": same},
     )

@@ -10,13 +10,16 @@ collision time.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
+from .._results import brief, freeze_arrays, read_only
 from ..angles import wrap
 from ..errors import ParameterError
 from ..graph import Label
@@ -53,8 +56,15 @@ def _integrator(
     )
 
 
+ORBIT_METHOD = IntegratorMethod(
+    "cvodes", rtol=1e-12, atol=1e-12, max_num_steps=1_000_000, steps_per_interval=1,
+    multistep="adams",
+)  # fmt: skip
+"""How `orbit_through` integrates (its `rtol` and `atol` replace these)."""
+
+
 # ------------------------------------------------------------------ orbits
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class Orbit:
     """One orbit of eq. halfPiDynamics through a given point.
 
@@ -92,8 +102,8 @@ class Orbit:
         False if no two crossings were found or the motion contradicts E.
     message : str
         How the orbit was classified, or what failed.
-    stats : dict
-        ``rtol``, ``atol``, ``sigma``; ``target_arc_term`` (b's target's
+    stats : mapping
+        Read-only: ``rtol``, ``atol``, ``sigma``; ``target_arc_term`` (b's target's
         ``(sin alpha_j + sin theta_j)/rho_tilde_j``, = 2 sin alpha_ref);
         ``crossing_theta``, ``crossing_rho`` (the two crossings: rho_tilde's extremes);
         ``closure_error`` (max ``|z(period) - z(0)|``, theta less the winding; large only
@@ -117,7 +127,17 @@ class Orbit:
     crossings: tuple[float, ...]
     success: bool
     message: str
-    stats: dict = field(default_factory=dict)
+    stats: Mapping = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "stats", read_only(self.stats))
+        freeze_arrays(self, "tau", "theta", "rho_tilde")
+
+    def __repr__(self) -> str:
+        return brief(
+            "Orbit", kind=self.kind, period_tau=self.period_tau, success=self.success,
+            message=self.message,
+        )  # fmt: skip
 
 
 def _kind_from_energy(energy: float, sigma: float, tol: float) -> str:
@@ -286,15 +306,9 @@ def orbit_through(
         raise ParameterError(f"rho_ref must be finite and > 0, got {rho_ref}")
     if not (rtol > 0 and atol > 0 and samples >= 2 and max_periods > 0 and rho_stop > 0):
         raise ParameterError("rtol, atol, max_periods and rho_stop must be > 0, samples >= 2")
-    method = IntegratorMethod("cvodes", float(rtol), float(atol), 1_000_000, 1)
+    method = dataclasses.replace(ORBIT_METHOD, rtol=float(rtol), atol=float(atol))
     flow = _Flow(system, label, method)
-    with np.errstate(over="ignore", invalid="ignore"):
-        e0 = float(conserved_quantity(theta0, rho0, st.alpha_ref, st.sign))
-    if not math.isfinite(e0):
-        raise ParameterError(
-            f"rho_tilde0 = {rho0:g} is too large: E = rho_tilde (1 +- sin theta) -+ "
-            "rho_tilde^2 sin alpha_ref overflows; give rho_tilde0 below 1e150"
-        )
+    e0 = _start_energy(theta0, rho0, st)
     kind = _kind_from_energy(e0, st.sigma, separatrix_tol)
     z0 = np.array([theta0, rho0])
     res = _Result(
@@ -347,6 +361,18 @@ def orbit_through(
         message=msg,
         stats=stats,
     )
+
+
+def _start_energy(theta0: float, rho0: float, st: _Setup) -> float:
+    """The conserved quantity at the start; refused where it overflows."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        e0 = float(conserved_quantity(theta0, rho0, st.alpha_ref, st.sign))
+    if not math.isfinite(e0):
+        raise ParameterError(
+            f"rho_tilde0 = {rho0:g} is too large: E = rho_tilde (1 +- sin theta) -+ "
+            "rho_tilde^2 sin alpha_ref overflows; give rho_tilde0 below 1e150"
+        )
+    return e0
 
 
 def _sample_grid(samples: int) -> tuple[float, ...]:

@@ -24,8 +24,6 @@ from .common import (
     EDGE,
     EXACT,
     TWO_PI,
-    AgentTable,
-    MultiPlacement,
     _Circle,
     _circle,
     _half_range,
@@ -47,6 +45,7 @@ from .fixed import (
     solve_fixed,
 )
 from .inputs import fixed_parents, new_graph, parse_requests
+from .results import AgentTable, MultiPlacement
 
 
 # ------------------------------------------------------------------ many agents
@@ -269,7 +268,15 @@ def _finish(circ, lay, best, tried, sols, elapsed, tgt, m, sep, cover, extra) ->
         "build_time": sum(s.build for s in sols if not s.cached),
         "solves": len(sols),
     } | extra
-    return MultiPlacement(ok, message, agents, new, smallest, tuple(tried), stats)
+    return MultiPlacement(
+        success=ok,
+        message=message,
+        agents=agents,
+        system=new,
+        smallest_gap=smallest,
+        tried=tuple(tried),
+        stats=stats,
+    )
 
 
 def _explain_many(circ, lay, sol, err, m, sep, n_total) -> str:
@@ -406,7 +413,15 @@ def _place_fixed(circ, graph, tgt, fixed, m, start) -> MultiPlacement:
         "solves": 1,
         "method": "fixed parents: separable NLP",
     }
-    return MultiPlacement(ok, message, agents, new, smallest, (record,), stats)
+    return MultiPlacement(
+        success=ok,
+        message=message,
+        agents=agents,
+        system=new,
+        smallest_gap=smallest,
+        tried=(record,),
+        stats=stats,
+    )
 
 
 def place_agents(

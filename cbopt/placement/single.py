@@ -18,8 +18,6 @@ from .common import (
     EDGE,
     EXACT,
     TWO_PI,
-    Candidate,
-    Placement,
     _circle,
     _feasible,
     _half_range,
@@ -32,6 +30,7 @@ from .common import (
     degenerate_station,
     fa,
 )
+from .results import Candidate, Placement
 
 
 # ------------------------------------------------------------------ one agent
@@ -127,20 +126,20 @@ def place_agent(
     v = branch_values(best.alpha, circ.alpha_ref)
     lag = float(np.mod(v["lag"][0], TWO_PI))
     return Placement(
-        bool(exact_ok),
-        message,
-        label,
-        best.parent,
-        best.alpha,
-        best.margin,
-        "circling",
-        {"lag": lag, "lag_ref": float(np.mod(circ.lag_ref[best.parent] + lag, TWO_PI))},
-        {"lag": float(np.mod(target_lag, TWO_PI)), "behind": behind, "lag_ref": target},
-        best.lag_error,
-        {"lag": float(v["d_lag"][0]), "margin": float(v["d_margin"][0])},
-        tuple(tried),
-        new,
-        {
+        success=bool(exact_ok),
+        message=message,
+        label=label,
+        pursues=best.parent,
+        alpha=best.alpha,
+        margin=best.margin,
+        kind="circling",
+        station={"lag": lag, "lag_ref": float(np.mod(circ.lag_ref[best.parent] + lag, TWO_PI))},
+        target={"lag": float(np.mod(target_lag, TWO_PI)), "behind": behind, "lag_ref": target},
+        error=best.lag_error,
+        sensitivities={"lag": float(v["d_lag"][0]), "margin": float(v["d_margin"][0])},
+        candidates=tuple(tried),
+        system=new,
+        stats={
             "status": statuses[best.parent],
             "iterations": iters,
             "time": time.perf_counter() - start,
@@ -291,20 +290,24 @@ def place_pure_shape(
         message = f"no feasible bearing ({status}): " + message
     cand = Candidate(parent, alpha, resid, v["margin"], ok, status)
     return Placement(
-        ok,
-        message + f"; alpha {fa(alpha)}, margin {_m(v['margin'])} on tau_{k} = {tau:.6g}",
-        label,
-        parent,
-        alpha,
-        v["margin"],
-        "pure_shape",
-        got,
-        {"rho_tilde": float(rho_tilde), "theta": float(theta), "k": k, "tau": tau},
-        resid,
-        {"rho_tilde": v["d_rho_tilde"], "theta": v["d_theta"], "margin": v["d_margin"]},
-        (cand,),
-        system.with_agent(label, parent, alpha),
-        {"status": status, "iterations": iters, "time": time.perf_counter() - start},
+        success=ok,
+        message=message + f"; alpha {fa(alpha)}, margin {_m(v['margin'])} on tau_{k} = {tau:.6g}",
+        label=label,
+        pursues=parent,
+        alpha=alpha,
+        margin=v["margin"],
+        kind="pure_shape",
+        station=got,
+        target={"rho_tilde": float(rho_tilde), "theta": float(theta), "k": k, "tau": tau},
+        error=resid,
+        sensitivities={
+            "rho_tilde": v["d_rho_tilde"],
+            "theta": v["d_theta"],
+            "margin": v["d_margin"],
+        },
+        candidates=(cand,),
+        system=system.with_agent(label, parent, alpha),
+        stats={"status": status, "iterations": iters, "time": time.perf_counter() - start},
     )
 
 
@@ -335,18 +338,18 @@ def place_rectilinear(system: CBSystem, label: Label, theta: float, parent: Labe
         f"margin {_m(margin)}/rho_tilde"
     )
     return Placement(
-        True,
-        message,
-        label,
-        parent,
-        alpha,
-        margin,
-        "rectilinear",
-        {"theta": float(wrap(theta))},
-        {"theta": float(theta)},
-        0.0,
-        {"theta": 1.0, "margin": -math.sin(alpha)},
-        (Candidate(parent, alpha, 0.0, margin, True, "closed_form"),),
-        system.with_agent(label, parent, alpha),
-        {"status": "closed_form", "iterations": 0, "time": 0.0},
+        success=True,
+        message=message,
+        label=label,
+        pursues=parent,
+        alpha=alpha,
+        margin=margin,
+        kind="rectilinear",
+        station={"theta": float(wrap(theta))},
+        target={"theta": float(theta)},
+        error=0.0,
+        sensitivities={"theta": 1.0, "margin": -math.sin(alpha)},
+        candidates=(Candidate(parent, alpha, 0.0, margin, True, "closed_form"),),
+        system=system.with_agent(label, parent, alpha),
+        stats={"status": "closed_form", "iterations": 0, "time": 0.0},
     )

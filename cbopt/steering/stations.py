@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..angles import wrap
 from ..equilibria import Equilibrium, circling
 from ..errors import ParameterError
 from ..graph import Label
@@ -148,16 +149,12 @@ def station_error(station: BranchStation, states: np.ndarray) -> np.ndarray:
     b, ref = graph.index(station.label), graph.components[0].reference
     return np.stack(
         [
-            _wrap(theta[..., b] - station.theta),
+            wrap(theta[..., b] - station.theta),
             rho[..., b] / rho[..., ref] - station.rho_tilde,
-            _wrap(kappa[..., b] - station.alpha),
+            wrap(kappa[..., b] - station.alpha),
         ],
         axis=-1,
     )
-
-
-def _wrap(a):
-    return np.arctan2(np.sin(a), np.cos(a))
 
 
 def _centre(station: BranchStation, x: np.ndarray) -> np.ndarray:
@@ -186,8 +183,11 @@ def corotating_positions(station: BranchStation, states: np.ndarray) -> np.ndarr
     return np.stack([z.real, z.imag], axis=-1)
 
 
-def _lags(station: BranchStation, states: np.ndarray) -> np.ndarray:
-    """Lag of b behind its target about the circle's centre, [0, 2 pi)."""
+def station_lags(station: BranchStation, states: np.ndarray) -> np.ndarray:
+    """Lag of the station's agent behind its target about the circle's centre, [0, 2 pi).
+
+    `states` are full states (K, 3n) or (K, n, 3) (or one state); returns (K,).
+    """
     g = station.equilibrium.system.graph
     pos = corotating_positions(station, states)[:, g.index(station.label)]
     sgn = 1.0 if station.sense == "ccw" else -1.0

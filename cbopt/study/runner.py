@@ -160,8 +160,6 @@ def run_study(
     >>> run_study(spec, results=tmp, executor="serial").pending  # doctest: +SKIP
     0
     """
-    from tqdm import tqdm
-
     start = time.perf_counter()
     plan = plan_study(spec)
     unique = plan.unique()
@@ -183,14 +181,7 @@ def run_study(
             }
             with store.exclusive():  # runs of one study at once take turns
                 manifest.write(folder / "manifest.json", plan, run)
-            bar = tqdm(
-                total=len(wanted),
-                desc=spec.folder,
-                unit="case",
-                disable=not progress or not wanted,
-                file=sys.stderr,
-                smoothing=0.05,
-            )
+            bar = _progress_bar(spec, len(wanted), progress)
             try:
                 with Heartbeat(store.path, store.owner):
                     _run_all(spec, _Work(plan, unique, wanted, size), ex, store, bar, tally)
@@ -234,6 +225,20 @@ def _outcome(tally: _Tally, ex: Workers, size: int, elapsed: float) -> dict:
         "elapsed_s": elapsed,
         "status": "interrupted" if tally.interrupted else "finished",
     }
+
+
+def _progress_bar(spec: StudySpec, cases: int, progress: bool):
+    """A tqdm bar on stderr over `cases` (rate, ETA); disabled without cases or progress."""
+    from tqdm import tqdm
+
+    return tqdm(
+        total=cases,
+        desc=spec.folder,
+        unit="case",
+        disable=not progress or not cases,
+        file=sys.stderr,
+        smoothing=0.05,
+    )
 
 
 def _wanted(
