@@ -13,7 +13,7 @@ branch agent.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -48,6 +48,7 @@ def write_stability_report(
     pairs: Sequence[tuple[Equilibrium, StabilityReport | None]],
     path: Path | str,
     locus_points: int = 181,
+    progress: Callable[[int, int], object] | None = None,
 ) -> Path:
     """Write the Markdown report and its figures; returns the report's path.
 
@@ -61,6 +62,8 @@ def write_stability_report(
         The Markdown file; figures go beside it as ``<stem>_*.png``.
     locus_points : int
         Alpha values per branch-agent locus sweep.
+    progress : callable, optional
+        Called as ``progress(done, total)`` after each figure is written.
     """
     from .linear import damping_table, linearize
     from .plotting import save_alpha_locus, save_eigenvalue_plane
@@ -91,6 +94,16 @@ def write_stability_report(
         "|---|---|---|---|---|",
     ]
     body: list[str] = []
+    loci = sum(len(r.agents) for e, r in pairs if _has_loci(e, r))
+    total, done = sum(e.exists for e, _ in pairs) + loci, 0
+
+    def saved(fig: Path) -> Path:
+        nonlocal done
+        done += 1
+        if progress is not None:
+            progress(done, total)
+        return fig
+
     for e, r in pairs:
         verdict = r.verdict if r else "-"
         max_re = f"{r.max_real:+.6g}" if r else "-"
@@ -98,14 +111,14 @@ def write_stability_report(
         summary.append(
             f"| {_name(e)} | {'yes' if e.exists else 'no'} | {verdict} | {max_re} | {neutral} |"
         )
-        body += _section(e, r, path, save_eigenvalue_plane, damping_table, linearize)
+        body += _section(e, r, path, save_eigenvalue_plane, damping_table, linearize, saved)
     lines += ["## Summary", "", *summary, "", *body]
-    lines += _loci(pairs, path, save_alpha_locus, locus_points)
+    lines += _loci(pairs, path, save_alpha_locus, locus_points, saved)
     path.write_text("\n".join(lines) + "\n")
     return path
 
 
-def _section(e, r, path, save_plane, damping_table, linearize) -> list[str]:
+def _section(e, r, path, save_plane, damping_table, linearize, saved) -> list[str]:
     out = [f"## {_name(e)}", ""]
     if not e.exists:
         return [*out, f"Does not exist: {e.reason}.", ""]
@@ -175,19 +188,24 @@ def _section(e, r, path, save_plane, damping_table, linearize) -> list[str]:
             )
     else:
         out += ["", "No shape state to linearise (a lone 2-cycle: its pure shape is a point)."]
-    fig = save_plane(r, path.parent / f"{path.stem}_{_slug(e)}_eigenvalues.png")
+    fig = saved(save_plane(r, path.parent / f"{path.stem}_{_slug(e)}_eigenvalues.png"))
     out += ["", f"![eigenvalues]({fig.name})", ""]
     return out
 
 
-def _loci(pairs, path, save_locus, points) -> list[str]:
+def _has_loci(e: Equilibrium, r: StabilityReport | None) -> bool:
+    """Whether the report draws the alpha-locus of each branch agent of `e`."""
+    return not (
+        r is None
+        or e.kind == "rectilinear"
+        or (e.kind == "pure_shape" and e.details.get("same_as_circling"))
+    )
+
+
+def _loci(pairs, path, save_locus, points, saved) -> list[str]:
     out = []
     for e, r in pairs:
-        if (
-            r is None
-            or e.kind == "rectilinear"
-            or (e.kind == "pure_shape" and e.details.get("same_as_circling"))
-        ):
+        if not _has_loci(e, r):
             continue
         for lab in r.agents:
             kind, k = ("circling", None) if e.kind == "circling" else ("pure_shape", e.k)
@@ -201,5 +219,5 @@ def _loci(pairs, path, save_locus, points) -> list[str]:
             )
             out += [f"## Alpha-locus of agent {lab} on the {_name(e)} equilibrium", ""]
             out += [f"- {ev.description}" for ev in locus.events] or ["- no events"]
-            out += ["", f"![locus]({fig.name})", ""]
+            out += ["", f"![locus]({saved(fig).name})", ""]
     return out

@@ -169,9 +169,13 @@ def _run_stability(args: argparse.Namespace) -> int:
     _check_work(spectra, g.n, f"stability of {g.n} agents", "analyse a smaller collective")
     pairs = stability_all(system, tol=args.tol, rho_ref=args.rho_ref)
     if report:
+        from .._progress import progress_reporter
         from ..report import write_stability_report
 
-        write_stability_report(system, pairs, report, locus_points=REPORT_LOCUS_POINTS)
+        progress = progress_reporter(f"figures of {report.name}", "figure", lines=not args.json)
+        write_stability_report(
+            system, pairs, report, locus_points=REPORT_LOCUS_POINTS, progress=progress
+        )
     entries = [r.as_dict() if r is not None else e.as_dict() for e, r in pairs]
     if args.json:
         out = header(system) | {"equilibria": entries}

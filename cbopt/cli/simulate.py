@@ -135,9 +135,11 @@ def _run_simulate(args: argparse.Namespace) -> int:
 
         save_trajectory_figure(traj, plot, outcome=outcome)
     if animation:
+        from .._progress import progress_reporter
         from ..plotting import animate_trajectory
 
-        animate_trajectory(traj, animation)
+        progress = progress_reporter(f"writing {animation.name}", "frame", lines=not args.json)
+        animate_trajectory(traj, animation, progress=progress)
     g = traj.graph
     summary = {
         "graph": g.to_string(),
@@ -221,24 +223,30 @@ def _run_demo(args: argparse.Namespace) -> int:
     names = [f"fig2{sc.key}.png" for sc in FIG2] + ["fig2.png"]
     for name in names + ([] if args.no_animation else ["fig2d.gif"]):
         output_file(args.out / name, "--out", (".png", ".gif"))
-    from tqdm import tqdm
-
+    from .._progress import progress_reporter
     from ..plotting import animate_trajectory, fig2_panel, save_trajectory_figure
 
     start = time.perf_counter()
     results = []
-    for sc in tqdm(FIG2, desc="Fig 2 scenarios", disable=args.json, leave=False):
+    progress = progress_reporter("Fig 2 scenarios", "scenario", lines=not args.json)
+    for k, sc in enumerate(FIG2):
         results.append(run_scenario(sc, seed=args.seed, t_final=args.t_final))
+        progress(k + 1, len(FIG2))
     files = []
     shown = [r.trajectory.window(0.0, min(args.plot_time, r.trajectory.t_final)) for r in results]
+    progress = progress_reporter(f"figures in {args.out}", "figure", lines=not args.json)
     for r, traj in zip(results, shown, strict=True):
         path = args.out / f"fig2{r.scenario.key}.png"
         title = f"Fig 2{r.scenario.key}: {r.scenario.title}"
         files.append(save_trajectory_figure(traj, path, outcome=r.outcome, title=title))
+        progress(len(files), len(results) + 1)
     titles = [f"{r.scenario.title}: {r.outcome.kind}" for r in results]
     files.append(fig2_panel(shown, titles, args.out / "fig2.png"))
+    progress(len(files), len(results) + 1)
     if not args.no_animation:
-        files.append(animate_trajectory(shown[-1], args.out / "fig2d.gif", tail=30.0))
+        gif = args.out / "fig2d.gif"
+        progress = progress_reporter(f"writing {gif.name}", "frame", lines=not args.json)
+        files.append(animate_trajectory(shown[-1], gif, tail=30.0, progress=progress))
     elapsed = time.perf_counter() - start
     if args.json:
         print_json(

@@ -2,9 +2,10 @@
 
 Holds the per-agent colours (``tab10`` up to 10 agents, ``tab20`` up to 20, a sampled
 ``turbo`` map up to `MANY_AGENTS` and ``viridis`` beyond), the line styles and greys
-shared by static figures and GIFs, the `tail` time window, output-path checking and
-the pyplot-free figure factory. Public names are re-exported by
-`cbopt.plotting.trajectories`; nothing here is part of the public API.
+shared by static figures and GIFs, the `tail` time window, output-path checking, the
+pyplot-free figure factory and `_save_figure`, which every figure writer of
+`cbopt.plotting` uses. Public names are re-exported by `cbopt.plotting.trajectories`;
+nothing here is part of the public API.
 """
 
 from __future__ import annotations
@@ -14,10 +15,13 @@ import pathlib
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
+import matplotlib as mpl
 import numpy as np
 from matplotlib import colormaps
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from PIL import Image
+from PIL.PngImagePlugin import PngInfo
 
 if TYPE_CHECKING:
     from ..simulate import Trajectory
@@ -84,6 +88,31 @@ def _new_figure(figsize: tuple[float, float], dpi: float = 100) -> Figure:
     fig = Figure(figsize=figsize, dpi=dpi, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
+
+
+def _save_figure(fig: Figure, out: pathlib.Path, dpi: float = _DPI) -> pathlib.Path:
+    """Write `fig` to `out` at `dpi` (PNG, PDF or SVG, by the suffix); returns `out`.
+
+    A PNG comes from one draw of the Agg canvas (layout and rendering in one pass,
+    then Pillow's encoder): ``Figure.savefig`` draws a figure with a layout engine
+    twice, once without rendering. Opaque figures are written as RGB. Other formats
+    go through ``Figure.savefig``.
+    """
+    if out.suffix.lower() != ".png":
+        fig.savefig(out, dpi=dpi)
+        return out
+    fig.set_dpi(dpi)
+    canvas = fig.canvas
+    canvas.draw()
+    image = Image.frombuffer(
+        "RGBA", canvas.get_width_height(), canvas.buffer_rgba(), "raw", "RGBA", 0, 1
+    )
+    if image.getextrema()[3][0] == 255:  # no transparent pixel
+        image = image.convert("RGB")
+    info = PngInfo()
+    info.add_text("Software", f"Matplotlib version{mpl.__version__}, https://matplotlib.org/")
+    image.save(out, format="png", dpi=(dpi, dpi), pnginfo=info)
+    return out
 
 
 def _check_trajectory(traj: Trajectory) -> None:

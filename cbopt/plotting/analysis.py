@@ -16,11 +16,11 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from ._style import _save_figure
+
 if TYPE_CHECKING:
     from ..continuation import AlphaLocus
     from ..stability import StabilityReport
-
-_DPI = 150
 
 
 def _figure(size=(5.5, 4.2)) -> tuple[Figure, Axes]:
@@ -32,8 +32,7 @@ def _figure(size=(5.5, 4.2)) -> tuple[Figure, Axes]:
 def _save(fig: Figure, path) -> pathlib.Path:
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=_DPI)
-    return path
+    return _save_figure(fig, path)
 
 
 def plot_eigenvalue_plane(report: StabilityReport, ax: Axes) -> Axes:

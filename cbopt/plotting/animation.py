@@ -1,23 +1,36 @@
 """GIF animations of CB pursuit runs (part of `cbopt.plotting`).
 
-`animate_trajectory` writes an animated GIF with matplotlib's PillowWriter, using the
-same per-agent colours and line styles as the static figures in
-`cbopt.plotting.trajectories` (see its Conventions), which also re-exports it. The
-private helpers here interpolate frame states, fix square axes limits, format the
-clock and shorten the pursuit lines.
+`animate_trajectory` writes an animated GIF using the same per-agent colours and
+line styles as the static figures in `cbopt.plotting.trajectories` (see its
+Conventions), which also re-exports it. The private helpers here interpolate frame
+states, fix square axes limits, format the clock and shorten the pursuit lines.
+
+How a GIF is made (fast enough for the command line: ~10 ms a frame): `_scene`
+builds the figure once and marks the moving artists animated, so one full draw
+renders the static background (axes, ticks, labels); each frame then restores that
+background, draws only the moving artists (blitting) and copies the canvas pixels.
+`_write_gif` maps every frame to one adaptive palette taken from a sample of the
+frames and lets Pillow store each frame as the rectangle that changed (unchanged
+pixels transparent, identical frames merged into one longer frame).
 """
 
 from __future__ import annotations
 
 import math
 import pathlib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from matplotlib.animation import FuncAnimation, PillowWriter
+from matplotlib import font_manager
+from matplotlib.artist import Artist
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
+from matplotlib.font_manager import FontProperties
+from PIL import Image, ImageDraw, ImageFont
 
 from ._style import (
     _DASHES,
@@ -67,6 +80,182 @@ def _pursuit_segments(pos: np.ndarray, targets: np.ndarray, gap: float) -> np.nd
     return np.stack([pos + cut * unit, pos[targets] - cut * unit], axis=1)
 
 
+# --------------------------------------------------------------------- scene
+Stamp = tuple[str, tuple[float, float], str]
+"""A text drawn by Pillow on a frame: (text, display position in pixels, Pillow anchor)."""
+
+
+@dataclass(frozen=True)
+class _Scene:
+    """An animation's figure, its moving artists (in drawing order) and their setter.
+
+    ``update(f)`` moves the artists to frame `f` and returns the frame's texts (the
+    agent labels and the clock), which Pillow draws on the rendered pixels: text is
+    the slowest thing matplotlib draws. A full ``fig.canvas.draw()`` of the artists
+    then `_stamp` renders frame `f` the slow way (what `_frames` does by blitting).
+    """
+
+    fig: Figure
+    ax: Axes
+    artists: tuple[Artist, ...]
+    update: Callable[[int], list[Stamp]]
+    frames: int
+
+
+def _axes(xlim: tuple, ylim: tuple) -> tuple[Figure, Axes]:
+    """The fixed 400 x 400 pixel figure (5 x 5 inches at 80 dpi) with square axes."""
+    fig = Figure(figsize=(5.0, 5.0), dpi=80)
+    FigureCanvasAgg(fig)
+    ax = fig.add_axes((0.12, 0.1, 0.84, 0.82))
+    ax.set(xlim=xlim, ylim=ylim, xlabel="x", ylabel="y")
+    ax.set_aspect("equal", adjustable="box")
+    return fig, ax
+
+
+def _scene(traj: Trajectory, frames: int, tail: float | None) -> _Scene:
+    """Build the figure of an animation of `frames` frames evenly spaced over the run."""
+    g = traj.graph
+    n, many = g.n, g.n > MANY_AGENTS
+    times = np.linspace(traj.time[0], traj.time[-1], frames)
+    at = _frame_states(traj, times)
+    xlim, ylim = _square_limits(traj.positions)
+    span = xlim[1] - xlim[0]
+    colors = _agent_colors(n)
+    targets = np.asarray(g.targets)
+    fmt = _time_format(times)
+    hit = _collision_point(traj)
+    fig, ax = _axes(xlim, ylim)
+    points = fig.dpi / 72.0  # pixels per point
+    lw = 0.5 if many else 1.5
+    paths = [
+        ax.plot([], [], color=colors[i], lw=lw, ls=_DASHES if g.tier[i] else "-")[0]
+        for i in range(n)
+    ]
+    pursuit = LineCollection([], colors=_PURSUIT_GREY, linewidths=0.8, zorder=1)
+    ax.add_collection(pursuit, autolim=False)
+    dots = ax.scatter(*at[0, :, :2].T, s=6 if many else 30, c=colors, edgecolors="k", zorder=4)
+    quiver = None
+    if not many:
+        quiver = ax.quiver(
+            *at[0, :, :2].T,
+            np.cos(at[0, :, 2]),
+            np.sin(at[0, :, 2]),
+            color=colors,
+            angles="xy",
+            scale_units="xy",
+            scale=1.0 / (0.06 * span),
+            width=0.006,
+            zorder=5,
+        )
+    marker = ax.plot([], [], ls="", marker="x", ms=10, mew=2.5, color="red", zorder=6)[0]
+    labels = [] if many else [str(lab) for lab in g.labels]
+
+    def update(f: int) -> list[Stamp]:
+        t, state = times[f], at[f]
+        k = int(np.searchsorted(traj.time, t, side="right"))
+        k0 = 0 if tail is None else int(np.searchsorted(traj.time, t - tail, side="left"))
+        k0 = min(k0, k)
+        for i, line in enumerate(paths):
+            xs = np.append(traj.positions[k0:k, i, 0], state[i, 0])
+            ys = np.append(traj.positions[k0:k, i, 1], state[i, 1])
+            line.set_data(xs, ys)
+        dots.set_offsets(state[:, :2])
+        if quiver is not None:
+            quiver.set_offsets(state[:, :2])
+            quiver.set_UVC(np.cos(state[:, 2]), np.sin(state[:, 2]))
+            pursuit.set_segments(_pursuit_segments(state[:, :2], targets, 0.025 * span))
+        done = hit is not None and f == len(times) - 1
+        marker.set_visible(done)
+        if done:
+            marker.set_data([hit[0]], [hit[1]])
+        # labels 6 pt up and right of each agent (left-baseline), the clock 6 pt above
+        # the axes (centre-baseline), as matplotlib's annotations and titles sit
+        anchors = ax.transData.transform(state[:, :2]) + 6.0 * points
+        stamps = [(lab, tuple(p), "ls") for lab, p in zip(labels, anchors, strict=False)]
+        top = ax.transAxes.transform((0.5, 1.0)) + np.array([0.0, 6.0 * points])
+        clock = fmt.format(t) + ("  (collision)" if done else "")
+        return [*stamps, (clock, tuple(top), "ms")]
+
+    for artist in (*paths, pursuit, dots, *([quiver] if quiver else []), marker):
+        artist.set_animated(True)  # left out of the full draw: the static background
+    # the order a full draw uses: by zorder, ties in the axes' own order
+    moving = sorted((a for a in ax.get_children() if a.get_animated()), key=lambda a: a.zorder)
+    return _Scene(fig, ax, tuple(moving), update, frames)
+
+
+# ---------------------------------------------------------------- rendering
+def _font(fig: Figure) -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
+    """Pillow's copy of matplotlib's default font at its default size on `fig`."""
+    prop = FontProperties()  # rcParams: family and size (points)
+    size = prop.get_size_in_points() * fig.dpi / 72.0
+    try:
+        return ImageFont.truetype(font_manager.findfont(prop), size)
+    except OSError:  # a font format Pillow cannot read
+        return ImageFont.load_default(size)
+
+
+def _stamp(image: Image.Image, stamps: list[Stamp], font) -> Image.Image:
+    """Draw `stamps` (display positions, y up) in black on `image`."""
+    draw, height = ImageDraw.Draw(image), image.height
+    for text, (x, y), anchor in stamps:
+        draw.text((x, height - y), text, fill="black", font=font, anchor=anchor)
+    return image
+
+
+def _frames(scene: _Scene, which: range | list[int]) -> Iterator[Image.Image]:
+    """RGB images of the frames `which`, by blitting the moving artists."""
+    canvas = scene.fig.canvas
+    canvas.draw()  # the static background (moving artists are animated: left out)
+    background = canvas.copy_from_bbox(scene.fig.bbox)
+    size, font = canvas.get_width_height(), _font(scene.fig)
+    for f in which:
+        stamps = scene.update(f)
+        canvas.restore_region(background)
+        for artist in scene.artists:
+            scene.ax.draw_artist(artist)
+        image = Image.frombuffer("RGBA", size, canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
+        yield _stamp(image.convert("RGB"), stamps, font)
+
+
+def _palette(scene: _Scene, samples: int = 4) -> Image.Image:
+    """One adaptive 255-colour palette (median cut) from frames spread over the run.
+
+    255 colours leave one palette entry free: Pillow uses it as the transparent
+    index for the pixels a frame leaves unchanged.
+    """
+    pick = np.unique(np.linspace(0, scene.frames - 1, min(samples, scene.frames)).round())
+    images = list(_frames(scene, [int(f) for f in pick]))
+    sample = Image.new("RGB", (images[0].width, images[0].height * len(images)))
+    for k, image in enumerate(images):
+        sample.paste(image, (0, k * image.height))
+    return sample.quantize(255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+
+
+def _write_gif(
+    scene: _Scene,
+    out: pathlib.Path,
+    fps: float,
+    progress: Callable[[int, int], object] | None = None,
+) -> None:
+    """Render every frame of `scene` onto one palette and write the GIF."""
+    palette = _palette(scene)
+    images = []
+    for f, image in enumerate(_frames(scene, range(scene.frames))):
+        images.append(image.quantize(palette=palette, dither=Image.Dither.NONE))
+        if progress is not None:
+            progress(f + 1, scene.frames)
+    images[0].save(
+        out,
+        save_all=True,
+        append_images=images[1:],
+        duration=round(1000 / fps),
+        loop=0,
+        disposal=1,  # keep each frame: the next one stores only what changed
+        optimize=True,
+    )
+
+
+# ------------------------------------------------------------------ animation
 def animate_trajectory(
     traj: Trajectory,
     path: str | pathlib.Path,
@@ -74,12 +263,15 @@ def animate_trajectory(
     frames: int = 120,
     fps: int = 20,
     tail: float | None = None,
+    progress: Callable[[int, int], object] | None = None,
 ) -> pathlib.Path:
-    """Write an animated GIF of a run (matplotlib's PillowWriter, no ffmpeg needed).
+    """Write an animated GIF of a run (Pillow's GIF writer, no ffmpeg needed).
 
     Frames are evenly spaced in time over the whole run (states linearly interpolated
     between samples). Each shows the paths so far, the agents with heading arrows and
     labels, and grey pursuit lines; the axes limits are fixed from the whole run.
+    The GIF is 400 x 400 pixels, loops forever and has one adaptive palette; frames
+    identical to the one before are merged into one longer frame.
 
     Parameters
     ----------
@@ -93,6 +285,8 @@ def animate_trajectory(
         Frames per second (> 0).
     tail : float, optional
         Show only the last `tail` time units of each path.
+    progress : callable, optional
+        Called as ``progress(done, frames)`` after each frame is drawn.
 
     Returns
     -------
@@ -111,72 +305,5 @@ def animate_trajectory(
     if tail is not None:
         _window(traj.time, tail)  # validates tail
     out = _target_path(path, ".gif", (".gif",))
-    g = traj.graph
-    n, many = g.n, g.n > MANY_AGENTS
-    times = np.linspace(traj.time[0], traj.time[-1], int(frames))
-    at = _frame_states(traj, times)
-    xlim, ylim = _square_limits(traj.positions)
-    span = xlim[1] - xlim[0]
-    colors = _agent_colors(n)
-    targets = np.asarray(g.targets)
-    fmt = _time_format(times)
-    hit = _collision_point(traj)
-
-    fig = Figure(figsize=(5.0, 5.0), dpi=80)
-    FigureCanvasAgg(fig)
-    ax = fig.add_axes((0.12, 0.1, 0.84, 0.82))
-    ax.set(xlim=xlim, ylim=ylim, xlabel="x", ylabel="y")
-    ax.set_aspect("equal", adjustable="box")
-    lw = 0.5 if many else 1.5
-    paths = [
-        ax.plot([], [], color=colors[i], lw=lw, ls=_DASHES if g.tier[i] else "-")[0]
-        for i in range(n)
-    ]
-    pursuit = LineCollection([], colors=_PURSUIT_GREY, linewidths=0.8, zorder=1)
-    ax.add_collection(pursuit, autolim=False)
-    dots = ax.scatter(*at[0, :, :2].T, s=6 if many else 30, c=colors, edgecolors="k", zorder=4)
-    quiver = None
-    labels = []
-    if not many:
-        quiver = ax.quiver(
-            *at[0, :, :2].T,
-            np.cos(at[0, :, 2]),
-            np.sin(at[0, :, 2]),
-            color=colors,
-            angles="xy",
-            scale_units="xy",
-            scale=1.0 / (0.06 * span),
-            width=0.006,
-            zorder=5,
-        )
-        labels = [
-            ax.annotate(str(lab), xy=(0, 0), xytext=(6, 6), textcoords="offset points")
-            for lab in g.labels
-        ]
-    marker = ax.plot([], [], ls="", marker="x", ms=10, mew=2.5, color="red", zorder=6)[0]
-    clock = ax.set_title("", fontsize="medium")
-
-    def update(f: int) -> list:
-        t, state = times[f], at[f]
-        k = int(np.searchsorted(traj.time, t, side="right"))
-        k0 = 0 if tail is None else int(np.searchsorted(traj.time, t - tail, side="left"))
-        k0 = min(k0, k)
-        for i, line in enumerate(paths):
-            xs = np.append(traj.positions[k0:k, i, 0], state[i, 0])
-            ys = np.append(traj.positions[k0:k, i, 1], state[i, 1])
-            line.set_data(xs, ys)
-        dots.set_offsets(state[:, :2])
-        if quiver is not None:
-            quiver.set_offsets(state[:, :2])
-            quiver.set_UVC(np.cos(state[:, 2]), np.sin(state[:, 2]))
-            pursuit.set_segments(_pursuit_segments(state[:, :2], targets, 0.025 * span))
-            for text, p in zip(labels, state[:, :2], strict=True):
-                text.xy = tuple(p)
-        done = hit is not None and f == len(times) - 1
-        marker.set_data(*([[hit[0]], [hit[1]]] if done else [[], []]))
-        clock.set_text(fmt.format(t) + ("  (collision)" if done else ""))
-        return [*paths, dots, pursuit, marker, clock, *labels]
-
-    anim = FuncAnimation(fig, update, frames=len(times), blit=False, repeat=False)
-    anim.save(out, writer=PillowWriter(fps=fps), dpi=80)
+    _write_gif(_scene(traj, int(frames), tail), out, fps, progress)
     return out

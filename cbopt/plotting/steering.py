@@ -36,11 +36,11 @@ from ..steering import (
     transient_example,
     write_summary,
 )
+from ._style import _save_figure
 
 if TYPE_CHECKING:
     from ..steering import BranchStation, FeedbackResult, SteeringResult
 
-_DPI = 150
 _STEER = "tab:blue"
 _NLP = "tab:orange"
 _LIMIT = "tab:red"
@@ -57,8 +57,7 @@ def _save(fig: Figure, path) -> pathlib.Path:
     if path.suffix.lower() != ".png":
         raise ValueError(f"cannot write {path.name!r}: steering figures are PNG files")
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=_DPI)
-    return path
+    return _save_figure(fig, path)
 
 
 def _draw_circle_frame(ax: Axes, station: BranchStation, safety: float | None = None) -> None:

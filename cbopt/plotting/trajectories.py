@@ -48,6 +48,7 @@ from ._style import _agent_colors as _agent_colors
 from ._style import _check_trajectory as _check_trajectory
 from ._style import _collision_point as _collision_point
 from ._style import _new_figure as _new_figure
+from ._style import _save_figure as _save_figure
 from ._style import _span as _span
 from ._style import _target_path as _target_path
 from ._style import _window as _window
@@ -292,8 +293,7 @@ def save_trajectory_figure(traj: Trajectory, path: str | pathlib.Path, **kwargs)
     out = _target_path(path, ".png", _FIGURE_SUFFIXES)
     fig = _new_figure((7.0, 5.5))
     plot_trajectory(traj, fig.add_subplot(), **kwargs)
-    fig.savefig(out, dpi=_DPI)
-    return out
+    return _save_figure(fig, out)
 
 
 # ---------------------------------------------------------------- plot_shape
@@ -453,5 +453,4 @@ def fig2_panel(
     order = ["cycle agent", "branch agent", "start", "end", "pursues", "collision"]
     shown = [handles[name] for name in order if name in handles]
     fig.legend(handles=shown, loc="outside lower center", ncols=len(shown), fontsize="small")
-    fig.savefig(out, dpi=_DPI)
-    return out
+    return _save_figure(fig, out)
