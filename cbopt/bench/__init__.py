@@ -9,7 +9,8 @@ Modules: `cbopt.bench.core` (result rows, timing, table),
 `cbopt.bench.rhs` (numpy baseline RHS, model build, RHS evaluation),
 `cbopt.bench.simulation` (single simulations, scaling),
 `cbopt.bench.stability` (stability maps), `cbopt.bench.batch` (many small
-simulations, workers) and `cbopt.bench.placement`.
+simulations, workers), `cbopt.bench.placement` and `cbopt.bench.latency`
+(whole commands as a user runs them, against time budgets).
 Run ``cbopt bench [--quick] [--json FILE]`` or ``python -m cbopt.bench``.
 """
 
@@ -22,7 +23,7 @@ from collections.abc import Mapping
 import casadi as ca
 import numpy as np
 
-from . import batch, placement, simulation, stability
+from . import batch, latency, placement, simulation, stability
 from .core import (
     BenchmarkError,
     BenchResult,
@@ -63,7 +64,7 @@ __all__ = [
     "time_alternating",
 ]
 
-SUITES = (simulation.suite, stability.suite, batch.suite, placement.suite)
+SUITES = (simulation.suite, stability.suite, batch.suite, placement.suite, latency.suite)
 """Benchmark sections run in order by `run_benchmarks`: ``(quick, targets, progress) -> rows``."""
 
 
@@ -122,5 +123,6 @@ def run_benchmarks(
     results: list[BenchResult] = []
     with simulation._single_threaded():  # honest baselines: no threaded BLAS
         for section in SUITES:
+            log(progress, f"{section.__module__.rsplit('.', 1)[-1]} benchmarks")
             results.extend(section(quick, targets, progress))
     return results

@@ -145,6 +145,8 @@ def log_result(progress: bool, r: BenchResult) -> None:
 
 
 def fmt_s(seconds: float) -> str:
+    if not np.isfinite(seconds):  # no baseline measured
+        return "-"
     if seconds >= 1.0:
         return f"{seconds:.3g} s"
     if seconds >= 1e-3:
@@ -163,13 +165,15 @@ def format_table(results: Sequence[BenchResult]) -> str:
         "|---|---:|---:|---|---:|---:|---|",
     ]
     for r in results:
-        target = "-" if r.target is None else f"{r.target:g}x"
+        ratio_target = None if r.target == r.budget_s else r.target  # latency rows: seconds
+        target = "-" if ratio_target is None else f"{ratio_target:g}x"
         if r.budget_s is not None:
-            target = ("" if r.target is None else target + ", ") + f"< {fmt_s(r.budget_s)}"
+            target = ("" if ratio_target is None else target + ", ") + f"< {fmt_s(r.budget_s)}"
         met = "-" if r.met is None else ("yes" if r.met else "no")
+        ratio = f"{r.ratio:.3g}" if np.isfinite(r.ratio) else "-"
         rows.append(
             f"| {r.name} | {r.n} | {fmt_s(r.cbopt_s)} | {fmt_s(r.baseline_s)} "
-            f"({r.baseline}) | {r.ratio:.3g} | {target} | {met} |"
+            f"({r.baseline}) | {ratio} | {target} | {met} |"
         )
     return "\n".join(rows)
 

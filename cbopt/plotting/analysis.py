@@ -2,7 +2,9 @@
 
 Eigenvalues are in rescaled time tau unless a plot says otherwise. Functions
 that write files build a `matplotlib.figure.Figure` directly (no pyplot state)
-and return the written path.
+and return the written path. Axis labels use Unicode Greek letters (mathtext only
+for subscripted names): each new figure parses its mathtext afresh, which costs
+more than drawing the plain text.
 """
 
 from __future__ import annotations
@@ -11,7 +13,9 @@ import math
 import pathlib
 from typing import TYPE_CHECKING
 
+import matplotlib as mpl
 import numpy as np
+from matplotlib import ticker
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -66,8 +70,8 @@ def plot_eigenvalue_plane(report: StabilityReport, ax: Axes) -> Axes:
     e = report.equilibrium
     name = e.kind + ("" if e.k is None else f" k={e.k}")
     ax.set_title(f"{name}: {report.verdict}")
-    ax.set_xlabel(r"Re $\lambda$ (rescaled time $\tau$)")
-    ax.set_ylabel(r"Im $\lambda$")
+    ax.set_xlabel("Re λ (rescaled time τ)")
+    ax.set_ylabel("Im λ")
     _pad(ax)
     if ax.get_legend_handles_labels()[1]:  # a report with no eigenvalues draws none
         ax.legend(fontsize=8, loc="best")
@@ -103,8 +107,8 @@ def plot_alpha_locus(locus: AlphaLocus, axes: tuple[Axes, Axes], current: float 
         i = int(np.argmin(np.abs(alphas - current)))
         ax_plane.plot(ev[i].real, ev[i].imag, "r*", ms=11, label="current alpha")
         ax_plane.legend(fontsize=8)
-    ax_plane.set_xlabel(r"Re $\lambda$ ($\tau$)")
-    ax_plane.set_ylabel(r"Im $\lambda$")
+    ax_plane.set_xlabel("Re λ (τ)")
+    ax_plane.set_ylabel("Im λ")
     ax_plane.set_title(f"agent {locus.label}: eigenvalues as alpha varies")
     ax_plane.grid(alpha=0.25)
     if ev.shape[1]:
@@ -117,8 +121,9 @@ def plot_alpha_locus(locus: AlphaLocus, axes: tuple[Axes, Axes], current: float 
     if current is not None:
         ax_re.axvline(math.degrees(current), color="r", lw=0.8, alpha=0.5)
     ax_re.set_yscale("symlog", linthresh=1.0)
+    ax_re.yaxis.set_major_formatter(ticker.FuncFormatter(_plain_number))
     ax_re.set_xlabel(rf"$\alpha_{{{locus.label}}}$ (deg)")
-    ax_re.set_ylabel(r"max Re $\lambda$ ($\tau$)")
+    ax_re.set_ylabel("max Re λ (τ)")
     ax_re.set_title(
         f"{locus.kind}" + ("" if locus.k is None else f" k={locus.k}") + ": stable below 0"
     )
@@ -203,6 +208,12 @@ def save_phase_portrait(portrait: dict, path, title: str | None = None) -> pathl
     fig, ax = _figure((7.2, 4.5))
     plot_phase_portrait(portrait, ax, title)
     return _save(fig, path)
+
+
+def _plain_number(value: float, _pos=None) -> str:
+    """Tick label ``100``, ``1``, ``−10`` (symlog's default is mathtext ``10^2``)."""
+    text = f"{value:g}"
+    return text.replace("-", "\N{MINUS SIGN}") if mpl.rcParams["axes.unicode_minus"] else text
 
 
 def _robust_limits(ax: Axes, values: np.ndarray) -> None:

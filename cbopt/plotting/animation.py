@@ -9,7 +9,7 @@ How a GIF is made (fast enough for the command line: ~10 ms a frame): `_scene`
 builds the figure once and marks the moving artists animated, so one full draw
 renders the static background (axes, ticks, labels); each frame then restores that
 background, draws only the moving artists (blitting) and copies the canvas pixels.
-`_write_gif` maps every frame to one adaptive palette taken from a sample of the
+`_write_gif` maps every frame exactly onto one palette taken from a sample of the
 frames and lets Pillow store each frame as the rectangle that changed (unchanged
 pixels transparent, identical frames merged into one longer frame).
 """
@@ -217,18 +217,66 @@ def _frames(scene: _Scene, which: range | list[int]) -> Iterator[Image.Image]:
         yield _stamp(image.convert("RGB"), stamps, font)
 
 
-def _palette(scene: _Scene, samples: int = 4) -> Image.Image:
-    """One adaptive 255-colour palette (median cut) from frames spread over the run.
+def _packed(rgb: np.ndarray) -> np.ndarray:
+    """Colours as 24-bit integers ``0xRRGGBB`` (any shape ending in 3)."""
+    rgb = rgb.astype(np.int32)
+    return (rgb[..., 0] << 16) | (rgb[..., 1] << 8) | rgb[..., 2]
 
-    255 colours leave one palette entry free: Pillow uses it as the transparent
-    index for the pixels a frame leaves unchanged.
+
+def _unpacked(packed: np.ndarray) -> np.ndarray:
+    """The RGB triples (k, 3) of 24-bit colours."""
+    return np.stack([packed >> 16, (packed >> 8) & 255, packed & 255], axis=-1)
+
+
+def _palette(scene: _Scene, samples: int = 4, exact: int = 64) -> np.ndarray:
+    """One palette (k <= 255 colours, uint8 (k, 3)) for every frame of `scene`.
+
+    Taken from frames spread over the run: their `exact` most frequent colours
+    (background, axes, text, line cores) as they are, and Pillow's octree
+    quantisation of the other pixels (anti-aliased edges, blends of crossing lines)
+    for the rest (median cut misses rare blends by far more). At most 255 colours leave one palette
+    entry free: Pillow uses it as the transparent index for unchanged pixels.
     """
     pick = np.unique(np.linspace(0, scene.frames - 1, min(samples, scene.frames)).round())
-    images = list(_frames(scene, [int(f) for f in pick]))
-    sample = Image.new("RGB", (images[0].width, images[0].height * len(images)))
-    for k, image in enumerate(images):
-        sample.paste(image, (0, k * image.height))
-    return sample.quantize(255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    rgb = np.concatenate(
+        [np.asarray(im).reshape(-1, 3) for im in _frames(scene, [int(f) for f in pick])]
+    )
+    packed = _packed(rgb)
+    values, counts = np.unique(packed, return_counts=True)
+    kept = values if values.size <= 255 else values[np.argsort(counts)[::-1][:exact]]
+    colours = _unpacked(kept).astype(np.uint8)
+    rest = rgb[~np.isin(packed, kept)]
+    if rest.size:
+        cut = Image.fromarray(rest.reshape(-1, 1, 3)).quantize(
+            255 - kept.size, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE
+        )
+        extra = np.asarray(cut.getpalette()[: 3 * (255 - kept.size)], dtype=np.uint8)
+        colours = np.concatenate([colours, extra.reshape(-1, 3)])
+    return colours
+
+
+def _indexer(colours: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+    """Map RGB pixels (H, W, 3) to the index (uint8) of their nearest palette colour.
+
+    Exact (Euclidean in RGB; a palette colour maps to itself), memoised per colour in
+    a 2^24 table, so each new colour is searched once per GIF. (Pillow's own mapping
+    goes through a coarse 6-bit cache and turns white into a palette neighbour.)
+    """
+    palette = colours.astype(np.int64)
+    table = np.full(1 << 24, 255, dtype=np.uint8)  # 255: not looked up yet
+    table[_packed(colours)] = np.arange(len(colours))
+
+    def index(rgb: np.ndarray) -> np.ndarray:
+        key = _packed(rgb)
+        found = table[key]
+        if (found == 255).any():
+            fresh = np.unique(key[found == 255])
+            distance = ((_unpacked(fresh)[:, None, :] - palette[None]) ** 2).sum(axis=2)
+            table[fresh] = distance.argmin(axis=1)
+            found = table[key]
+        return found
+
+    return index
 
 
 def _write_gif(
@@ -238,10 +286,13 @@ def _write_gif(
     progress: Callable[[int, int], object] | None = None,
 ) -> None:
     """Render every frame of `scene` onto one palette and write the GIF."""
-    palette = _palette(scene)
+    colours = _palette(scene)
+    flat, index = colours.reshape(-1).tolist(), _indexer(colours)
     images = []
     for f, image in enumerate(_frames(scene, range(scene.frames))):
-        images.append(image.quantize(palette=palette, dither=Image.Dither.NONE))
+        frame = Image.fromarray(index(np.asarray(image)), mode="P")
+        frame.putpalette(flat)
+        images.append(frame)
         if progress is not None:
             progress(f + 1, scene.frames)
     images[0].save(
