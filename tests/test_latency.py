@@ -66,8 +66,8 @@ def _reference(scene, f: int) -> np.ndarray:
     canvas.draw()
     size = canvas.get_width_height()
     rgba = Image.frombuffer("RGBA", size, canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
-    image = animation._stamp(rgba.convert("RGB"), stamps, animation._font(scene.fig))
-    return np.asarray(image).astype(int)
+    image = animation._stamp(rgba.copy(), stamps, animation._font(scene.fig))
+    return np.asarray(image.convert("RGB")).astype(int)
 
 
 # ------------------------------------------------------------------------ GIFs
@@ -128,7 +128,8 @@ def test_indexer_is_exact_on_palette_colours_and_nearest_elsewhere():
     colours = np.array([[255, 255, 255], [251, 251, 251], [0, 0, 0], [31, 119, 180]], np.uint8)
     index = animation._indexer(colours)
     pixels = np.array([[[255, 255, 255], [252, 252, 252], [30, 118, 181], [3, 0, 2]]], np.uint8)
-    assert index(pixels).tolist() == [[0, 1, 3, 2]]
+    rgba = Image.fromarray(np.dstack([pixels, np.full((1, 4), 255, np.uint8)]), "RGBA")
+    assert index(animation._keys(rgba)).tolist() == [[0, 1, 3, 2]]
 
 
 # ------------------------------------------------------------------------ PNGs

@@ -10,15 +10,16 @@ builds the figure once and marks the moving artists animated, so one full draw
 renders the static background (axes, ticks, labels); each frame then restores that
 background, draws only the moving artists (blitting) and copies the canvas pixels.
 `_write_gif` maps every frame exactly onto one palette taken from a sample of the
-frames and lets Pillow store each frame as the rectangle that changed (unchanged
-pixels transparent, identical frames merged into one longer frame).
+frames, merges identical frames into one longer frame, marks the pixels a frame
+leaves unchanged transparent, and lets Pillow store each frame as the rectangle that
+changed.
 """
 
 from __future__ import annotations
 
 import math
 import pathlib
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -92,7 +93,7 @@ class _Scene:
     ``update(f)`` moves the artists to frame `f` and returns the frame's texts (the
     agent labels and the clock), which Pillow draws on the rendered pixels: text is
     the slowest thing matplotlib draws. A full ``fig.canvas.draw()`` of the artists
-    then `_stamp` renders frame `f` the slow way (what `_frames` does by blitting).
+    then `_stamp` renders frame `f` the slow way (what `_blitter` does by blitting).
     """
 
     fig: Figure
@@ -202,50 +203,55 @@ def _stamp(image: Image.Image, stamps: list[Stamp], font) -> Image.Image:
     return image
 
 
-def _frames(scene: _Scene, which: range | list[int]) -> Iterator[Image.Image]:
-    """RGB images of the frames `which`, by blitting the moving artists."""
+def _blitter(scene: _Scene) -> Callable[[int], Image.Image]:
+    """A renderer of `scene`'s frames: ``render(f)`` is frame `f` as an RGBA image.
+
+    The static background (the moving artists are animated: left out) is drawn once,
+    here; each frame restores it and draws only the moving artists and the texts.
+    """
     canvas = scene.fig.canvas
-    canvas.draw()  # the static background (moving artists are animated: left out)
+    canvas.draw()
     background = canvas.copy_from_bbox(scene.fig.bbox)
     size, font = canvas.get_width_height(), _font(scene.fig)
-    for f in which:
+
+    def render(f: int) -> Image.Image:
         stamps = scene.update(f)
         canvas.restore_region(background)
         for artist in scene.artists:
             scene.ax.draw_artist(artist)
         image = Image.frombuffer("RGBA", size, canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
-        yield _stamp(image.convert("RGB"), stamps, font)
+        return _stamp(image.copy(), stamps, font)
+
+    return render
 
 
-def _packed(rgb: np.ndarray) -> np.ndarray:
-    """Colours as 24-bit integers ``0xRRGGBB`` (any shape ending in 3)."""
-    rgb = rgb.astype(np.int32)
-    return (rgb[..., 0] << 16) | (rgb[..., 1] << 8) | rgb[..., 2]
+def _keys(image: Image.Image) -> np.ndarray:
+    """Colours (H, W) of an RGBA image as 24-bit integers ``0xBBGGRR`` (alpha dropped)."""
+    return np.asarray(image).view("<u4")[..., 0] & 0xFFFFFF
 
 
-def _unpacked(packed: np.ndarray) -> np.ndarray:
-    """The RGB triples (k, 3) of 24-bit colours."""
-    return np.stack([packed >> 16, (packed >> 8) & 255, packed & 255], axis=-1)
+def _unpacked(keys: np.ndarray) -> np.ndarray:
+    """The RGB triples (k, 3) of 24-bit colours ``0xBBGGRR``."""
+    return np.stack([keys & 255, (keys >> 8) & 255, keys >> 16], axis=-1)
 
 
-def _palette(scene: _Scene, samples: int = 4, exact: int = 64) -> np.ndarray:
-    """One palette (k <= 255 colours, uint8 (k, 3)) for every frame of `scene`.
+def _palette(
+    render: Callable[[int], Image.Image], frames: int, samples: int = 4, exact: int = 64
+) -> np.ndarray:
+    """One palette (k <= 255 colours, uint8 (k, 3)) for all `frames` frames of `render`.
 
     Taken from frames spread over the run: their `exact` most frequent colours
     (background, axes, text, line cores) as they are, and Pillow's octree
     quantisation of the other pixels (anti-aliased edges, blends of crossing lines)
     for the rest (median cut misses rare blends by far more). At most 255 colours leave one palette
-    entry free: Pillow uses it as the transparent index for unchanged pixels.
+    entry free: `_CLEAR`, the transparent index of unchanged pixels.
     """
-    pick = np.unique(np.linspace(0, scene.frames - 1, min(samples, scene.frames)).round())
-    rgb = np.concatenate(
-        [np.asarray(im).reshape(-1, 3) for im in _frames(scene, [int(f) for f in pick])]
-    )
-    packed = _packed(rgb)
-    values, counts = np.unique(packed, return_counts=True)
+    pick = np.unique(np.linspace(0, frames - 1, min(samples, frames)).round())
+    keys = np.concatenate([_keys(render(int(f))).ravel() for f in pick])
+    values, counts = np.unique(keys, return_counts=True)
     kept = values if values.size <= 255 else values[np.argsort(counts)[::-1][:exact]]
     colours = _unpacked(kept).astype(np.uint8)
-    rest = rgb[~np.isin(packed, kept)]
+    rest = _unpacked(keys[~np.isin(keys, kept)]).astype(np.uint8)
     if rest.size:
         cut = Image.fromarray(rest.reshape(-1, 1, 3)).quantize(
             255 - kept.size, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE
@@ -255,24 +261,29 @@ def _palette(scene: _Scene, samples: int = 4, exact: int = 64) -> np.ndarray:
     return colours
 
 
+_CLEAR = 255
+"""Palette index of a pixel a frame leaves as it was (transparent; palettes have <= 255)."""
+
+
 def _indexer(colours: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
-    """Map RGB pixels (H, W, 3) to the index (uint8) of their nearest palette colour.
+    """Map colour keys (`_keys`) to the index (uint8) of their nearest palette colour.
 
     Exact (Euclidean in RGB; a palette colour maps to itself), memoised per colour in
     a 2^24 table, so each new colour is searched once per GIF. (Pillow's own mapping
     goes through a coarse 6-bit cache and turns white into a palette neighbour.)
     """
-    palette = colours.astype(np.int64)
-    table = np.full(1 << 24, 255, dtype=np.uint8)  # 255: not looked up yet
-    table[_packed(colours)] = np.arange(len(colours))
+    table = np.full(1 << 24, 255, dtype=np.uint8)  # 255 (no palette index): not looked up yet
+    c = colours.astype(np.int64)
+    table[c[:, 0] | (c[:, 1] << 8) | (c[:, 2] << 16)] = np.arange(len(colours))
+    palette = colours.astype(np.float32)  # integer sums below 2^24: exact in float32
+    norms = (palette**2).sum(axis=1)
 
-    def index(rgb: np.ndarray) -> np.ndarray:
-        key = _packed(rgb)
+    def index(key: np.ndarray) -> np.ndarray:
         found = table[key]
         if (found == 255).any():
             fresh = np.unique(key[found == 255])
-            distance = ((_unpacked(fresh)[:, None, :] - palette[None]) ** 2).sum(axis=2)
-            table[fresh] = distance.argmin(axis=1)
+            rgb = _unpacked(fresh).astype(np.float32)
+            table[fresh] = (norms - 2.0 * rgb @ palette.T).argmin(axis=1)  # |x - p|^2 - |x|^2
             found = table[key]
         return found
 
@@ -285,24 +296,45 @@ def _write_gif(
     fps: float,
     progress: Callable[[int, int], object] | None = None,
 ) -> None:
-    """Render every frame of `scene` onto one palette and write the GIF."""
-    colours = _palette(scene)
-    flat, index = colours.reshape(-1).tolist(), _indexer(colours)
-    images = []
-    for f, image in enumerate(_frames(scene, range(scene.frames))):
-        frame = Image.fromarray(index(np.asarray(image)), mode="P")
-        frame.putpalette(flat)
-        images.append(frame)
+    """Render every frame of `scene` onto one palette and write the GIF.
+
+    A frame identical to the one before lengthens it instead; in every other frame
+    the pixels that did not change get the free palette index `_CLEAR`, transparent
+    (the frame before shows through), which Pillow crops to the changed rectangle
+    and LZW packs into almost nothing.
+    """
+    render = _blitter(scene)
+    colours = _palette(render, scene.frames)
+    index, step = _indexer(colours), 1000.0 / fps
+    shown: list[np.ndarray] = []
+    durations: list[float] = []
+    previous = None
+    for f in range(scene.frames):
+        current = index(_keys(render(f)))
+        if previous is not None and np.array_equal(current, previous):
+            durations[-1] += step
+        else:
+            same = np.zeros(current.shape, bool) if previous is None else current == previous
+            shown.append(np.where(same, _CLEAR, current))
+            durations.append(step)
+            previous = current
         if progress is not None:
             progress(f + 1, scene.frames)
+    flat = colours.reshape(-1).tolist()
+    images = []
+    for pixels in shown:
+        image = Image.fromarray(pixels, mode="P")
+        image.putpalette(flat)
+        images.append(image)
     images[0].save(
         out,
         save_all=True,
         append_images=images[1:],
-        duration=round(1000 / fps),
+        duration=[round(d) for d in durations],
         loop=0,
-        disposal=1,  # keep each frame: the next one stores only what changed
-        optimize=True,
+        disposal=1,  # keep each frame under the next one's transparent pixels
+        transparency=_CLEAR,
+        optimize=False,  # Pillow's would give each frame its own palette
     )
 
 
