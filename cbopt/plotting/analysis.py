@@ -132,9 +132,16 @@ def plot_alpha_locus(locus: AlphaLocus, axes: tuple[Axes, Axes], current: float 
 
 
 def save_alpha_locus(locus: AlphaLocus, path, current: float | None = None) -> pathlib.Path:
-    """Write `plot_alpha_locus` (two panels) to a PNG file."""
-    fig = Figure(figsize=(10, 4), layout="constrained")
+    """Write `plot_alpha_locus` (two panels) to a PNG file.
+
+    The margins are fixed, not computed by a layout engine (whose pass cost more
+    than drawing this figure, which stability reports write once per branch agent):
+    they leave room for tick labels of up to five characters, which the robust
+    limits of the left panel and the plain labels of the right one keep to.
+    """
+    fig = Figure(figsize=(10, 4))
     FigureCanvasAgg(fig)
+    fig.subplots_adjust(left=0.065, right=0.985, bottom=0.13, top=0.92, wspace=0.33)
     axes = fig.subplots(1, 2)
     plot_alpha_locus(locus, tuple(axes), current=current)
     return _save(fig, path)
