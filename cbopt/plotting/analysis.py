@@ -80,9 +80,14 @@ def plot_eigenvalue_plane(report: StabilityReport, ax: Axes) -> Axes:
 
 
 def save_eigenvalue_plane(report: StabilityReport, path) -> pathlib.Path:
-    """Write `plot_eigenvalue_plane` to a PNG file."""
-    fig, ax = _figure()
-    plot_eigenvalue_plane(report, ax)
+    """Write `plot_eigenvalue_plane` to a PNG file.
+
+    Fixed margins, as in `save_alpha_locus` (room for five-character tick labels).
+    """
+    fig = Figure(figsize=(5.5, 4.2))
+    FigureCanvasAgg(fig)
+    fig.subplots_adjust(left=0.14, right=0.975, bottom=0.125, top=0.925)
+    plot_eigenvalue_plane(report, fig.add_subplot())
     return _save(fig, path)
 
 
