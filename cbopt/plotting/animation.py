@@ -82,7 +82,7 @@ def _pursuit_segments(pos: np.ndarray, targets: np.ndarray, gap: float) -> np.nd
 
 
 # --------------------------------------------------------------------- scene
-Stamp = tuple[str, tuple[float, float], str]
+_Stamp = tuple[str, tuple[float, float], str]
 """A text drawn by Pillow on a frame: (text, display position in pixels, Pillow anchor)."""
 
 
@@ -99,7 +99,7 @@ class _Scene:
     fig: Figure
     ax: Axes
     artists: tuple[Artist, ...]
-    update: Callable[[int], list[Stamp]]
+    update: Callable[[int], list[_Stamp]]
     frames: int
 
 
@@ -151,7 +151,7 @@ def _scene(traj: Trajectory, frames: int, tail: float | None) -> _Scene:
     marker = ax.plot([], [], ls="", marker="x", ms=10, mew=2.5, color="red", zorder=6)[0]
     labels = [] if many else [str(lab) for lab in g.labels]
 
-    def update(f: int) -> list[Stamp]:
+    def update(f: int) -> list[_Stamp]:
         t, state = times[f], at[f]
         k = int(np.searchsorted(traj.time, t, side="right"))
         k0 = 0 if tail is None else int(np.searchsorted(traj.time, t - tail, side="left"))
@@ -195,7 +195,7 @@ def _font(fig: Figure) -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
         return ImageFont.load_default(size)
 
 
-def _stamp(image: Image.Image, stamps: list[Stamp], font) -> Image.Image:
+def _stamp(image: Image.Image, stamps: list[_Stamp], font) -> Image.Image:
     """Draw `stamps` (display positions, y up) in black on `image`."""
     draw, height = ImageDraw.Draw(image), image.height
     for text, (x, y), anchor in stamps:
