@@ -116,6 +116,21 @@ def test_gif_collision_frame_is_marked(collided, tmp_path):
     assert len(marker) == 1 and marker[0].get_visible()
 
 
+def test_identical_frames_are_merged_into_longer_frames(tmp_path):
+    # a run of 1e-9 time units: nothing moves a pixel and the clock (9 decimals at
+    # most) shows 0.000000000 or 0.000000001, so the 40 frames are two pictures
+    s = cb_system("1>2,2>1", [1.0, 1.0])
+    blink = simulate(s, random_state(s.graph, seed=0), np.linspace(0.0, 1e-9, 2))
+    out = animation.animate_trajectory(blink, tmp_path / "a.gif", frames=40, fps=10)
+    with Image.open(out) as gif:
+        durations = []
+        for f in range(gif.n_frames):
+            gif.seek(f)
+            durations.append(gif.info["duration"])
+    assert len(durations) == 2
+    assert sum(durations) == 40 * 100
+
+
 def test_gif_progress_counts_every_frame(circling, tmp_path):
     calls = []
     animation.animate_trajectory(
