@@ -2,7 +2,9 @@
 
 Eigenvalues are in rescaled time tau unless a plot says otherwise. Functions
 that write files build a `matplotlib.figure.Figure` directly (no pyplot state)
-and return the written path.
+and return the written path. Axis labels use Unicode Greek letters (mathtext only
+for subscripted names): each new figure parses its mathtext afresh, which costs
+more than drawing the plain text.
 """
 
 from __future__ import annotations
@@ -11,16 +13,18 @@ import math
 import pathlib
 from typing import TYPE_CHECKING
 
+import matplotlib as mpl
 import numpy as np
+from matplotlib import ticker
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from ._style import _save_figure
+
 if TYPE_CHECKING:
     from ..continuation import AlphaLocus
     from ..stability import StabilityReport
-
-_DPI = 150
 
 
 def _figure(size=(5.5, 4.2)) -> tuple[Figure, Axes]:
@@ -32,8 +36,7 @@ def _figure(size=(5.5, 4.2)) -> tuple[Figure, Axes]:
 def _save(fig: Figure, path) -> pathlib.Path:
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=_DPI)
-    return path
+    return _save_figure(fig, path)
 
 
 def plot_eigenvalue_plane(report: StabilityReport, ax: Axes) -> Axes:
@@ -67,8 +70,8 @@ def plot_eigenvalue_plane(report: StabilityReport, ax: Axes) -> Axes:
     e = report.equilibrium
     name = e.kind + ("" if e.k is None else f" k={e.k}")
     ax.set_title(f"{name}: {report.verdict}")
-    ax.set_xlabel(r"Re $\lambda$ (rescaled time $\tau$)")
-    ax.set_ylabel(r"Im $\lambda$")
+    ax.set_xlabel("Re λ (rescaled time τ)")
+    ax.set_ylabel("Im λ")
     _pad(ax)
     if ax.get_legend_handles_labels()[1]:  # a report with no eigenvalues draws none
         ax.legend(fontsize=8, loc="best")
@@ -77,9 +80,14 @@ def plot_eigenvalue_plane(report: StabilityReport, ax: Axes) -> Axes:
 
 
 def save_eigenvalue_plane(report: StabilityReport, path) -> pathlib.Path:
-    """Write `plot_eigenvalue_plane` to a PNG file."""
-    fig, ax = _figure()
-    plot_eigenvalue_plane(report, ax)
+    """Write `plot_eigenvalue_plane` to a PNG file.
+
+    Fixed margins, as in `save_alpha_locus` (room for five-character tick labels).
+    """
+    fig = Figure(figsize=(5.5, 4.2))
+    FigureCanvasAgg(fig)
+    fig.subplots_adjust(left=0.14, right=0.975, bottom=0.125, top=0.925)
+    plot_eigenvalue_plane(report, fig.add_subplot())
     return _save(fig, path)
 
 
@@ -104,8 +112,8 @@ def plot_alpha_locus(locus: AlphaLocus, axes: tuple[Axes, Axes], current: float 
         i = int(np.argmin(np.abs(alphas - current)))
         ax_plane.plot(ev[i].real, ev[i].imag, "r*", ms=11, label="current alpha")
         ax_plane.legend(fontsize=8)
-    ax_plane.set_xlabel(r"Re $\lambda$ ($\tau$)")
-    ax_plane.set_ylabel(r"Im $\lambda$")
+    ax_plane.set_xlabel("Re λ (τ)")
+    ax_plane.set_ylabel("Im λ")
     ax_plane.set_title(f"agent {locus.label}: eigenvalues as alpha varies")
     ax_plane.grid(alpha=0.25)
     if ev.shape[1]:
@@ -118,8 +126,9 @@ def plot_alpha_locus(locus: AlphaLocus, axes: tuple[Axes, Axes], current: float 
     if current is not None:
         ax_re.axvline(math.degrees(current), color="r", lw=0.8, alpha=0.5)
     ax_re.set_yscale("symlog", linthresh=1.0)
+    ax_re.yaxis.set_major_formatter(ticker.FuncFormatter(_plain_number))
     ax_re.set_xlabel(rf"$\alpha_{{{locus.label}}}$ (deg)")
-    ax_re.set_ylabel(r"max Re $\lambda$ ($\tau$)")
+    ax_re.set_ylabel("max Re λ (τ)")
     ax_re.set_title(
         f"{locus.kind}" + ("" if locus.k is None else f" k={locus.k}") + ": stable below 0"
     )
@@ -128,9 +137,16 @@ def plot_alpha_locus(locus: AlphaLocus, axes: tuple[Axes, Axes], current: float 
 
 
 def save_alpha_locus(locus: AlphaLocus, path, current: float | None = None) -> pathlib.Path:
-    """Write `plot_alpha_locus` (two panels) to a PNG file."""
-    fig = Figure(figsize=(10, 4), layout="constrained")
+    """Write `plot_alpha_locus` (two panels) to a PNG file.
+
+    The margins are fixed, not computed by a layout engine (whose pass cost more
+    than drawing this figure, which stability reports write once per branch agent):
+    they leave room for tick labels of up to five characters, which the robust
+    limits of the left panel and the plain labels of the right one keep to.
+    """
+    fig = Figure(figsize=(10, 4))
     FigureCanvasAgg(fig)
+    fig.subplots_adjust(left=0.065, right=0.985, bottom=0.13, top=0.92, wspace=0.33)
     axes = fig.subplots(1, 2)
     plot_alpha_locus(locus, tuple(axes), current=current)
     return _save(fig, path)
@@ -204,6 +220,12 @@ def save_phase_portrait(portrait: dict, path, title: str | None = None) -> pathl
     fig, ax = _figure((7.2, 4.5))
     plot_phase_portrait(portrait, ax, title)
     return _save(fig, path)
+
+
+def _plain_number(value: float, _pos=None) -> str:
+    """Tick label ``100``, ``1``, ``−10`` (symlog's default is mathtext ``10^2``)."""
+    text = f"{value:g}"
+    return text.replace("-", "\N{MINUS SIGN}") if mpl.rcParams["axes.unicode_minus"] else text
 
 
 def _robust_limits(ax: Axes, values: np.ndarray) -> None:

@@ -46,7 +46,8 @@ def members(name: str) -> tuple[list[tuple[str, str]], list[str]]:
     """
     module = importlib.import_module(name)
     own, elsewhere = [], []
-    for attr, obj in vars(module).items():
+    for attr in dir(module):  # dir() and getattr() also see lazily loaded names (PEP 562)
+        obj = getattr(module, attr)
         if attr.startswith("_") or not (inspect.isclass(obj) or inspect.isfunction(obj)):
             continue
         home = _home(obj)
