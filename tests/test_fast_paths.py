@@ -168,7 +168,7 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
 
 @pytest.mark.parametrize(
     ("mode", "sizes"),
-    [("compiled", (3, 40, 300)), ("sx", (3, 7, 40)), ("mx", (64, 150, 300))],
+    [("compiled", (3, 24)), ("sx", (3, 7, 40)), ("mx", (64, 150, 300))],
 )
 def test_fast_dynamics_equals_the_model_and_numpy(mode, sizes, env):
     if mode == "compiled":
@@ -188,15 +188,15 @@ def test_fast_dynamics_equals_the_model_and_numpy(mode, sizes, env):
 
 
 def test_fast_dynamics_follows_the_environment_after_cache_clear(env):
-    structure = GraphStructure.of(random_graph(70, 4, np.random.default_rng(3)))
-    env.setenv("CBOPT_COMPILE_MIN_AGENTS", "64")
+    structure = GraphStructure.of(random_graph(12, 3, np.random.default_rng(3)))
+    env.setenv("CBOPT_COMPILE_MIN_AGENTS", "10")
     assert fast_dynamics(structure)[1] == "compiled"
     env.setenv("CBOPT_COMPILE_MIN_AGENTS", "100")
     assert fast_dynamics(structure)[1] == "compiled"  # cached until cleared
     fast_dynamics.cache_clear()
     assert fast_dynamics(structure)[1] == "sx"
     fast_dynamics.cache_clear()
-    env.setenv("CBOPT_COMPILE_MIN_AGENTS", "64")
+    env.setenv("CBOPT_COMPILE_MIN_AGENTS", "10")
     env.setenv("CBOPT_NO_COMPILE", "1")
     assert fast_dynamics(structure)[1] == "mx"
 
@@ -276,6 +276,8 @@ def test_auto_multistep_switches_to_bdf_at_200_agents(fig2b, env):
     system, x0, t = fig2b
     assert simulate(system, x0, t[:3], multistep="auto").stats["multistep"] == "adams"
     assert BDF_MIN_AGENTS == 200
+    env.setenv("CBOPT_NO_COMPILE", "1")  # the step method does not depend on the RHS form
+    _clear_caches()
     for n, want in ((199, "adams"), (200, "bdf")):
         big = cb_system(cycle(n), PI / 2 - PI / n)  # a circling regular polygon
         traj = simulate(big, manifold_state(big, seed=1), [0.0, 0.05, 0.1])

@@ -90,7 +90,7 @@ def test_process_and_dask_executors_match_serial(tmp_path):
         assert summary.workers == 2 and summary.ran == len(planned), name
         assert _results(spec, tmp_path / name) == reference, name
     with LocalCluster(
-        n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None
+        n_workers=2, processes=True, threads_per_worker=1, dashboard_address=":0"
     ) as cluster:
         joined = run_study(
             spec,

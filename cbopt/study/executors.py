@@ -162,7 +162,7 @@ def _dask(workers: int, scheduler: str | None) -> Iterator[Workers]:
             n_workers=workers,
             processes=True,
             threads_per_worker=1,
-            dashboard_address=None,
+            dashboard_address=":0",
             silence_logs=logging.ERROR,
         )
         client = Client(cluster)
