@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from .. import __version__
 from ..errors import CBoptError
 from . import analysis, bench, place, simulate, study
+from . import export as export_cli
 from .common import EXIT_BAD_INPUT, Parser, short_message
 
 EXIT_INTERNAL = 1
@@ -41,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     analysis.add_locus_parser(sub)
     bench.add_parser(sub)
     place.add_parser(sub)
+    export_cli.add_parser(sub)
     study.add_parser(sub)
     return parser
 
