@@ -10,6 +10,7 @@ from ..angles import parse_angle, parse_number
 from ..errors import CBoptError, ParameterError, TooLargeError
 from ..graph import Label, parse_label
 from .common import add_system_args, check_angle, count, header, print_json, system_from_args
+from .place_robust import add_robust_args, run_robust, wants_robust
 
 MAX_COVERAGE = 10_000
 """Most agents ``--coverage`` places (dense NLP: ~70 s at 10,000, quadratic growth)."""
@@ -62,6 +63,7 @@ def add_parser(sub) -> None:
         help="smallest gap between consecutive stations touching a new agent (default 0)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_robust_args(p)
     p.set_defaults(run=_run_place)
 
 
@@ -148,6 +150,8 @@ def _run_place(args: argparse.Namespace) -> int:
         )
     adds = _adds(args.add)
     fixed = _parents(args.parent, [a[0] for a in adds])
+    if wants_robust(args):
+        return run_robust(args, system, adds, fixed, margin, sep)
     if args.coverage is not None:
         if adds or fixed:
             raise CBoptError("--coverage chooses the stations itself: drop --add and --parent")
