@@ -76,9 +76,9 @@ def test_no_bearing_in_the_window_has_a_better_worst_case(system, lag, d, tol):
     for c in r.candidates:
         exact = next(n.exact_alpha for n in nominal.candidates if n.parent == c.parent)
         lo, hi = (exact - tol / 2, exact + tol / 2) if tol else (exact, exact)
-        lo, hi = (max(lo, d), min(hi, math.pi - d)) if ar > 0 else (
-            max(lo, -math.pi + d), min(hi, -d)
-        )  # fmt: skip
+        lo, hi = (
+            (max(lo, d), min(hi, math.pi - d)) if ar > 0 else (max(lo, -math.pi + d), min(hi, -d))
+        )
         if lo > hi:
             assert c.alpha is None
             continue

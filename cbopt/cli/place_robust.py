@@ -95,9 +95,11 @@ def run_robust(args: argparse.Namespace, system, adds, fixed, margin, sep) -> in
         f"(nominal {r['nominal_margin']:+.4f}; {r['samples']} samples)"
     )
     n = r["nominal_optimum"]
-    nw = "n/a (its interval leaves the range)" if n["worst_margin"] is None else (
-        f"{n['worst_margin']:+.4f}"
-    )  # fmt: skip
+    nw = (
+        "n/a (its interval leaves the range)"
+        if n["worst_margin"] is None
+        else (f"{n['worst_margin']:+.4f}")
+    )
     print(
         f"  nominal optimum: -> {n['pursues']}, alpha {math.degrees(n['alpha']):.4f} deg, "
         f"margin {n['margin']:+.4f}, worst-case {nw}"

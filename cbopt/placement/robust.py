@@ -316,17 +316,27 @@ def place_robust(
             f"rho_ref of every agent on this circle (any alpha, any parent): give u_max >= "
             f"{rate:.6g} or rho_ref >= {rho_ref * rate / u_max:.6g}"
         )
-    nominal = place_agent(system, label, target_lag, behind=behind, parents=parents,
-                          min_margin=min_margin)  # fmt: skip
+    nominal = place_agent(
+        system, label, target_lag, behind=behind, parents=parents, min_margin=min_margin
+    )
     circ = _circle(system)
-    behind = circ.ref if behind is None else system.graph.label(system.graph.index(behind))
-    target = float(np.mod(float(target_lag) + circ.lag_ref[behind], TWO_PI))
+    req = _Request(
+        nominal.label,
+        float(target_lag),
+        nominal.target["behind"],
+        d,
+        tol,
+        min_margin,
+        u_max,
+        float(rho_ref),
+        int(samples),
+    )
     names = [c.parent for c in nominal.candidates]
-    windows, largest = _windows(circ, target, names, d, tol)
+    windows, largest = _windows(circ, nominal.target["lag_ref"], names, d, tol)
     if all(w is None for w in windows.values()):
         raise ParameterError(
             f"alpha error {fa(d)} too large: no bearing holding lag {fa(target_lag)} behind "
-            f"{behind} keeps alpha +- D inside the existence range; at most {fa(largest)}"
+            f"{req.behind} keeps alpha +- D inside the existence range; at most {fa(largest)}"
         )
     tried, iters, best = [], 0, None
     for par in names:
@@ -335,17 +345,30 @@ def place_robust(
             continue
         alpha, status, it = _solve(windows[par], circ.alpha_ref, d, samples)
         iters += it
-        worst, where = worst_margin(alpha, d, circ.alpha_ref, samples)
+        worst = worst_margin(alpha, d, circ.alpha_ref, samples)[0]
         nom = float(branch_values(alpha, circ.alpha_ref)["margin"][0])
         tried.append(RobustCandidate(par, alpha, nom, worst, status))
-        if status in _OK and (best is None or worst > best[0]):
-            best = (worst, where, tried[-1])
+        if status in _OK and (best is None or worst > best.worst_margin):
+            best = tried[-1]
     if best is None:
         raise ParameterError(f"the robust NLP failed for every parent ({tried[-1].status})")
-    worst, where, chosen = best
-    return _result(system, label, target_lag, behind, nominal, chosen, worst, where,
-                   d, tol, min_margin, rate, u_max, rho_ref, tried, iters, samples,
-                   time.perf_counter() - start)  # fmt: skip
+    stats = {"status": best.status, "iterations": iters, "samples": req.samples}
+    return _result(system, req, nominal, best, tuple(tried), rate, stats, start)
+
+
+@dataclass(frozen=True)
+class _Request:
+    """One robust placement request, checked (angles in radians)."""
+
+    label: Label
+    target_lag: float
+    behind: Label
+    alpha_error: float
+    lag_tolerance: float
+    min_margin: float | None
+    u_max: float | None
+    rho_ref: float
+    samples: int
 
 
 def _checked(alpha_error, lag_tolerance, samples) -> tuple[float, float]:
@@ -362,52 +385,63 @@ def _checked(alpha_error, lag_tolerance, samples) -> tuple[float, float]:
     return d, tol
 
 
-def _result(system, label, target_lag, behind, nominal, chosen, worst, where, d, tol,
-            min_margin, rate, u_max, rho_ref, tried, iters, samples, secs):  # fmt: skip
-    circ_ref = _circle(system).alpha_ref
+def _inside(alpha: float, d: float, alpha_ref: float) -> bool:
+    """Whether the agent exists for every bearing of [alpha - D, alpha + D]."""
+    side = math.copysign(1.0, math.sin(alpha_ref))
+    return all(side * math.sin(alpha + s * d) > EDGE for s in (-1.0, 0.0, 1.0))
+
+
+def _result(system, req: _Request, nominal, chosen, tried, rate, stats, start):
+    """The robust result of the `chosen` candidate (`nominal`: `place_agent`'s answer)."""
+    ar = _circle(system).alpha_ref
     placed = place_agent(
-        system, label, target_lag, behind=behind, parents=[chosen.parent],
-        min_margin=None, alpha_bounds=(chosen.alpha, chosen.alpha),
-    )  # fmt: skip
-    held = placed.error <= tol + 1e-7
-    robust = min_margin is None or worst >= min_margin - 1e-8
+        system,
+        req.label,
+        req.target_lag,
+        behind=req.behind,
+        parents=[chosen.parent],
+        min_margin=None,
+        alpha_bounds=(chosen.alpha, chosen.alpha),
+    )
+    worst, where = worst_margin(chosen.alpha, req.alpha_error, ar, req.samples)
+    held = placed.error <= req.lag_tolerance + 1e-7
+    robust = req.min_margin is None or worst >= req.min_margin - 1e-8
     text = (
-        f"agent {label} pursues {chosen.parent} with alpha {fa(chosen.alpha)}: worst-case "
-        f"margin {_m(worst)} over alpha +- {fa(d)} (nominal {_m(chosen.nominal_margin)}), lag "
-        f"{fa(np.mod(target_lag, TWO_PI))} behind {behind} within {fa(placed.error)}"
+        f"agent {req.label} pursues {chosen.parent} with alpha {fa(chosen.alpha)}: worst-case "
+        f"margin {_m(worst)} over alpha +- {fa(req.alpha_error)} (nominal "
+        f"{_m(chosen.nominal_margin)}), lag {fa(np.mod(req.target_lag, TWO_PI))} behind "
+        f"{req.behind} within {fa(placed.error)}"
     )
     if not robust:
-        text = f"worst-case margin {_m(worst)} < {min_margin:g} binds: " + text
+        text = f"worst-case margin {_m(worst)} < {req.min_margin:g} binds: " + text
         exact = [(c.parent, c.exact_alpha) for c in nominal.candidates if c.exact_alpha]
-        text += _largest_error(exact, circ_ref, min_margin, samples)
-    nom_worst = None
-    if abs(math.sin(nominal.alpha)) > 0 and all(
-        abs(math.sin(nominal.alpha + s * d)) > EDGE
-        and math.sin(nominal.alpha + s * d) * math.sin(circ_ref) > 0
-        for s in (-1.0, 1.0)
-    ):
-        nom_worst = worst_margin(nominal.alpha, d, circ_ref, samples)[0]
-    nominal_info = {
-        "pursues": nominal.pursues,
-        "alpha": nominal.alpha,
-        "margin": nominal.margin,
-        "worst_margin": nom_worst,
-    }
-    stats = {"status": chosen.status, "iterations": iters, "time": secs, "samples": samples}
+        text += _largest_error(exact, ar, req.min_margin, req.samples)
+    nominal_worst = (
+        worst_margin(nominal.alpha, req.alpha_error, ar, req.samples)[0]
+        if _inside(nominal.alpha, req.alpha_error, ar)
+        else None
+    )
+    ok = bool(held and robust)
+    stats = stats | {"time": time.perf_counter() - start}
     return RobustPlacement(
-        success=bool(held and robust),
+        success=ok,
         message=text,
-        placement=replace(placed, success=bool(held and robust), message=text, stats=stats),
-        alpha_error=d,
+        placement=replace(placed, success=ok, message=text, stats=stats),
+        alpha_error=req.alpha_error,
         nominal_margin=float(chosen.nominal_margin),
         worst_margin=worst,
         worst_alpha=where,
-        nominal=nominal_info,
+        nominal={
+            "pursues": nominal.pursues,
+            "alpha": nominal.alpha,
+            "margin": nominal.margin,
+            "worst_margin": nominal_worst,
+        },
         steady_turn_rate=rate,
-        u_max=u_max,
-        rho_ref=float(rho_ref),
-        lag_tolerance=tol,
-        candidates=tuple(tried),
+        u_max=req.u_max,
+        rho_ref=req.rho_ref,
+        lag_tolerance=req.lag_tolerance,
+        candidates=tried,
         stats=stats,
     )
 
