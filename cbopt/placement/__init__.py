@@ -77,6 +77,8 @@ from .results import Candidate as Candidate
 from .results import MultiPlacement as MultiPlacement
 from .results import PlacedAgent as PlacedAgent
 from .results import Placement as Placement
+from .robust import RobustPlacement as RobustPlacement
+from .robust import place_robust as place_robust
 from .single import place_agent as place_agent
 from .single import place_pure_shape as place_pure_shape
 from .single import place_rectilinear as place_rectilinear
