@@ -224,3 +224,20 @@ def test_unwritable_out_exits_2(tmp_path, capsys):
     blocker.write_text("x")
     code = _run(["export-controller", "--graph", FIG2, "--alpha", FIG2B, "--out", str(blocker)])
     assert code == 2 and "is a file" in capsys.readouterr().err
+
+
+def test_json_names_the_files_and_the_readme_tables_every_agent(tmp_path, capsys):
+    out = tmp_path / "ctrl"
+    argv = ["export-controller", "--graph", FIG2, "--alpha", FIG2B, "--mu", "2", "--out", str(out)]
+    assert _run([*argv, "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert [p.rsplit("/", 1)[-1] for p in got["files"]] == [
+        "cb_controller.h", "cb_controller.c", "README.md", "example.c",
+    ]  # fmt: skip
+    assert got["agents"] == {"1": 0, "2": 1, "3": 2, "4": 3} and got["lang"] == "c"
+    rows = [r for r in (out / "README.md").read_text().splitlines() if r.startswith("| ")][1:]
+    for i, row in enumerate(rows):
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        t = SYSTEM.graph.targets[i]
+        assert cells[:3] == [str(i), str(i + 1), f"{t} ({SYSTEM.graph.label(t)})"]
+        assert float(cells[3].split()[0]) == SYSTEM.alpha[i] and float(cells[4]) == 2.0

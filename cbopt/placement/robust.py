@@ -241,7 +241,7 @@ def _windows(circ, target, parents, alpha_error, lag_tolerance):
         exact = circ.sense * r / 2
         a_lo, a_hi = max(exact - lag_tolerance / 2, lo), min(exact + lag_tolerance / 2, hi)
         middle = float(np.clip(0.5 * (lo + hi), a_lo, a_hi))
-        largest = max(largest, min(middle - lo, hi - middle) + EDGE)
+        largest = max(largest, min(middle - lo, hi - middle))
         w = (max(a_lo, lo + alpha_error), min(a_hi, hi - alpha_error), exact)
         out[par] = w if w[0] <= w[1] else None
     return out, largest
@@ -336,7 +336,8 @@ def place_robust(
     if all(w is None for w in windows.values()):
         raise ParameterError(
             f"alpha error {fa(d)} too large: no bearing holding lag {fa(target_lag)} behind "
-            f"{req.behind} keeps alpha +- D inside the existence range; at most {fa(largest)}"
+            f"{req.behind} keeps alpha +- D inside the existence range; give one below "
+            f"{fa(largest + EDGE)}"
         )
     tried, iters, best = [], 0, None
     for par in names:
