@@ -211,7 +211,7 @@ def _solver_for(samples: int, thread: int) -> ca.Function:
 
 
 def _solve(window, alpha_ref, alpha_error, samples):
-    """(alpha, worst margin, status, iterations) of one parent's epigraph NLP."""
+    """(alpha, IPOPT status, iterations) of one parent's epigraph NLP."""
     lo, hi, exact = window
     a0 = float(np.clip(exact, lo, hi))
     t0 = worst_margin(a0, alpha_error, alpha_ref, samples)[0] - 1e-3
