@@ -4,8 +4,8 @@ The shape variables of an arc (paper eq. 3), the CB steering law (paper eq. 6)
 and the shape dynamics it induces (paper eqs. 2, 7, 8, 11-16) are written here
 once, against a tiny *ops* namespace: elementwise arithmetic comes from the
 operands themselves, and the namespace adds ``sin``, ``cos``, ``sqrt``,
-``atan2`` and a gather ``take(v, idx)`` (``v[idx]`` along the agents). One
-source then yields
+``atan2``, ``tanh``, ``fmin``, ``fmax`` and a gather ``take(v, idx)``
+(``v[idx]`` along the agents). One source then yields
 
 - CasADi expressions (`CASADI`: SX or MX column vectors, one vectorised
   expression over all agents): `cbopt.models.CBModel` builds every model from
@@ -24,9 +24,12 @@ of sight j -> i, both counter-clockwise; ``rho = |r_j - r_i|``. The bearing angl
 enter as ``cos alpha`` and ``sin alpha``, so a back end that evaluates the law
 often computes them once.
 
-Variants of the law (a saturated turn rate, parameter mismatch, heterogeneous
-speeds) belong here: `steering` (and, for speeds, `arcs` and
-`line_of_sight_rate`) change once, and every model and twin follows.
+Variants of the law for non-ideal agents are options of the same functions
+(`RobotLaw`, used by `cbopt.robot`): a saturated turn rate (`saturate`),
+measured bearings that differ from the true ones (noise or delay, `rotate`),
+per-agent speeds (`full_dynamics`, `line_of_sight_rate`). Parameter mismatch
+needs no option: it is other values of alpha and mu. Left at their defaults the
+options build exactly the ideal expressions.
 """
 
 from __future__ import annotations
@@ -44,6 +47,9 @@ class NumpyOps:
     cos = staticmethod(np.cos)
     sqrt = staticmethod(np.sqrt)
     atan2 = staticmethod(np.arctan2)
+    tanh = staticmethod(np.tanh)
+    fmin = staticmethod(np.minimum)
+    fmax = staticmethod(np.maximum)
 
     @staticmethod
     def take(v: np.ndarray, idx) -> np.ndarray:
@@ -58,6 +64,9 @@ class CasadiOps:
     cos = staticmethod(ca.cos)
     sqrt = staticmethod(ca.sqrt)
     atan2 = staticmethod(ca.atan2)
+    tanh = staticmethod(ca.tanh)
+    fmin = staticmethod(ca.fmin)
+    fmax = staticmethod(ca.fmax)
 
     @staticmethod
     def take(v, idx):
@@ -121,34 +130,118 @@ def arcs(ops, px, py, phi, targets) -> Arcs:
     return Arcs(dx, dy, rho, inv_rho, hx, hy, sin_kappa, cos_kappa, sin_theta, cos_theta)
 
 
-def line_of_sight_rate(sin_kappa, sin_theta, inv_rho):
-    """``(sin kappa + sin theta) / rho``: the line of sight's turn rate (paper eq. 2)."""
-    return (sin_kappa + sin_theta) * inv_rho
+def line_of_sight_rate(sin_kappa, sin_theta, inv_rho, speed=None, target_speed=None):
+    """``(sin kappa + sin theta) / rho``: the line of sight's turn rate (paper eq. 2).
+
+    With speeds (pursuer ``speed``, its target ``target_speed``; None: unit) it is
+    ``(v_i sin kappa + v_j sin theta) / rho``.
+    """
+    if speed is None:
+        return (sin_kappa + sin_theta) * inv_rho
+    return (speed * sin_kappa + target_speed * sin_theta) * inv_rho
 
 
-def steering(sin_kappa, cos_kappa, sin_theta, inv_rho, cos_alpha, sin_alpha, mu):
+def steering(
+    sin_kappa,
+    cos_kappa,
+    sin_theta,
+    inv_rho,
+    cos_alpha,
+    sin_alpha,
+    mu,
+    speed=None,
+    target_speed=None,
+):
     """The CB law ``u = mu sin(kappa - alpha) + (sin kappa + sin theta)/rho`` (paper eq. 6).
 
     The turn rate (radians per unit time) that holds the bearing ``kappa = alpha``:
-    gain ``mu`` (1 / time) towards the bearing plus the line of sight's own rate.
+    gain ``mu`` (1 / time) towards the bearing plus the line of sight's own rate
+    (with speeds, `line_of_sight_rate`'s).
     """
     bearing = sin_kappa * cos_alpha - cos_kappa * sin_alpha  # sin(kappa - alpha)
-    return mu * bearing + line_of_sight_rate(sin_kappa, sin_theta, inv_rho)
+    return mu * bearing + line_of_sight_rate(sin_kappa, sin_theta, inv_rho, speed, target_speed)
 
 
-def full_dynamics(ops, px, py, phi, cos_alpha, sin_alpha, mu, targets):
+SATURATIONS = ("smooth", "hard")
+"""Turn-rate saturations: ``u_max tanh(u / u_max)`` or ``min(max(u, -u_max), u_max)``."""
+
+
+def saturate(ops, u, u_max, kind: str = "smooth"):
+    """The turn rate ``u`` limited to ``|u| <= u_max`` (radians per unit time).
+
+    ``"smooth"``: ``u_max tanh(u / u_max)`` (differentiable, slope 1 at 0, so
+    it also shrinks turn rates below ``u_max``); ``"hard"``: clipped with
+    ``fmin``/``fmax`` (exact below ``u_max``, a kink at it).
+    """
+    if kind == "smooth":
+        return u_max * ops.tanh(u / u_max)
+    if kind == "hard":
+        return ops.fmin(ops.fmax(u, -u_max), u_max)
+    raise ValueError(f"saturation must be one of {', '.join(SATURATIONS)}, got {kind!r}")
+
+
+def rotate(sin_a, cos_a, sin_e, cos_e) -> tuple[Any, Any]:
+    """``(sin(a + e), cos(a + e))`` from the sines and cosines of a and e."""
+    return sin_a * cos_e + cos_a * sin_e, cos_a * cos_e - sin_a * sin_e
+
+
+class RobotLaw(NamedTuple):
+    """Options of `full_dynamics` for non-ideal agents (every field None: ideal).
+
+    Attributes
+    ----------
+    speed
+        Each agent's speed (length n; None: unit speed).
+    measured
+        ``(sin kappa_m, cos kappa_m, sin theta_m, cos theta_m)``: the bearings the
+        agents measure, in place of the true ones (e.g. delayed values).
+    error
+        ``(sin e_kappa, cos e_kappa, sin e_theta, cos e_theta)``: measurement
+        errors added to the (true or `measured`) bearings by `rotate`.
+    u_max, saturation
+        Turn-rate limit (radians per unit time) and its kind (`saturate`).
+    """
+
+    speed: Any = None
+    measured: Any = None
+    error: Any = None
+    u_max: Any = None
+    saturation: str = "smooth"
+
+
+def full_dynamics(ops, px, py, phi, cos_alpha, sin_alpha, mu, targets, robot=None):
     """Unit-speed closed loop (paper eqs. 1, 6): ``x', y', phi'`` and the arcs.
+
+    `robot` (a `RobotLaw`, None: ideal) makes the agents non-ideal: speeds,
+    measured bearings with errors, a saturated turn rate.
 
     Returns
     -------
     hx, hy, u
-        Each agent's velocity ``(cos phi, sin phi)`` and turn rate.
+        Each agent's velocity (``(cos phi, sin phi)`` at unit speed) and turn rate.
     Arcs
         The shape of every arc (for outputs that share the expressions).
     """
     a = arcs(ops, px, py, phi, targets)
-    u = steering(a.sin_kappa, a.cos_kappa, a.sin_theta, a.inv_rho, cos_alpha, sin_alpha, mu)
-    return a.hx, a.hy, u, a
+    if robot is None:
+        u = steering(a.sin_kappa, a.cos_kappa, a.sin_theta, a.inv_rho, cos_alpha, sin_alpha, mu)
+        return a.hx, a.hy, u, a
+    return (*_robot_dynamics(ops, a, cos_alpha, sin_alpha, mu, targets, robot), a)
+
+
+def _robot_dynamics(ops, a: Arcs, cos_alpha, sin_alpha, mu, targets, robot: RobotLaw):
+    """Velocity and turn rate of non-ideal agents (`full_dynamics` with a `RobotLaw`)."""
+    s_k, c_k, s_t, c_t = robot.measured or (a.sin_kappa, a.cos_kappa, a.sin_theta, a.cos_theta)
+    if robot.error is not None:
+        s_ek, c_ek, s_et, c_et = robot.error
+        (s_k, c_k), (s_t, _) = rotate(s_k, c_k, s_ek, c_ek), rotate(s_t, c_t, s_et, c_et)
+    v = robot.speed
+    v_t = None if v is None else ops.take(v, targets)
+    u = steering(s_k, c_k, s_t, a.inv_rho, cos_alpha, sin_alpha, mu, v, v_t)
+    if robot.u_max is not None:
+        u = saturate(ops, u, robot.u_max, robot.saturation)
+    hx, hy = (a.hx, a.hy) if v is None else (v * a.hx, v * a.hy)
+    return hx, hy, u
 
 
 def shape_rates(ops, sin_k, cos_k, sin_t, cos_t, inv_rho, cos_alpha, sin_alpha, mu, targets):

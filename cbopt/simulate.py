@@ -52,6 +52,7 @@ from .models import (
     shape_numeric,
 )
 from .rhs import fast_dynamics, hoisted_parameters, min_arc_squared
+from .robot import RobotModel
 from .sampling import (
     CHEAP_SUB,
     CHEAP_VALUES,
@@ -180,6 +181,7 @@ def simulate(
     max_num_steps: int | None = None,
     steps_per_interval: int | None = None,
     multistep: str | None = None,
+    robot: RobotModel | None = None,
 ) -> Trajectory:
     """Simulate the full CB pursuit model (paper eqs. 1, 6).
 
@@ -214,6 +216,10 @@ def simulate(
         is 30x more accurate, while on large formations its step is held back
         by the stability of its corrector (1971 vs 697 evaluations on a
         1000-agent polygon, at errors 4e-9 vs 3e-8).
+    robot : RobotModel, optional
+        Non-ideal agents (`cbopt.robot`): saturation, bearing noise, mismatch,
+        delay, speeds; integrated segment by segment with CVODES
+        (`cbopt.robot.run`). The applied turn rates are ``stats["turn_rates"]``.
 
     Returns
     -------
@@ -254,6 +260,10 @@ def simulate(
         max_num_steps=int(how.max_num_steps),
         steps_per_interval=int(how.steps_per_interval),
     ).for_agents(system.n)
+    if robot is not None:
+        from .robot.run import simulate_robot
+
+        return simulate_robot(system, x0, t, how, collision_distance, robot)
     runner = _Runner(system, how, collision_distance)
     xs, t_out, collided, failure = runner.run(x0, t)
     return _make_trajectory(system, t_out, xs, collided, failure, runner, how)
