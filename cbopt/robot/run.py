@@ -153,7 +153,10 @@ class _Run:
         grid = np.unique(np.concatenate(pts))
         if r.delay > 0:
             cuts = np.maximum(1, np.ceil(np.diff(grid) / r.delay - 1e-12)).astype(int)
-            parts = [a + (b - a) * np.arange(c) / c for a, b, c in zip(grid, grid[1:], cuts)]
+            parts = [
+                a + (b - a) * np.arange(c) / c
+                for a, b, c in zip(grid, grid[1:], cuts, strict=False)
+            ]
             grid = np.concatenate([*parts, grid[-1:]])
         return grid
 
@@ -206,7 +209,7 @@ class _Run:
                 return x, t, None, f"CVODES failed near t = {t:.6g}"
             self.steps += 1
             if history is not None:
-                u0, k0, th0, dk0, dt0 = self._rate_values(x, q, 0.0)
+                *_, dk0, dt0 = self._rate_values(x, q, 0.0)
                 _, k1, th1, dk1, dt1 = self._rate_values(x_new, q, 1.0)
                 d0, d1 = np.concatenate([dk0, dt0]), np.concatenate([dk1, dt1])
                 history.append(t + h, np.concatenate([k1, th1]), d0, d1)
