@@ -1,0 +1,6 @@
+"""Robustness of CB stations: small-signal sensitivities and Monte-Carlo studies.
+
+`cbopt.robust.sensitivity` gives the exact first-order answer (eigenvalue and
+lag sensitivities, the stable alpha interval by continuation);
+`cbopt.robust.montecarlo` the study task ``robust`` and its summary.
+"""
