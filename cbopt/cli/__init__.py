@@ -18,7 +18,7 @@ from collections.abc import Sequence
 
 from .. import __version__
 from ..errors import CBoptError
-from . import analysis, bench, place, simulate, study
+from . import analysis, bench, place, robust, simulate, study
 from .common import EXIT_BAD_INPUT, Parser, short_message
 
 EXIT_INTERNAL = 1
@@ -42,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_parser(sub)
     place.add_parser(sub)
     study.add_parser(sub)
+    robust.add_parser(sub)
     return parser
 
 

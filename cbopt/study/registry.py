@@ -215,6 +215,7 @@ def _builtins() -> None:
     importlib.import_module(f"{__package__}.tasks")
     importlib.import_module(f"{__package__}.loss")
     importlib.import_module(f"{__package__}.design")
+    importlib.import_module("cbopt.robust.study")
 
 
 def get_task(name: str) -> Task:
