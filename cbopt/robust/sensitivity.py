@@ -133,8 +133,8 @@ def sensitivity(eq: Equilibrium) -> Sensitivity:
     >>> from cbopt.equilibria import circling
     >>> s = cb_system("1>2,2>3,3>1,4>1", [math.pi / 3, math.pi / 4, 5 * math.pi / 12, math.pi / 6])
     >>> sens = sensitivity(circling(s))
-    >>> sens.d_lag_d_alpha[3].round(6).tolist()  # agent 4 trails by 2 alpha_4
-    [0.0, 0.0, 0.0, 2.0]
+    >>> sens.d_lag_d_alpha[3].round(4).tolist()  # lag 2 (alpha_4 - tau), tau = offset / 3
+    [-0.6667, -0.6667, -0.6667, 2.0]
     """
     if not eq.exists or eq.kind == "rectilinear":
         raise CBoptError(
