@@ -21,7 +21,7 @@ import numpy as np
 from ..study.report import ReportContext, register_report_generator
 from ..study.tasks import system_from_params
 from .montecarlo import named_equilibrium, summarise
-from .sensitivity import sensitivity, stable_alpha_interval
+from .sensitivity import REACH, sensitivity, stable_alpha_interval
 
 
 def small_signal(system, name: str) -> dict:
@@ -178,10 +178,13 @@ def _signal_lines(signal: dict, labels: Sequence[str]) -> list[str]:
         "|---|---|---|---|",
     ]
     for i, lab in enumerate(labels):
-        lo, hi = signal["stable_alpha_interval"][lab]
+        lo, hi = (
+            f"{v:+.4f}" if abs(v) < REACH else f"beyond {v:+.1f}"
+            for v in signal["stable_alpha_interval"][lab]
+        )
         out.append(
             f"| {lab} | {signal['d_max_real_d_alpha'][lab]:+.4f} | "
-            f"{signal['d_lag_d_alpha'][lab][i]:+.4f} | [{lo:+.4f}, {hi:+.4f}] |"
+            f"{signal['d_lag_d_alpha'][lab][i]:+.4f} | [{lo}, {hi}] |"
         )
     return [*out, "", "Gain errors move no reduced eigenvalue or lag (mu is absent from the "
             "reduced model); they scale the transverse rates -mu_i.", ""]  # fmt: skip
