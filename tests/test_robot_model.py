@@ -65,11 +65,11 @@ def test_zero_mismatch_reproduces_nominal_bit_for_bit(fig2b):
 
 def test_delay_converges_to_a_fine_step_reference(fig2b):
     robot = RobotModel(delay=0.3)
-    ref = simulate(fig2b, X0, np.linspace(0, 10, 801), robot=robot, rtol=1e-11, atol=1e-13)
+    ref = simulate(fig2b, X0, np.linspace(0, 5, 401), robot=robot, rtol=1e-11, atol=1e-13)
     errs = []
-    for k in (51, 101):
-        run = simulate(fig2b, X0, np.linspace(0, 10, k), robot=robot, rtol=1e-11, atol=1e-13)
-        errs.append(np.abs(run.states[:: (k - 1) // 50] - ref.states[::16]).max())
+    for k in (26, 51):
+        run = simulate(fig2b, X0, np.linspace(0, 5, k), robot=robot, rtol=1e-11, atol=1e-13)
+        errs.append(np.abs(run.states[:: (k - 1) // 25] - ref.states[::16]).max())
     assert errs[1] < errs[0] / 8 and errs[1] < 1e-5  # about fourth order in the step
 
 

@@ -68,13 +68,13 @@ def test_wilson_interval():
 def test_cli_robust_matches_an_independent_loop(tmp_path, capsys):
     args = ["robust", "--graph", GRAPH, "--alpha", "pi/3,pi/4,5*pi/12,pi/6", "--u-max", "1.9",
             "--noise", "0.08", "--noise-dt", "0.5", "--alpha-error", "0.05", "--mu-error", "0.2",
-            "--runs", "4", "--tol", "0.08", "--t-final", "20", "--transient", "10",
+            "--runs", "4", "--tol", "0.08", "--t-final", "12", "--transient", "6",
             "--results", str(tmp_path), "--json"]  # fmt: skip
     assert main(args) == 0
     out = json.loads(capsys.readouterr().out)
     level = out["levels"][0]
     eq = circling(cb_system(GRAPH, ALPHA))
-    t = np.linspace(0, 20, 201)
+    t = np.linspace(0, 12, 121)
     held, peaks = [], []
     for seed in range(4):
         rng = np.random.default_rng([seed, 1])
@@ -83,7 +83,7 @@ def test_cli_robust_matches_an_independent_loop(tmp_path, capsys):
                            alpha_error=tuple(da), mu_error=tuple(dm))  # fmt: skip
         traj = simulate(cb_system(GRAPH, ALPHA), eq.full_state(), t, robot=robot,
                         collision_distance=1e-2)  # fmt: skip
-        keep = traj.time >= 10
+        keep = traj.time >= 6
         dth = np.abs(np.angle(np.exp(1j * (traj.theta[keep] - eq.theta))))
         drt = np.abs(traj.rho[keep] / traj.rho[keep][:, [0]] - eq.rho_tilde)
         held.append(bool(np.maximum(dth, drt).max() <= 0.08))

@@ -36,9 +36,8 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-import scipy.linalg
 
-from ..equilibria import Equilibrium, equilibria
+from ..equilibria import Equilibrium, pure_shape
 from ..errors import CBoptError
 from ..models import GraphStructure, model_for_structure
 from ..stability import stability
@@ -110,9 +109,9 @@ def _second_order(structure: GraphStructure) -> tuple[ca.Function, ca.Function]:
 
 def _eig_derivative(a: np.ndarray, da: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues of `a` and their derivatives along `da` (simple eigenvalues)."""
-    lam, vl, vr = scipy.linalg.eig(a, left=True, right=True)
-    num = np.einsum("ij,ik,kj->j", vl.conj(), da, vr)
-    return lam, num / np.einsum("ij,ij->j", vl.conj(), vr)
+    lam, vr = np.linalg.eig(a)
+    # the rows of vr^-1 are the left eigenvectors, scaled so that v^H r = 1
+    return lam, np.einsum("ij,jk,ki->i", np.linalg.inv(vr), da, vr)
 
 
 def _blocks(eq: Equilibrium):
@@ -185,8 +184,12 @@ def _transverse(model, eq: Equilibrium, alpha: np.ndarray) -> tuple[np.ndarray, 
 
 # ------------------------------------------------------------ continuation
 def _continued(system: CBSystem, tau: float) -> Equilibrium | None:
-    """The existing non-rectilinear equilibrium with tau nearest (mod pi) to `tau`."""
-    found = [e for e in equilibria(system) if e.exists and e.kind != "rectilinear"]
+    """The existing pure-shape equilibrium with tau nearest (mod pi) to `tau`.
+
+    Circling is the pure-shape equilibrium with ``tau = 0``, so it is among them.
+    """
+    m = len(system.graph.components[0].cycle)
+    found = [e for e in (pure_shape(system, k) for k in range(m)) if e.exists]
     if not found:
         return None
     return min(found, key=lambda e: abs(math.remainder(float(e.tau) - tau, math.pi)))
