@@ -93,3 +93,13 @@ def test_cli_robust_matches_an_independent_loop(tmp_path, capsys):
     assert level["within"]["fraction"] == k
     assert level["peak_u"] == pytest.approx(max(peaks), rel=1e-9) and max(peaks) <= 1.9
     assert "stable_alpha_interval" in out["small_signal"]
+
+
+def test_small_signal_refuses_heterogeneous_speeds():
+    from cbopt.robot import RobotModelError
+    from cbopt.robust.study import small_signal
+
+    system = cb_system(GRAPH, ALPHA)
+    with pytest.raises(RobotModelError, match="unit speed"):
+        small_signal(system, "circling", [1.0, 1.0, 1.0, 1.1])
+    assert small_signal(system, "circling", [1.0] * 4)["stable_alpha_interval"]["4"][0] < 0

@@ -21,6 +21,21 @@ def _levels(text: str) -> list[float]:
     return values
 
 
+def _speeds(text: str | None, n: int) -> list[float] | None:
+    """``--speed``: None (unit), one number for all, or one per agent (> 0)."""
+    if text is None:
+        return None
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise CBoptError(f"--speed takes numbers, e.g. 1.2 or 1,1.1,0.9,1; got {text!r}") from None
+    if len(values) == 1:
+        values *= n
+    if len(values) != n or not all(0 < v < float("inf") for v in values):
+        raise CBoptError(f"--speed needs one or {n} finite speeds > 0, got {text!r}")
+    return values
+
+
 def add_parser(sub) -> None:
     p = sub.add_parser(
         "robust",
@@ -42,6 +57,12 @@ def add_parser(sub) -> None:
         "--alpha-error", type=number(0.0), default=0.0, help="alpha errors in [-D, D] (rad)"
     )
     p.add_argument("--mu-error", type=number(0.0, 0.99), default=0.0, help="relative mu errors")
+    p.add_argument(
+        "--speed",
+        default=None,
+        help="speeds: one number or a list in agent order (default 1; the small-signal "
+        "analysis is refused for other speeds)",
+    )
     p.add_argument("--runs", type=count(1, 100_000), default=20)
     p.add_argument("--tol", type=number(0.0, open_lo=True), default=0.1)
     p.add_argument("--t-final", type=number(0.0, 1e5, open_lo=True), default=60.0)
@@ -60,6 +81,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.transient >= args.t_final:
         raise CBoptError("--transient must be shorter than --t-final")
     system = system_from_args(args)
+    speed = _speeds(args.speed, system.n)
     options = {
         "u_max": args.u_max,
         "saturation": args.saturation,
@@ -69,6 +91,7 @@ def _run(args: argparse.Namespace) -> int:
         "tol": args.tol,
         "t_final": args.t_final,
         "transient": args.transient,
+        **({"speed": speed} if speed is not None else {}),
     }
     executor = "dask" if args.scheduler else args.executor
     out = robust_study(

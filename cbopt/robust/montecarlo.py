@@ -8,7 +8,8 @@ drawn from the case's ``seed``:
 - alpha errors uniform in ``[-alpha_error, alpha_error]`` and relative gain
   errors uniform in ``[-mu_error, mu_error]``, per agent, drawn from
   ``numpy.random.default_rng([seed, 1])`` (alpha errors first);
-- turn rates limited to ``u_max`` (0: unlimited) by ``saturation``.
+- turn rates limited to ``u_max`` (0: unlimited) by ``saturation``; speeds
+  ``speed`` (per agent, default 1).
 
 After the ``transient`` (time units) an agent *holds* its station when its shape
 variables stay within ``tol`` of the equilibrium's: ``|theta_i - theta_i*|``
@@ -39,6 +40,7 @@ ROBUST_PARAMS: dict[str, Param] = {
     "noise_dt": Param("number", 0.5, positive=True, doc="noise redraw interval (time)"),
     "alpha_error": Param("number", 0.0, minimum=0.0, doc="alpha errors in [-D, D] (rad)"),
     "mu_error": Param("number", 0.0, minimum=0.0, maximum=0.99, doc="relative mu errors"),
+    "speed": Param("numbers", 1.0, positive=True, doc="speeds (length per time; 1: unit)"),
     "seed": Param("int", 0, minimum=0, doc="seed of the run's noise and mismatch"),
     "t_final": Param("number", 60.0, positive=True, maximum=1e5, doc="simulated time"),
     "transient": Param("number", 30.0, minimum=0.0, doc="time before the station is judged"),
@@ -59,8 +61,9 @@ ROBUST_METRICS: dict[str, Metric] = {
 }
 
 
-def robot_for(params: Mapping[str, object], n: int) -> RobotModel:
+def robot_for(params: Mapping[str, object], labels: Sequence) -> RobotModel:
     """The `RobotModel` of a case (the draws of the module docstring)."""
+    n = len(labels)
     seed = int(params["seed"])
     rng = np.random.default_rng([seed, 1])
     d_alpha = rng.uniform(-1.0, 1.0, n) * float(params["alpha_error"])
@@ -74,6 +77,7 @@ def robot_for(params: Mapping[str, object], n: int) -> RobotModel:
         seed=seed,
         alpha_error=tuple(d_alpha.tolist()),
         mu_error=tuple(d_mu.tolist()),
+        speed=tuple(float(params[f"speed.{lab}"]) for lab in labels),
     )
 
 
@@ -122,7 +126,7 @@ def robust_task(params: Mapping[str, object]) -> dict:
         system,
         eq.full_state(),
         t,
-        robot=robot_for(params, system.n),
+        robot=robot_for(params, system.graph.labels),
         collision_distance=float(params["collision_distance"]),
         rtol=float(params["rtol"]),
         atol=float(params["rtol"]) * 1e-2,

@@ -18,14 +18,22 @@ from pathlib import Path
 
 import numpy as np
 
+from ..robot import RobotModel, RobotModelError
 from ..study.report import ReportContext, register_report_generator
 from ..study.tasks import system_from_params
 from .montecarlo import named_equilibrium, summarise
 from .sensitivity import REACH, sensitivity, stable_alpha_interval
 
 
-def small_signal(system, name: str) -> dict:
-    """Sensitivities and stable alpha intervals of the station `name` (JSON-ready)."""
+def small_signal(system, name: str, speed: Sequence[float] | None = None) -> dict:
+    """Sensitivities and stable alpha intervals of the station `name` (JSON-ready).
+
+    Raises `cbopt.robot.RobotModelError` for speeds other than 1 (not covered by
+    the theory of stations).
+    """
+    RobotModel(speed=None if speed is None else tuple(speed)).require_analysable(
+        system.n, "the small-signal analysis"
+    )
     eq = named_equilibrium(system, name)
     s = sensitivity(eq)
     g = system.graph
@@ -125,12 +133,12 @@ def robust_study(
     )
     records = next(iter(collect(plan_study(spec), folder).values()))
     labels = [str(lab) for lab in system.graph.labels]
-    return {
-        "equilibrium": name,
-        "study": str(path),
-        "levels": by_level(records, labels),
-        "small_signal": small_signal(system, name),
-    }
+    out = {"equilibrium": name, "study": str(path), "levels": by_level(records, labels)}
+    try:
+        out["small_signal"] = small_signal(system, name, options.get("speed"))
+    except RobotModelError as exc:
+        out["small_signal"], out["small_signal_refused"] = None, str(exc)
+    return out
 
 
 def robustness_report(context: ReportContext) -> list[str]:
@@ -147,10 +155,13 @@ def robustness_report(context: ReportContext) -> list[str]:
         name = str(done[0].params["equilibrium"])
         labels = [str(lab) for lab in system.graph.labels]
         levels = by_level(records, labels)
-        signal = small_signal(system, name)
         lines += [f"## Robustness: {part.name} ({name})", ""]
         lines += _level_table(levels, labels)
-        lines += _signal_lines(signal, labels)
+        speed = [float(done[0].params[f"speed.{lab}"]) for lab in labels]
+        try:
+            lines += _signal_lines(small_signal(system, name, speed), labels)
+        except RobotModelError as exc:
+            lines += [f"Small signal: not covered ({exc}).", ""]
         for fig in robust_figures(levels, context.folder, part.name):
             lines += [f"![{fig.stem}]({fig.name})", ""]
     return lines

@@ -35,7 +35,7 @@ from .records import case_id
 from .registry import Param, Task, metrics_selected, usable_metrics
 from .spec import PartSpec, StudySpec
 from .sweeps import Row
-from .values import PerAgent, Value, checked, element_param
+from .values import VECTOR_KINDS, PerAgent, Value, checked, element_param
 
 CASE_BYTES = 4096
 """Memory of one planned case, an upper bound (its parameters, id and bookkeeping)."""
@@ -219,12 +219,13 @@ def resolve(part: PartSpec, row: Row, graphs: dict[str, PursuitGraph] | None = N
         graph = _graph(_last(layers, "graph"), prefix, graphs)
         labels = graph.labels
         out["graph"] = graph.to_string()
-        for name in ("alpha", "mu"):
-            param = task.all_params()[name]
-            values = _per_agent(name, param, layers, labels, variables, prefix)
-            out.update({f"{name}.{lab}": values[lab] for lab in labels})
+        for name, param in task.all_params().items():
+            if param.kind in VECTOR_KINDS:  # alpha, mu and any per-agent task parameter
+                values = _per_agent(name, param, layers, labels, variables, prefix)
+                out.update({f"{name}.{lab}": values[lab] for lab in labels})
     for name, param in task.params:
-        out[name] = _scalar(name, param, _last(layers, name), variables, labels, prefix)
+        if param.kind not in VECTOR_KINDS:
+            out[name] = _scalar(name, param, _last(layers, name), variables, labels, prefix)
     for name in sorted(variables):
         out[f"var.{name}"] = variables[name]
     tag = _last(layers, "tag")
