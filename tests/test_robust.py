@@ -95,7 +95,7 @@ def test_cli_robust_matches_an_independent_loop(tmp_path, capsys):
     assert "stable_alpha_interval" in out["small_signal"]
 
 
-def test_small_signal_refuses_heterogeneous_speeds():
+def test_small_signal_refuses_what_the_theory_does_not_cover():
     from cbopt.robot import RobotModelError
     from cbopt.robust.study import small_signal
 
@@ -103,3 +103,9 @@ def test_small_signal_refuses_heterogeneous_speeds():
     with pytest.raises(RobotModelError, match="unit speed"):
         small_signal(system, "circling", [1.0, 1.0, 1.0, 1.1])
     assert small_signal(system, "circling", [1.0] * 4)["stable_alpha_interval"]["4"][0] < 0
+    # Fig 2b's station turns at 2 sin(pi/3) = 1.732 at rho_ref = 1
+    assert small_signal(system, "circling", u_max=1.8)["turn_rate"] == pytest.approx(3**0.5)
+    with pytest.raises(RobotModelError, match="saturated"):
+        small_signal(system, "circling", u_max=1.7)
+    with pytest.raises(RobotModelError, match="hard"):
+        small_signal(system, "circling", u_max=5.0, saturation="smooth")

@@ -25,16 +25,36 @@ from .montecarlo import named_equilibrium, summarise
 from .sensitivity import REACH, sensitivity, stable_alpha_interval
 
 
-def small_signal(system, name: str, speed: Sequence[float] | None = None) -> dict:
+def small_signal(
+    system,
+    name: str,
+    speed: Sequence[float] | None = None,
+    u_max: float = 0.0,
+    saturation: str = "hard",
+) -> dict:
     """Sensitivities and stable alpha intervals of the station `name` (JSON-ready).
 
-    Raises `cbopt.robot.RobotModelError` for speeds other than 1 (not covered by
-    the theory of stations).
+    The answer is that of the unsaturated law, exact for a hard limit ``u_max``
+    above the station's steady turn rate (the clip is inactive near it).
+    Raises `cbopt.robot.RobotModelError` where the theory does not cover the
+    agents: speeds other than 1, a smooth saturation (it moves the station), a
+    hard limit the steady turn rate reaches (0: no limit).
     """
     RobotModel(speed=None if speed is None else tuple(speed)).require_analysable(
         system.n, "the small-signal analysis"
     )
     eq = named_equilibrium(system, name)
+    rate = float(np.max(np.abs(_steady_turn_rate(eq))))
+    if u_max > 0 and saturation == "smooth":
+        raise RobotModelError(
+            "the small-signal analysis covers a hard turn-rate limit only: u_max tanh(u/u_max) "
+            "moves the station itself"
+        )
+    if u_max > 0 and rate >= u_max:
+        raise RobotModelError(
+            f"the station turns at {rate:.4g} rad per time (rho_ref = 1), at or above u_max = "
+            f"{u_max:g}: it is saturated, and the small-signal analysis does not apply"
+        )
     s = sensitivity(eq)
     g = system.graph
     pairs = lambda z: [[float(v.real), float(v.imag)] for v in np.ravel(z)]  # noqa: E731
@@ -58,7 +78,7 @@ def small_signal(system, name: str, speed: Sequence[float] | None = None) -> dic
         "stable_alpha_interval": {
             str(lab): list(stable_alpha_interval(eq, i)) for i, lab in enumerate(g.labels)
         },
-        "turn_rate": float(np.max(np.abs(_steady_turn_rate(eq)))),
+        "turn_rate": rate,
     }
 
 
@@ -135,7 +155,8 @@ def robust_study(
     labels = [str(lab) for lab in system.graph.labels]
     out = {"equilibrium": name, "study": str(path), "levels": by_level(records, labels)}
     try:
-        out["small_signal"] = small_signal(system, name, options.get("speed"))
+        limit = (float(options.get("u_max", 0.0)), str(options.get("saturation", "hard")))
+        out["small_signal"] = small_signal(system, name, options.get("speed"), *limit)
     except RobotModelError as exc:
         out["small_signal"], out["small_signal_refused"] = None, str(exc)
     return out
@@ -157,9 +178,11 @@ def robustness_report(context: ReportContext) -> list[str]:
         levels = by_level(records, labels)
         lines += [f"## Robustness: {part.name} ({name})", ""]
         lines += _level_table(levels, labels)
-        speed = [float(done[0].params[f"speed.{lab}"]) for lab in labels]
+        first = done[0].params
+        speed = [float(first[f"speed.{lab}"]) for lab in labels]
+        limit = (float(first["u_max"]), str(first["saturation"]))
         try:
-            lines += _signal_lines(small_signal(system, name, speed), labels)
+            lines += _signal_lines(small_signal(system, name, speed, *limit), labels)
         except RobotModelError as exc:
             lines += [f"Small signal: not covered ({exc}).", ""]
         for fig in robust_figures(levels, context.folder, part.name):
