@@ -116,3 +116,17 @@ def test_smooth_jacobian_matches_finite_differences(fig2b):
 def test_bad_models_are_refused(kwargs):
     with pytest.raises(RobotModelError):
         RobotModel(**kwargs)
+
+
+def test_collision_found_as_in_the_nominal_run():
+    from cbopt import random_state
+
+    s = cb_system("1>2,2>1", alpha=[1.0, 2.0])
+    x0, t = random_state(s.graph, seed=0), np.linspace(0, 5, 11)
+    nominal = simulate(s, x0, t)
+    # a hard limit far above every turn rate before the collision: the same dynamics
+    robot = simulate(s, x0, t, robot=RobotModel(u_max=1e6, saturation="hard"))
+    assert robot.status == nominal.status == "collision"
+    assert robot.collision.agents == nominal.collision.agents
+    assert robot.collision.time == pytest.approx(nominal.collision.time, abs=1e-6)
+    assert np.all(np.isfinite(robot.states)) and robot.collision.distance >= 1e-3
