@@ -18,7 +18,7 @@ from collections.abc import Sequence
 
 from .. import __version__
 from ..errors import CBoptError
-from . import analysis, bench, place, simulate, study
+from . import analysis, bench, place, robust, simulate, study
 from . import export as export_cli
 from .common import EXIT_BAD_INPUT, Parser, short_message
 
@@ -44,6 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
     place.add_parser(sub)
     export_cli.add_parser(sub)
     study.add_parser(sub)
+    robust.add_parser(sub)
     return parser
 
 
