@@ -67,7 +67,12 @@ def add_parser(sub) -> None:
     p.add_argument("--tol", type=number(0.0, open_lo=True), default=0.1)
     p.add_argument("--t-final", type=number(0.0, 1e5, open_lo=True), default=60.0)
     p.add_argument("--transient", type=number(0.0), default=30.0)
-    p.add_argument("--results", type=Path, default=Path("results/robust"))
+    p.add_argument(
+        "--results",
+        type=Path,
+        default=Path("results/robust"),
+        help="folder of the study file and its store; a rerun resumes (default results/robust)",
+    )
     p.add_argument("--executor", choices=("serial", "process", "dask"), default="serial")
     p.add_argument("--scheduler", default=None, help="a running Dask scheduler's address")
     p.add_argument("--workers", type=count(1, 1024), default=None)
@@ -108,4 +113,23 @@ def _run(args: argparse.Namespace) -> int:
             f"[{w['low']:.2f}, {w['high']:.2f}], collide {lv['collided']['fraction']:.2f}, "
             f"worst lag error {lv['worst_lag_error']:.3g} rad, peak |u| {lv['peak_u']:.3g}"
         )
+    _print_small_signal(out.get("small_signal"))
     return 0
+
+
+def _print_small_signal(small: dict | None) -> None:
+    """The first-order answer beside the Monte-Carlo one (text output)."""
+    if not small:
+        return
+    if "max_real_tau" in small:
+        print(f"small signal: max Re(eigenvalue) {small['max_real_tau']:.4g} (per unit tau)")
+    for agent, ends in small.get("stable_alpha_interval", {}).items():
+        low, high = (_end(x) for x in ends)
+        print(f"  agent {agent}: stays stable for alpha errors in [{low}, {high}] rad")
+
+
+def _end(x: float) -> str:
+    """An end of a stable alpha-error interval; the search stops at +-REACH rad."""
+    from ..robust.sensitivity import REACH
+
+    return f"{x:+.4g}" + (" (search limit)" if abs(x) >= REACH - 1e-9 else "")
