@@ -533,6 +533,6 @@ def test_events_after_a_collision_are_listed_as_not_applied(capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["status"] == "collision" and out["collision"]["agents"] == [1, 2]
     assert abs(out["collision"]["time"] - hit) < 1e-6
-    assert len(out["events"]) == 1 and "agent=3" in out["events"][0]
+    assert len(out["events"]) == 1 and out["events"][0]["agent"] == 3  # objects (issue 15)
     assert len(out["not_applied"]) == 1 and "agent=4" in out["not_applied"][0]
     assert set(out["final_state"]) == {"1", "2", "3"}

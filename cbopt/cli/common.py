@@ -13,9 +13,11 @@ import argparse
 import json
 import math
 import re
+import sys
 import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import TextIO
 
 import numpy as np
 
@@ -163,19 +165,79 @@ def output_folder(path: Path | None, flag: str) -> Path | None:
 
 
 # ---------------------------------------------------------------- systems
+FROM_FILE = " (or @FILE to read it from a file, one entry a line allowed; - for stdin)"
+
+
 def add_system_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--graph",
         required=True,
-        help='pursuit graph, "i>j" arcs: agent i pursues agent j, e.g. "1>2,2>3,3>1,4>1"',
+        help='pursuit graph, "i>j" arcs: agent i pursues agent j, e.g. "1>2,2>3,3>1,4>1"'
+        + FROM_FILE,
     )
     p.add_argument(
         "--alpha",
         required=True,
         help='bearing angles: "1=pi/3,2=4*pi/3,..." or a list in agent order; '
-        "numbers are radians, 'deg' suffix for degrees",
+        "numbers are radians, 'deg' suffix for degrees" + FROM_FILE,
     )
-    p.add_argument("--mu", default="1", help="CB gain: one number for all agents, or '1=0.5,2=1'")
+    p.add_argument(
+        "--mu",
+        default="1",
+        help="CB gain: one number for all agents, or '1=0.5,2=1'" + FROM_FILE,
+    )
+
+
+def argument_text(value: str, flag: str, *, stdin: TextIO | None = None) -> str:
+    """The text `flag` stands for: `value` itself, a file's (``@FILE``) or stdin's (``-``).
+
+    File and stdin text may hold one entry a line (``#`` starts a comment); lines
+    are joined by commas, so a graph file is the same ``"i>j"`` text as the flag.
+
+    Examples
+    --------
+    >>> argument_text("1>2,2>1", "--graph")
+    '1>2,2>1'
+    >>> import io
+    >>> argument_text("-", "--graph", stdin=io.StringIO("1>2\\n2>1, # a 2-cycle\\n\\n3>1\\n"))
+    '1>2,2>1,3>1'
+    """
+    if value != "-" and not value.startswith("@"):
+        return value
+    if value == "-":
+        text = (sys.stdin if stdin is None else stdin).read()
+        where = f"{flag} - (stdin)"
+    else:
+        path = Path(value[1:])
+        if not value[1:].strip():
+            raise ParameterError(f"{flag} @: give a file name after @, e.g. {flag} @graph.txt")
+        if not path.is_file():
+            why = "is a folder" if path.is_dir() else "does not exist"
+            raise ParameterError(f"{flag} {value}: {path} {why}; give a text file")
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError:
+            raise ParameterError(f"{flag} {value}: {path} is not UTF-8 text") from None
+        where = f"{flag} {value}"
+    entries = [line.split("#", 1)[0].strip().strip(",").strip() for line in text.splitlines()]
+    joined = ",".join(e for e in entries if e)
+    if not joined:
+        raise ParameterError(f"{where} is empty: put the value in it, one entry a line")
+    return joined
+
+
+def _system_texts(args: argparse.Namespace) -> tuple[str, str, str]:
+    """``--graph``, ``--alpha`` and ``--mu`` as text (files and stdin read; stdin once)."""
+    flags = ("--graph", "--alpha", "--mu")
+    values = (args.graph, args.alpha, args.mu)
+    from_stdin = [f for f, v in zip(flags, values, strict=True) if v == "-"]
+    if len(from_stdin) > 1:
+        raise ParameterError(
+            f"{' and '.join(from_stdin)} both read stdin (-): give at most one as -, the "
+            "others as text or @FILE"
+        )
+    graph, alpha, mu = (argument_text(v, f) for f, v in zip(flags, values, strict=True))
+    return graph, alpha, mu
 
 
 def check_angle(value: float, what: str) -> float:
@@ -190,14 +252,15 @@ def check_angle(value: float, what: str) -> float:
 
 def system_from_args(args: argparse.Namespace) -> CBSystem:
     """Build the `CBSystem` named by ``--graph``, ``--alpha`` and ``--mu``."""
-    graph = PursuitGraph.from_string(args.graph)
-    alpha = parse_angle_list(args.alpha, graph.labels)
+    graph_text, alpha_text, mu_text = _system_texts(args)
+    graph = PursuitGraph.from_string(graph_text)
+    alpha = parse_angle_list(alpha_text, graph.labels)
     for label, value in alpha.items():
         check_angle(value, f"alpha of agent {label}")
-    if "=" in args.mu or "," in args.mu:
-        mu = parse_angle_list(args.mu, graph.labels, parse=parse_number, name="mu")
+    if "=" in mu_text or "," in mu_text:
+        mu = parse_angle_list(mu_text, graph.labels, parse=parse_number, name="mu")
     else:
-        mu = dict.fromkeys(graph.labels, parse_number(args.mu))
+        mu = dict.fromkeys(graph.labels, parse_number(mu_text))
     return CBSystem(
         graph, tuple(alpha[lab] for lab in graph.labels), tuple(mu[lab] for lab in graph.labels)
     )

@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from .._limits import check_memory, trajectory_bytes
+from ..errors import OutputError, ParameterError
+from ..runfiles import event_line, event_records
 from .common import (
     ANIMATION_SUFFIXES,
     FIGURE_SUFFIXES,
@@ -52,8 +54,15 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--start",
         choices=("random", "manifold"),
-        default="random",
-        help="generic random start, or random positions on the CB manifold",
+        default=None,
+        help="generic random start (default), or random positions on the CB manifold",
+    )
+    p.add_argument(
+        "--initial",
+        type=path_arg,
+        metavar="FILE",
+        help="explicit start instead of --start: .csv with columns agent,x,y,phi, .json "
+        '{"label": [x, y, phi]} or .npy (n, 3) in graph order',
     )
     p.add_argument("--method", choices=("cvodes", "rk"), default="cvodes")
     p.add_argument("--rtol", type=number(), default=1e-8, help="relative tolerance (default 1e-8)")
@@ -75,9 +84,35 @@ def add_parser(sub) -> None:
         '"60:leave 2 retarget=target"',
     )
     p.add_argument("--plot", type=path_arg, help="write a trajectory figure (PNG, PDF or SVG)")
+    p.add_argument(
+        "--plot-time",
+        type=_time_window,
+        metavar="T0:T1",
+        help="time window drawn by --plot and --animate, 'T0:T1' or 'T1' (default: all)",
+    )
     p.add_argument("--animate", type=path_arg, help="write an animation (GIF)")
+    p.add_argument(
+        "--save",
+        type=path_arg,
+        metavar="FILE",
+        help="write the whole run: .npz (t, states, labels, kappa, theta, rho, parameters), "
+        ".csv or .parquet (long table t,agent,x,y,phi,heading,kappa,theta,rho; phi is "
+        "unwrapped, heading wrapped to (-pi, pi])",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(run=_run_simulate)
+
+
+def _time_window(text: str) -> tuple[float, float]:
+    """``--plot-time``: ``"T0:T1"`` (0 <= T0 < T1) or ``"T1"`` (from 0)."""
+    parts = text.split(":")
+    if len(parts) > 2:
+        raise argparse.ArgumentTypeError(f"expected T0:T1 or T1, got {text!r}")
+    values = [number(0.0, MAX_T_FINAL)(v) for v in parts]
+    t0, t1 = (0.0, values[0]) if len(values) == 1 else values
+    if not t1 > t0:
+        raise argparse.ArgumentTypeError(f"needs T0 < T1, got {text!r}")
+    return t0, t1
 
 
 def _timepts(t_final: float, samples: int | None, agents: int) -> np.ndarray:
@@ -113,33 +148,35 @@ def _check_request(args: argparse.Namespace, system, events) -> tuple[np.ndarray
 
 def _run_simulate(args: argparse.Namespace) -> int:
     from ..classify import classify
-    from ..initial import manifold_state, random_state
     from ..schedule import parse_event, simulate_schedule
 
     plot = output_file(args.plot, "--plot", FIGURE_SUFFIXES, ".png")
     animation = output_file(args.animate, "--animate", ANIMATION_SUFFIXES, ".gif")
+    save = _save_target(args.save)
     system = system_from_args(args)
     events = [parse_event(e) for e in args.event]
     timepts, options = _check_request(args, system, events)
-    if args.start == "random":
-        x0 = random_state(system.graph, seed=args.seed)
-    else:
-        x0 = manifold_state(system, seed=args.seed)
+    x0 = _initial_state(args, system)
     start = time.perf_counter()
     run = simulate_schedule(system, x0, timepts, events, **options)
     traj = run.final
     outcome = classify(traj)
     elapsed = time.perf_counter() - start
+    shown = _shown(traj, args.plot_time) if plot or animation else traj
     if plot:
         from ..plotting import save_trajectory_figure
 
-        save_trajectory_figure(traj, plot, outcome=outcome)
+        save_trajectory_figure(shown, plot, outcome=outcome)
     if animation:
         from .._progress import progress_reporter
         from ..plotting import animate_trajectory
 
         progress = progress_reporter(f"writing {animation.name}", "frame", lines=not args.json)
-        animate_trajectory(traj, animation, progress=progress)
+        animate_trajectory(shown, animation, progress=progress)
+    if save:
+        from ..runfiles import run_table, save_run
+
+        save_run(run_table(run.segments), save, _parameters(args, run, options))
     g = traj.graph
     summary = {
         "graph": g.to_string(),
@@ -153,7 +190,8 @@ def _run_simulate(args: argparse.Namespace) -> int:
         "message": run.message,
         "t_final": traj.t_final,
         "collision": None if run.collision is None else run.collision.as_dict(),
-        "events": [repr(e) for e in run.events],
+        "events": event_records(run),
+        "event_reprs": [repr(e) for e in run.events],
         "not_applied": [repr(e) for e in run.not_applied],
         "final_state": {lab: traj.states[-1, i].tolist() for i, lab in enumerate(g.labels)},
         "shape": {
@@ -175,12 +213,80 @@ def _run_simulate(args: argparse.Namespace) -> int:
         f"({elapsed:.2f} s)"
     )
     print(f"status: {run.status}: {run.message}")
+    for record in summary["events"]:
+        print(f"event: {event_line(record)}")
     print(f"outcome: {outcome.kind}: {outcome.message}")
     if plot:
         print(f"figure: {plot}")
     if animation:
         print(f"animation: {animation}")
+    if save:
+        print(f"trajectory: {save}")
     return 0
+
+
+def _save_target(path: Path | None) -> Path | None:
+    """``--save``: checked before any work (parquet needs pyarrow)."""
+    from ..runfiles import SAVE_SUFFIXES, parquet_available
+
+    save = output_file(path, "--save", SAVE_SUFFIXES, ".npz")
+    if save is not None and save.suffix.lower() == ".parquet" and not parquet_available():
+        raise OutputError(
+            f"--save {save}: writing .parquet needs pyarrow (pip install pyarrow); "
+            "or save .npz or .csv"
+        )
+    return save
+
+
+def _initial_state(args: argparse.Namespace, system) -> np.ndarray:
+    """The start: ``--initial FILE``, or the seeded ``--start`` kind."""
+    from ..initial import manifold_state, random_state
+
+    if args.initial is not None:
+        if args.start is not None:
+            raise ParameterError("give --initial or --start, not both")
+        from ..runfiles import read_initial_state
+
+        return read_initial_state(args.initial, system.graph, args.collision_distance)
+    if args.start == "manifold":
+        return manifold_state(system, seed=args.seed)
+    return random_state(system.graph, seed=args.seed)
+
+
+def _shown(traj, window: tuple[float, float] | None):
+    """The part of the run drawn (``--plot-time``), refused if it holds < 2 samples."""
+    if window is None:
+        return traj
+    t0, t1 = window
+    keep = int(np.count_nonzero((traj.time >= t0) & (traj.time <= t1)))
+    if keep < 2:
+        raise ParameterError(
+            f"--plot-time {t0:g}:{t1:g} holds {keep} sample(s) of the drawn run (t = "
+            f"{traj.time[0]:g} to {traj.t_final:g}); choose a window inside it"
+        )
+    return traj.window(t0, t1)
+
+
+def _parameters(args: argparse.Namespace, run, options: dict) -> dict:
+    """What ``--save`` records beside the arrays (JSON-ready)."""
+    systems = [seg.system for seg in run.segments]
+    alpha, mu = {}, {}
+    for s in systems:
+        for lab, a, m in zip(s.graph.labels, s.alpha, s.mu, strict=True):
+            alpha.setdefault(str(lab), a)
+            mu.setdefault(str(lab), m)
+    return {
+        "graph": systems[0].graph.to_string(),
+        "final_graph": systems[-1].graph.to_string(),
+        "alpha": alpha,
+        "mu": mu,
+        "seed": args.seed,
+        "start": "file" if args.initial is not None else (args.start or "random"),
+        "initial": None if args.initial is None else str(args.initial),
+        "events": event_records(run),
+        "status": run.status,
+        **options,
+    }
 
 
 # --------------------------------------------------------------------- demo
