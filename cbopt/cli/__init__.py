@@ -18,7 +18,7 @@ from collections.abc import Sequence
 
 from .. import __version__
 from ..errors import CBoptError
-from . import analysis, bench, linear, place, simulate, study
+from . import analysis, bench, linear, maps, place, simulate, study
 from .common import EXIT_BAD_INPUT, Parser, short_message
 
 EXIT_INTERNAL = 1
@@ -41,6 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     analysis.add_locus_parser(sub)
     linear.add_linearize_parser(sub)
     linear.add_lqr_parser(sub)
+    maps.add_map_parser(sub)
     bench.add_parser(sub)
     place.add_parser(sub)
     study.add_parser(sub)
