@@ -188,6 +188,13 @@ def _status(args: argparse.Namespace) -> int:
             f"    {p.part} ({p.task}): {p.done}/{p.planned} done, {p.failed} failed, "
             f"{p.pending} pending"
         )
+        for metric, values in p.outcomes.items():
+            shown = "; ".join(
+                f"{v} {f['fraction']:.1%} [{f['wilson_95'][0]:.1%}, {f['wilson_95'][1]:.1%}] "
+                f"({f['count']}/{f['n']})"
+                for v, f in values.items()
+            )
+            print(f"        {metric}: {shown}")
     if st.other:
         print(f"    ({st.other} stored cases are not in the current plan)")
     print(f"store: {st.store}")

@@ -21,6 +21,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
+from ..stats import wilson_interval
 from ._style import _save_figure
 
 CATEGORY_COLORS = {
@@ -229,7 +230,8 @@ def save_histogram(
     """Write a bar chart of category counts, one bar group per entry of `groups`.
 
     `groups` maps a group name (a part) to ``{category: count}``; bars show
-    fractions, labelled with the counts.
+    fractions, labelled with the counts, with their 95 % Wilson intervals as
+    error bars (`cbopt.stats.wilson_interval`).
     """
     cats = list(categories or [])
     for counts in groups.values():
@@ -250,9 +252,14 @@ def save_histogram(
             hatch=["", "//", "..", "xx"][g % 4],
             label=f"{name} (n = {total})",
         )
-        ax.bar_label(bars, [str(counts.get(c, 0)) for c in cats], fontsize=7)
+        ax.bar_label(bars, [str(counts.get(c, 0)) for c in cats], fontsize=7, padding=6)
+        if sum(counts.values()):
+            ci = np.array([wilson_interval(counts.get(c, 0), total) for c in cats]).T
+            err = np.clip([np.asarray(frac) - ci[0], ci[1] - np.asarray(frac)], 0.0, None)
+            ax.errorbar(pos, frac, yerr=err, fmt="none", ecolor="k", elinewidth=1, capsize=3)
     ax.set_xticks(np.arange(len(cats)), cats, rotation=20)
-    ax.set(ylabel="fraction of cases", xlabel=xlabel, title=title, ylim=(0, 1.1))
+    ax.set(ylabel="fraction of cases (95 % Wilson interval)", xlabel=xlabel, title=title,
+           ylim=(0, 1.15))  # fmt: skip
     if len(groups) > 1:
         ax.legend(fontsize=8)
     return _save(fig, path)

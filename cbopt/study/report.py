@@ -11,7 +11,6 @@ never fails the report.
 from __future__ import annotations
 
 import warnings
-from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,13 +19,14 @@ from . import manifest
 from .errors import StudyWarning
 from .export import Record, collect
 from .figures import draw
+from .fractions import MAX_CATEGORIES as MAX_CATEGORIES
+from .fractions import outcome_fractions
 from .plan import Plan, plan_study
 from .records import select
 from .runner import DEFAULT_RESULTS, study_folder
 from .spec import PartSpec, StudySpec
 
 MAX_CASE_ROWS = 40
-MAX_CATEGORIES = 12
 
 
 @dataclass(frozen=True)
@@ -70,21 +70,14 @@ def _table(header: list[str], rows: list[list[object]]) -> list[str]:
 
 
 def _counts(part: PartSpec, records: list[Record]) -> list[str]:
-    done = [r for r in records if r.status == "done"]
-    flat = [select(r.flat, part.metrics) for r in done]
-    keys = list(dict.fromkeys(k for f in flat for k in f))
     lines = []
-    for key in keys:
-        if key.endswith(("message", "reason")):
-            continue
-        values = [f.get(key) for f in flat]
-        if not all(v is None or isinstance(v, str | bool) for v in values):
-            continue
-        counts = Counter("none" if v is None else str(v) for v in values)
-        if len(counts) > MAX_CATEGORIES:
-            continue
-        rows = [[k, n, f"{n / len(values):.1%}"] for k, n in counts.most_common()]
-        lines += [f"`{key}`:", "", *_table(["value", "cases", "fraction"], rows)]
+    for key, fractions in outcome_fractions(part, records).items():
+        rows = [
+            [k, f.count, f"{f.fraction:.1%}", f"{f.low:.1%} - {f.high:.1%}"]
+            for k, f in fractions.items()
+        ]
+        header = ["value", "cases", "fraction", "95 % interval (Wilson)"]
+        lines += [f"`{key}`:", "", *_table(header, rows)]
     return lines
 
 

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from .export import collect
+from .fractions import outcome_fractions
 from .plan import plan_study
 from .runner import DEFAULT_RESULTS, store_path
 from .spec import StudySpec
@@ -13,7 +15,12 @@ from .store import Store
 
 @dataclass(frozen=True)
 class PartStatus:
-    """Counts of one part."""
+    """Counts of one part.
+
+    ``outcomes`` holds the fraction of every value of each categorical metric
+    over the finished cases: ``{metric: {value: {"count", "n", "fraction",
+    "wilson_95": [low, high]}}}`` (`cbopt.study.fractions`).
+    """
 
     part: str
     task: str
@@ -21,6 +28,7 @@ class PartStatus:
     done: int
     failed: int
     pending: int
+    outcomes: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -51,13 +59,17 @@ def study_status(spec: StudySpec, results: str | Path = DEFAULT_RESULTS) -> Stud
     path = store_path(spec, results)
     with Store(path, readonly=True) as store:
         stored = store.statuses()
+    records = collect(plan, results) if any(v == "done" for v in stored.values()) else {}
     parts = []
     for part in spec.parts:
         ids = [c.id for c in plan.part_cases(part.name)]
         done = sum(stored.get(i) == "done" for i in ids)
         failed = sum(stored.get(i) == "failed" for i in ids)
+        fractions = outcome_fractions(part, records.get(part.name, []))
+        outcomes = {k: {v: f.as_dict() for v, f in vs.items()} for k, vs in fractions.items()}
+        pending = len(ids) - done - failed
         parts.append(
-            PartStatus(part.name, part.task.name, len(ids), done, failed, len(ids) - done - failed)
+            PartStatus(part.name, part.task.name, len(ids), done, failed, pending, outcomes)
         )
     unique = plan.unique()
     done = sum(stored.get(i) == "done" for i in unique)
