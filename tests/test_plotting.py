@@ -150,9 +150,11 @@ def test_many_agents_quick_and_plain(many):
     ax = plot_trajectory(many, _axes())
     ax.figure.canvas.draw()
     assert len(_paths(ax)) == 200
-    assert not ax.texts and not ax.patches
-    # one line per agent, start and end markers as one collection each: nothing per agent else
-    assert len(ax.lines) == 200 and len(ax.collections) <= 2
+    # every 10th agent labelled (at most 20 labels), no per-agent patches (issue 15)
+    assert [t.get_text() for t in ax.texts] == [str(k) for k in range(1, 201, 10)]
+    assert not ax.patches
+    # one line per agent; start markers, end markers and the light arcs one collection each
+    assert len(ax.lines) == 200 and len(ax.collections) <= 3
     assert all(line.get_linewidth() < 1.0 for line in _paths(ax))
 
 

@@ -27,7 +27,12 @@ if TYPE_CHECKING:
     from ..simulate import Trajectory
 
 MANY_AGENTS = 50
-"""Above this many agents, figures drop per-agent labels and arrows."""
+"""Above this many agents, figures drop heading arrows and draw thin paths."""
+
+LABEL_AGENTS = 20
+"""Up to this many agents every agent is labelled and named in the legend; beyond,
+every k-th agent in graph order (k = ceil(n / LABEL_AGENTS)) is labelled, a colour
+bar maps colours to agents, and pursuit arcs are drawn as light lines."""
 
 _DPI = 150
 _FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
@@ -45,6 +50,13 @@ def _agent_colors(n: int) -> np.ndarray:
     if n <= MANY_AGENTS:
         return colormaps["turbo"](np.linspace(0.05, 0.95, n))
     return colormaps["viridis"](np.linspace(0.0, 1.0, n))
+
+
+def _labelled(n: int) -> list[int]:
+    """Indices of the agents a figure labels: all up to `LABEL_AGENTS`, else every k-th."""
+    if n <= LABEL_AGENTS:
+        return list(range(n))
+    return list(range(0, n, math.ceil(n / LABEL_AGENTS)))
 
 
 def _window(time: np.ndarray, tail: float | None) -> int:

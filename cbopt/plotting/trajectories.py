@@ -13,7 +13,11 @@ Conventions
   `animate_trajectory`): ``tab10`` up to 10 agents, ``tab20`` up to 20, a sampled
   ``turbo`` map up to 50 and ``viridis`` by agent index beyond that.
 - Cycle agents (tier 0) are drawn solid, branch agents (tier >= 1) dashed.
-- Agents are named by the user's labels (see `cbopt.graph`).
+- Agents are named by the user's labels (see `cbopt.graph`). Up to `LABEL_AGENTS`
+  (20) agents every agent is labelled and the legend names each colour
+  (``pursuer → target``); beyond, every k-th agent in graph order is labelled
+  (``k = ceil(n / 20)``, at most 20 labels), a colour bar maps colours to agents
+  (ticked at the labelled ones) and pursuit arcs are light grey lines.
 - Functions that write files build a `matplotlib.figure.Figure` directly and never
   touch pyplot's global state; only ``ax=None`` in the ``plot_*`` functions opens a
   pyplot figure, for interactive use (``plt.show()``).
@@ -22,7 +26,8 @@ Artist layout of `plot_trajectory` (useful in tests and for restyling): ``ax.lin
 holds the n path lines (gid ``"path"``, in graph order) and, after a collision, one
 red ``x`` (gid ``"collision"``); ``ax.texts`` holds the agent labels; start and end
 markers are collections; heading and pursuit arrows are patches (gids ``"heading"``
-and ``"pursuit"``).
+and ``"pursuit"``); above 20 agents the pursuit arcs are one light `LineCollection`
+(gid ``"pursuit"``) and the colour bar is an extra axes of the figure.
 """
 
 from __future__ import annotations
@@ -35,6 +40,9 @@ from typing import TYPE_CHECKING
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
+from matplotlib.cm import ScalarMappable
+from matplotlib.collections import LineCollection
+from matplotlib.colors import ListedColormap, Normalize
 from matplotlib.lines import Line2D
 from matplotlib.patches import FancyArrowPatch
 
@@ -43,10 +51,12 @@ from ._style import _DASHES as _DASHES
 from ._style import _DPI as _DPI
 from ._style import _FIGURE_SUFFIXES as _FIGURE_SUFFIXES
 from ._style import _PURSUIT_GREY as _PURSUIT_GREY
+from ._style import LABEL_AGENTS as LABEL_AGENTS
 from ._style import MANY_AGENTS as MANY_AGENTS
 from ._style import _agent_colors as _agent_colors
 from ._style import _check_trajectory as _check_trajectory
 from ._style import _collision_point as _collision_point
+from ._style import _labelled as _labelled
 from ._style import _new_figure as _new_figure
 from ._style import _save_figure as _save_figure
 from ._style import _span as _span
@@ -133,8 +143,11 @@ def plot_trajectory(
     Each agent's path is a line in its own colour (cycle agents solid, branch agents
     dashed) from a hollow start marker to a filled end marker. At the final positions,
     a coloured arrow shows each agent's heading, a thin grey arrow points to the
-    agent it pursues, and the agent's label sits beside it. Above `MANY_AGENTS` agents
-    the paths are thin lines in one colormap, without labels or arrows.
+    agent it pursues, and the agent's label sits beside it (labels of agents that end
+    close together are stacked further out, so none hides another). The legend names
+    every agent's colour up to `LABEL_AGENTS` agents; beyond, every k-th agent is
+    labelled, a colour bar maps colours to agents and the pursuit arcs are light
+    lines. Above `MANY_AGENTS` agents the paths are thin and heading arrows are left out.
 
     Parameters
     ----------
@@ -194,10 +207,13 @@ def plot_trajectory(
     size = 6 if many else 36
     ax.scatter(*xy[0].T, s=size, facecolors="none", edgecolors=colors, lw=1.0, zorder=3)
     ax.scatter(*final.T, s=size, c=colors, edgecolors="k", lw=0.5 if many else 0.8, zorder=4)
-    if not many:
-        if arrows:
-            _draw_arrows(ax, traj, final, heading, colors, _span(xy))
-        _draw_labels(ax, g.labels, final, heading)
+    few = n <= LABEL_AGENTS
+    if arrows and not many:
+        _draw_arrows(ax, traj, final, heading, colors, _span(xy), pursuit=few)
+    if arrows and not few:
+        _draw_light_arcs(ax, final, g.targets)
+    shown = _labelled(n)
+    _draw_labels(ax, [g.labels[i] for i in shown], final[shown], heading[shown], _span(xy))
     hit = _collision_point(traj)
     if hit is not None:
         ax.plot(*hit, ls="", marker="x", ms=11, mew=2.5, color="red", gid="collision", zorder=6)
@@ -209,18 +225,52 @@ def plot_trajectory(
     ax.set_xlabel("x")
     ax.set_ylabel("y")
     if legend:
+        handles = _style_handles(traj, many) + (_agent_handles(traj, colors) if few else [])
         ax.legend(
-            handles=_style_handles(traj, many),
+            handles=handles,
             fontsize="small",
             loc="upper left",
             bbox_to_anchor=(1.02, 1.0),
             borderaxespad=0.0,
             frameon=False,
+            ncols=2 if len(handles) > 16 else 1,
         )
+        if not few:
+            _agent_colorbar(ax, traj, colors, shown)
     return ax
 
 
-def _draw_arrows(ax: Axes, traj: Trajectory, final, heading, colors, span: float) -> None:
+def _agent_handles(traj: Trajectory, colors) -> list[Line2D]:
+    """Legend proxies naming each agent's colour, ``pursuer → target``."""
+    g = traj.graph
+    return [
+        Line2D([], [], color=colors[i], lw=1.6, ls=_DASHES if g.tier[i] > 0 else "-",
+               label=f"{g.label(i)} → {g.label(g.targets[i])}")
+        for i in range(g.n)
+    ]  # fmt: skip
+
+
+def _agent_colorbar(ax: Axes, traj: Trajectory, colors, shown: list[int]) -> None:
+    """A colour bar from agent colour to agent (graph order), ticked at the labelled agents."""
+    n = traj.graph.n
+    mappable = ScalarMappable(norm=Normalize(-0.5, n - 0.5), cmap=ListedColormap(colors))
+    bar = ax.figure.colorbar(mappable, ax=ax, location="right", fraction=0.04, pad=0.02)
+    bar.set_ticks(shown, labels=[str(traj.graph.labels[i]) for i in shown])
+    bar.ax.tick_params(labelsize="x-small")
+    bar.set_label(f"agent ({n}, graph order)", fontsize="small")
+
+
+def _draw_light_arcs(ax: Axes, final: np.ndarray, targets) -> None:
+    """Every pursuit arc at the end as one light grey line collection (many agents)."""
+    segments = np.stack([final, final[np.asarray(targets)]], axis=1)
+    arcs = LineCollection(segments, colors=_PURSUIT_GREY, linewidths=0.4, alpha=0.35, zorder=1)
+    arcs.set_gid("pursuit")
+    ax.add_collection(arcs, autolim=False)
+
+
+def _draw_arrows(
+    ax: Axes, traj: Trajectory, final, heading, colors, span: float, pursuit: bool = True
+) -> None:
     """Heading arrows (agent colour) and shortened grey pursuit arrows at the end."""
     length = 0.08 * span
     for i in range(traj.graph.n):
@@ -231,7 +281,7 @@ def _draw_arrows(ax: Axes, traj: Trajectory, final, heading, colors, span: float
         arrow.set_gid("heading")
         arrow.set_zorder(5)
         ax.add_patch(arrow)
-    targets = traj.graph.targets
+    targets = traj.graph.targets if pursuit else ()
     for i, j in enumerate(targets):
         mutual = targets[j] == i
         arrow = FancyArrowPatch(
@@ -250,15 +300,27 @@ def _draw_arrows(ax: Axes, traj: Trajectory, final, heading, colors, span: float
         ax.add_patch(arrow)
 
 
-def _draw_labels(ax: Axes, labels, final: np.ndarray, heading: np.ndarray) -> None:
-    """Agent labels beside the final positions (offset in points, so zoom-proof)."""
+def _stacking(final: np.ndarray, span: float, near: float = 0.04) -> np.ndarray:
+    """How many earlier agents end within `near` * `span` of each agent (label stacking)."""
+    d = np.hypot(*(final[:, None, :] - final[None, :, :]).transpose(2, 0, 1))
+    close = np.tril(d < near * span, k=-1)
+    return close.sum(axis=1)
+
+
+def _draw_labels(ax: Axes, labels, final: np.ndarray, heading: np.ndarray, span: float) -> None:
+    """Agent labels beside the final positions (offset in points, so zoom-proof).
+
+    Labels of agents that end close together are pushed further out, one step per
+    earlier close agent, so each stays readable.
+    """
     offsets = _label_offsets(final, heading)
-    for label, p, d in zip(labels, final, offsets, strict=True):
+    stack = _stacking(final, span)
+    for label, p, d, k in zip(labels, final, offsets, stack, strict=True):
         ha, va = _alignment(d)
         ax.annotate(
             str(label),
             xy=p,
-            xytext=9.0 * d,
+            xytext=(9.0 + 11.0 * k) * d,
             textcoords="offset points",
             ha=ha,
             va=va,
