@@ -124,3 +124,16 @@ def test_help_lists_the_flags(capsys):
         assert code == 0 and all(f in out for f in flags)
     code, out, _ = run(capsys, "--help")
     assert "linearize" in out and "lqr" in out
+
+
+def test_rectilinear_branch_poles_equal_the_closed_form(capsys):
+    fig2a = "pi/3,4*pi/3,pi/3,pi/6"
+    lin = run_json(capsys, "linearize", "--graph", FIG2, "--alpha", fig2a,
+                   "--equilibrium", "rectilinear")  # fmt: skip
+    eqs = run_json(capsys, "equilibria", "--graph", FIG2, "--alpha", fig2a)
+    rect = next(e for e in eqs["equilibria"] if e["kind"] == "rectilinear")
+    rho4 = rect["agents"]["4"]["rho_tilde"]
+    poles = as_complex(lin["poles"])
+    # the branch block: -cos(alpha_4) / rho_tilde_4 and 0 (the free distance)
+    assert np.min(np.abs(poles + math.cos(math.pi / 6) / rho4)) < 1e-9
+    assert np.sum(np.abs(poles) < 1e-9) == 2  # the free distance and the cycle's side ratio

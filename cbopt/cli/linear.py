@@ -51,11 +51,10 @@ def chosen_equilibrium(system, kind: str, k: int | None):
     m = len(system.graph.components[0].cycle)
     if kind == "pure_shape" and not 0 <= k < m:
         raise ParameterError(f"pure_shape:{k}: K must be in 0..{m - 1} for an {m}-cycle")
-    eq = (
-        {"circling": circling, "rectilinear": rectilinear}[kind](system)
-        if k is None
-        else (pure_shape(system, k))
-    )
+    if kind == "pure_shape":
+        eq = pure_shape(system, k)
+    else:
+        eq = circling(system) if kind == "circling" else rectilinear(system)
     if not eq.exists:
         name = kind if k is None else f"{kind}:{k}"
         raise ParameterError(f"the {name} equilibrium does not exist: {eq.reason}")
@@ -141,6 +140,19 @@ def linear_summary(lin, time: str, rho_ref: float) -> dict:
     }
 
 
+def _save_linear(path, body: dict) -> None:
+    """``--save``: A, B, C, D, the signal names, the poles (complex) and the time unit."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("wb") as fh:
+        np.savez(
+            fh,
+            **{k: np.asarray(body[k], dtype=float) for k in ("A", "B", "C", "D")},
+            **{k: np.array(body[k], dtype=str) for k in ("states", "inputs", "outputs")},
+            poles=np.array([complex(re, im) for re, im in body["poles"]]),
+            time=np.array(body["time"]),
+        )
+
+
 def _run_linearize(args: argparse.Namespace) -> int:
     from ..linear import linearize
 
@@ -156,17 +168,7 @@ def _run_linearize(args: argparse.Namespace) -> int:
     body = linear_summary(lin, args.time, args.rho_ref)
     body["equilibrium"] = {"kind": eq.kind, "k": eq.k, "tau": eq.tau}
     if save:
-        save.parent.mkdir(parents=True, exist_ok=True)
-        with save.open("wb") as fh:
-            np.savez(
-                fh,
-                **{k: np.asarray(body[k], dtype=float) for k in ("A", "B", "C", "D")},
-                states=np.array(body["states"]),
-                inputs=np.array(body["inputs"]),
-                outputs=np.array(body["outputs"]),
-                poles=np.asarray(lin_poles := [complex(*p) for p in body["poles"]]),
-                time=np.array(args.time),
-            )
+        _save_linear(save, body)
         body["file"] = str(save)
     if args.json:
         print_json(header(system) | body)
@@ -185,7 +187,7 @@ def _run_linearize(args: argparse.Namespace) -> int:
     print(f"controllable: {body['controllable']} (rank {body['controllability']['rank']} of "
           f"{len(body['states'])})")  # fmt: skip
     if save:
-        print(f"saved: {save} ({len(lin_poles)} poles)")
+        print(f"saved: {save}")
     return 0
 
 
