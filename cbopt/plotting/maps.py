@@ -272,18 +272,24 @@ def save_loss_matrix(
     path,
     *,
     title: str = "agent loss",
+    runs: Sequence[int] | None = None,
 ) -> pathlib.Path:
     """Write a matrix: row = lost agent, column = agent, value = fraction changed.
 
-    NaN entries (the lost agent itself) are hatched grey.
+    NaN entries (the lost agent itself) are hatched grey. With `runs` (the number of
+    runs behind each row) every cell also shows its 95 % Wilson interval.
     """
     frac = np.asarray(fraction, dtype=float)
-    fig, (ax,) = _figure((1.0 + 0.7 * len(agents) + 1.5, 1.0 + 0.6 * len(lost)))
+    wide = 1.6 if runs is not None else 1.0
+    fig, (ax,) = _figure((1.0 + 0.7 * wide * len(agents) + 1.5, 1.0 + 0.6 * wide * len(lost)))
     ax.set_facecolor("0.85")
     art = ax.imshow(np.ma.masked_invalid(frac), cmap="viridis", vmin=0, vmax=1, aspect="auto")
     for i in range(frac.shape[0]):
         for j in range(frac.shape[1]):
             text = "lost" if np.isnan(frac[i, j]) else f"{frac[i, j]:.2f}"
+            if runs is not None and not np.isnan(frac[i, j]):
+                lo, hi = wilson_interval(round(frac[i, j] * runs[i]), runs[i])
+                text += f"\n[{lo:.2f}, {hi:.2f}]"
             ax.text(
                 j,
                 i,
@@ -294,7 +300,8 @@ def save_loss_matrix(
                 color="k" if np.isnan(frac[i, j]) or frac[i, j] > 0.5 else "w",
             )
     ax.set_xticks(range(len(agents)), [str(a) for a in agents])
-    ax.set_yticks(range(len(lost)), [str(a) for a in lost])
+    rows = [str(a) if runs is None else f"{a} (n = {runs[i]})" for i, a in enumerate(lost)]
+    ax.set_yticks(range(len(lost)), rows)
     ax.set(xlabel="agent", ylabel="lost agent", title=title)
     fig.colorbar(art, ax=ax, label="fraction of runs changed")
     return _save(fig, path)

@@ -134,10 +134,12 @@ def _loss_matrix(part: PartSpec, records: list[Record], title: str, path: Path) 
     agents = [k[len("alpha.") :] for k in done[0].params if k.startswith("alpha.")]
     lost = list(dict.fromkeys(str(r.params["agent"]) for r in done))
     frac = np.full((len(lost), len(agents)), np.nan)
+    counts = []
     for i, a in enumerate(lost):
         runs = [r for r in done if str(r.params["agent"]) == a]
+        counts.append(len(runs))
         for j, b in enumerate(agents):
             if b != a:
                 frac[i, j] = np.mean([b in map(str, r.result["changed"]) for r in runs])
-    maps.save_loss_matrix(lost, agents, frac, path, title=title)
+    maps.save_loss_matrix(lost, agents, frac, path, title=title, runs=counts)
     return Figure("loss_matrix", title, path, note)
