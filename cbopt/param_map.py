@@ -24,7 +24,12 @@ is below ``-tol``, ``unstable`` above ``tol``, else ``marginal``; ``absent``
 where the equilibrium does not exist.
 
 Circling and pure-shape equilibria are isolated in shape space (no neutral
-modes). The reduced dynamics live on the CB manifold, which attracts at any gain
+modes). The rectilinear equilibrium is a continuum: its maps go point by point
+through `cbopt.equilibria.rectilinear` and `cbopt.stability.stability` (exact
+Jacobians, neutral modes set aside as there; not compiled, so at most
+`MAX_RECTILINEAR_POINTS` points).
+
+The reduced dynamics live on the CB manifold, which attracts at any gain
 ``mu > 0``: a ``mu`` axis is allowed (for completeness) and gives a map constant
 along it.
 """
@@ -50,9 +55,10 @@ from .system import CBSystem
 
 VERDICTS = ("stable", "unstable", "marginal", "absent")
 """Verdict names by code: ``ParamMap.verdict == k`` means ``VERDICTS[k]``."""
-EQUILIBRIA = ("circling", "pure_shape")
 MAX_POINTS = 1_000_000
 """Most grid points one map evaluates."""
+MAX_RECTILINEAR_POINTS = 40_401
+"""Most grid points of a rectilinear map (evaluated point by point, ~1 ms each)."""
 CHUNK = 1024
 """Points per mapped kernel call (the last chunk is padded)."""
 _TERM = re.compile(r"(alpha|mu)\.([A-Za-z0-9_.-]+)")
@@ -339,6 +345,38 @@ def _max_real(cycle: np.ndarray, branch: np.ndarray) -> np.ndarray:
     return best
 
 
+def _equilibrium(text: str, m: int) -> tuple[str, int | None]:
+    """``(kind, k)`` of an equilibrium name for an m-cycle."""
+    kind, _, k_text = text.partition(":")
+    if kind in ("circling", "rectilinear") and not k_text:
+        return kind, None
+    if kind == "pure_shape" and k_text.isascii() and k_text.isdigit() and int(k_text) < m:
+        return kind, int(k_text)
+    raise ParameterError(
+        f"equilibrium {text!r}: maps take circling, rectilinear or pure_shape:K (K in 0..{m - 1})"
+    )
+
+
+def _rectilinear(system: CBSystem, alpha: np.ndarray, tol: float) -> tuple[np.ndarray, ...]:
+    """Existence and largest non-neutral real part per column of `alpha`, point by point.
+
+    The rectilinear equilibrium is a continuum whose neutral modes depend on its
+    closure cone, so each point goes through `cbopt.equilibria.rectilinear` and
+    `cbopt.stability.stability` (exact Jacobians, not compiled).
+    """
+    from .equilibria import rectilinear
+    from .stability import stability
+
+    labels = system.graph.labels
+    exists = np.zeros(alpha.shape[1], dtype=bool)
+    best = np.full(alpha.shape[1], np.nan)
+    for p in range(alpha.shape[1]):
+        eq = rectilinear(system.with_alpha(dict(zip(labels, alpha[:, p].tolist(), strict=True))))
+        if eq.exists:
+            exists[p], best[p] = True, stability(eq, tol=tol).max_real
+    return exists, best
+
+
 def param_map(
     system: CBSystem,
     x: MapAxis,
@@ -357,7 +395,8 @@ def param_map(
     x, y : MapAxis
         From `parse_axis`; they must move different agents.
     equilibrium : str
-        ``"circling"`` or ``"pure_shape:K"`` with ``K`` in ``0..m-1``.
+        ``"circling"``, ``"pure_shape:K"`` with ``K`` in ``0..m-1`` (one compiled
+        kernel), or ``"rectilinear"`` (point by point, see `_rectilinear`).
     hold : tuple of Label
         Agents whose alpha sum is held at its given value (module docstring).
     tol : float
@@ -380,25 +419,20 @@ def param_map(
     graph = system.graph
     if not graph.is_connected:
         raise ParameterError("maps need a connected graph (one cycle with its branches)")
-    kind, _, k_text = equilibrium.partition(":")
-    m = len(graph.components[0].cycle)
-    if kind == "circling" and not k_text:
-        k = None
-    elif kind == "pure_shape" and k_text.isdigit() and int(k_text) < m:
-        k = int(k_text)
-    else:
-        raise ParameterError(
-            f"equilibrium {equilibrium!r}: maps take circling or pure_shape:K (K in 0..{m - 1})"
-        )
+    kind, k = _equilibrium(equilibrium, len(graph.components[0].cycle))
     if not (math.isfinite(tol) and tol >= 0):
         raise ParameterError(f"tol must be >= 0, got {tol!r}")
     size = x.values.size * y.values.size
-    if size > MAX_POINTS:
-        raise ParameterError(f"{size} grid points: at most {MAX_POINTS}; ask for fewer")
+    limit = MAX_POINTS if kind != "rectilinear" else MAX_RECTILINEAR_POINTS
+    if size > limit:
+        raise ParameterError(f"{size} grid points: at most {limit} for {kind}; ask for fewer")
     hold = tuple(graph.label(graph.index(lab)) for lab in hold)
     alpha = parameter_grid(system, x, y, hold)
-    exists, cycle, branch, is_compiled = _blocks(point_kernel(graph, kind, k), alpha)
-    best = _max_real(cycle, branch)
+    if kind == "rectilinear":
+        exists, best, is_compiled = *_rectilinear(system, alpha, tol), False
+    else:
+        exists, cycle, branch, is_compiled = _blocks(point_kernel(graph, kind, k), alpha)
+        best = _max_real(cycle, branch)
     code = np.where(best < -tol, 0, np.where(best > tol, 1, 2)).astype(np.int8)
     code[~exists] = 3
     best[~exists] = np.nan

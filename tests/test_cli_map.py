@@ -107,6 +107,27 @@ def test_random_graph_equals_cbopt_stability(capsys, seed, equilibrium, hold):
     assert out["counts"]["stable"] + out["counts"]["unstable"] > 0
 
 
+def test_rectilinear_map_equals_cbopt_stability(capsys):
+    graph, base = "1>2,2>3,3>1,4>1", {1: 0.1, 2: 2.2, 3: 4.3, 4: 0.3}
+    alpha = ",".join(f"{k}={v!r}" for k, v in base.items())
+    out = run_json(capsys, "map", "--graph", graph, "--alpha", alpha, "--equilibrium",
+                   "rectilinear", "--x", "alpha.4=-3:3:7", "--y", "alpha.3=3:6:6")  # fmt: skip
+    axes = [([4], np.linspace(-3, 3, 7)), ([3], np.linspace(3, 6, 6))]
+    verdicts = set()
+    for i in range(6):
+        for j in range(0, 7, 2):
+            point = alphas_at(base, [1, 2, 3, 4], axes, i, j)
+            stab = run_json(capsys, "stability", "--graph", graph, "--alpha", point)
+            entry = stab["equilibria"][0]  # rectilinear first
+            assert entry["kind"] == "rectilinear"
+            verdict = entry["verdict"] if entry["exists"] else "absent"
+            assert out["verdict"][i][j] == verdict, (i, j)
+            verdicts.add(verdict)
+            if entry["exists"]:
+                assert out["max_real_tau"][i][j] == pytest.approx(entry["max_real_tau"], abs=1e-9)
+    assert "absent" in verdicts and len(verdicts) > 1
+
+
 def test_text_output_and_mu_axis(capsys):
     argv = ["map", "--graph", PROP41, "--alpha", "1,pi-1,0.4", "--x", "alpha.3=-3:3:7",
             "--y", "mu.3=0.5:2:3"]  # fmt: skip

@@ -44,7 +44,7 @@ def add_map_parser(sub) -> None:
     p.add_argument(
         "--equilibrium",
         default="circling",
-        help="circling (default) or pure_shape:K (K = 0..m-1)",
+        help="circling (default), pure_shape:K (K = 0..m-1) or rectilinear (point by point)",
     )
     p.add_argument(
         "--hold",
