@@ -40,13 +40,11 @@ from typing import TYPE_CHECKING
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
-from matplotlib.cm import ScalarMappable
-from matplotlib.collections import LineCollection
-from matplotlib.colors import ListedColormap, Normalize
 from matplotlib.lines import Line2D
 from matplotlib.patches import FancyArrowPatch
 
 from ..angles import wrap
+from ._legend import _agent_colorbar, _agent_handles, _draw_light_arcs, _stacking
 from ._style import _DASHES as _DASHES
 from ._style import _DPI as _DPI
 from ._style import _FIGURE_SUFFIXES as _FIGURE_SUFFIXES
@@ -240,34 +238,6 @@ def plot_trajectory(
     return ax
 
 
-def _agent_handles(traj: Trajectory, colors) -> list[Line2D]:
-    """Legend proxies naming each agent's colour, ``pursuer → target``."""
-    g = traj.graph
-    return [
-        Line2D([], [], color=colors[i], lw=1.6, ls=_DASHES if g.tier[i] > 0 else "-",
-               label=f"{g.label(i)} → {g.label(g.targets[i])}")
-        for i in range(g.n)
-    ]  # fmt: skip
-
-
-def _agent_colorbar(ax: Axes, traj: Trajectory, colors, shown: list[int]) -> None:
-    """A colour bar from agent colour to agent (graph order), ticked at the labelled agents."""
-    n = traj.graph.n
-    mappable = ScalarMappable(norm=Normalize(-0.5, n - 0.5), cmap=ListedColormap(colors))
-    bar = ax.figure.colorbar(mappable, ax=ax, location="right", fraction=0.04, pad=0.02)
-    bar.set_ticks(shown, labels=[str(traj.graph.labels[i]) for i in shown])
-    bar.ax.tick_params(labelsize="x-small")
-    bar.set_label(f"agent ({n}, graph order)", fontsize="small")
-
-
-def _draw_light_arcs(ax: Axes, final: np.ndarray, targets) -> None:
-    """Every pursuit arc at the end as one light grey line collection (many agents)."""
-    segments = np.stack([final, final[np.asarray(targets)]], axis=1)
-    arcs = LineCollection(segments, colors=_PURSUIT_GREY, linewidths=0.4, alpha=0.35, zorder=1)
-    arcs.set_gid("pursuit")
-    ax.add_collection(arcs, autolim=False)
-
-
 def _draw_arrows(
     ax: Axes, traj: Trajectory, final, heading, colors, span: float, pursuit: bool = True
 ) -> None:
@@ -298,13 +268,6 @@ def _draw_arrows(
         arrow.set_gid("pursuit")
         arrow.set_zorder(1)
         ax.add_patch(arrow)
-
-
-def _stacking(final: np.ndarray, span: float, near: float = 0.04) -> np.ndarray:
-    """How many earlier agents end within `near` * `span` of each agent (label stacking)."""
-    d = np.hypot(*(final[:, None, :] - final[None, :, :]).transpose(2, 0, 1))
-    close = np.tril(d < near * span, k=-1)
-    return close.sum(axis=1)
 
 
 def _draw_labels(ax: Axes, labels, final: np.ndarray, heading: np.ndarray, span: float) -> None:
