@@ -53,7 +53,7 @@ def _expected(run, label):
 
 def test_npz_equals_the_in_memory_run(capsys, tmp_path, reference):
     path = tmp_path / "run.npz"
-    run_json(capsys, *ARGV, "--save", path)
+    assert run_json(capsys, *ARGV, "--save", path)["saved"] == str(path)
     with np.load(path) as data:
         labels = [str(v) for v in data["labels"]]
         assert labels == ["1", "2", "3", "4", "5"]

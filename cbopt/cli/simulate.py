@@ -205,6 +205,8 @@ def _run_simulate(args: argparse.Namespace) -> int:
         },
         "elapsed_s": elapsed,
     }
+    if save:
+        summary["saved"] = str(save)
     if args.json:
         print_json(summary)
         return 0
