@@ -97,6 +97,10 @@ def test_phi_is_unwrapped(capsys, tmp_path):
     path = tmp_path / "long.npz"
     run_json(capsys, "simulate", "--graph", FIG2, "--alpha", FIG2B, "--t-final", "30",
              "--start", "manifold", "--save", path)  # fmt: skip
+    out = run_json(capsys, "simulate", "--graph", FIG2, "--alpha", FIG2B, "--t-final", "30",
+                   "--start", "manifold")  # fmt: skip
+    for lab, (_, _, phi_end) in out["final_state"].items():
+        assert out["final_heading"][lab] == pytest.approx(math.remainder(phi_end, 2 * math.pi))
     with np.load(path) as data:
         phi = data["states"][:, :, 2]
         assert np.abs(phi).max() > 2 * math.pi  # circling: the heading keeps turning

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from .._limits import check_memory, trajectory_bytes
+from ..angles import wrap
 from ..errors import OutputError, ParameterError
 from ..runfiles import event_line, event_records
 from .common import (
@@ -99,7 +100,12 @@ def add_parser(sub) -> None:
         ".csv or .parquet (long table t,agent,x,y,phi,heading,kappa,theta,rho; phi is "
         "unwrapped, heading wrapped to (-pi, pi])",
     )
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print one JSON object (final_state: x, y and phi, the heading unwrapped as "
+        "integrated; final_heading: phi wrapped to (-pi, pi])",
+    )
     p.set_defaults(run=_run_simulate)
 
 
@@ -194,6 +200,9 @@ def _run_simulate(args: argparse.Namespace) -> int:
         "event_reprs": [repr(e) for e in run.events],
         "not_applied": [repr(e) for e in run.not_applied],
         "final_state": {lab: traj.states[-1, i].tolist() for i, lab in enumerate(g.labels)},
+        "final_heading": {
+            lab: float(wrap(traj.states[-1, i, 2])) for i, lab in enumerate(g.labels)
+        },
         "shape": {
             lab: {
                 "pursues": g.label(g.targets[i]),
