@@ -89,7 +89,8 @@ def add_parser(sub) -> None:
         "--plot-time",
         type=_time_window,
         metavar="T0:T1",
-        help="time window drawn by --plot and --animate, 'T0:T1' or 'T1' (default: all)",
+        help="time window drawn by --plot and --animate, 'T0:T1' or 'T1' (default: all; "
+        "with events, of the last segment)",
     )
     p.add_argument("--animate", type=path_arg, help="write an animation (GIF)")
     p.add_argument(
