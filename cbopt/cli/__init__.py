@@ -18,7 +18,7 @@ from collections.abc import Sequence
 
 from .. import __version__
 from ..errors import CBoptError
-from . import analysis, bench, place, robust, simulate, study
+from . import analysis, bench, linear, maps, place, robust, simulate, study
 from . import export as export_cli
 from .common import EXIT_BAD_INPUT, Parser, short_message
 
@@ -40,6 +40,9 @@ def build_parser() -> argparse.ArgumentParser:
     analysis.add_stability_parser(sub)
     analysis.add_periodic_parser(sub)
     analysis.add_locus_parser(sub)
+    linear.add_linearize_parser(sub)
+    linear.add_lqr_parser(sub)
+    maps.add_map_parser(sub)
     bench.add_parser(sub)
     place.add_parser(sub)
     export_cli.add_parser(sub)

@@ -13,7 +13,11 @@ Conventions
   `animate_trajectory`): ``tab10`` up to 10 agents, ``tab20`` up to 20, a sampled
   ``turbo`` map up to 50 and ``viridis`` by agent index beyond that.
 - Cycle agents (tier 0) are drawn solid, branch agents (tier >= 1) dashed.
-- Agents are named by the user's labels (see `cbopt.graph`).
+- Agents are named by the user's labels (see `cbopt.graph`). Up to `LABEL_AGENTS`
+  (20) agents every agent is labelled and the legend names each colour
+  (``pursuer → target``); beyond, every k-th agent in graph order is labelled
+  (``k = ceil(n / 20)``, at most 20 labels), a colour bar maps colours to agents
+  (ticked at the labelled ones) and pursuit arcs are light grey lines.
 - Functions that write files build a `matplotlib.figure.Figure` directly and never
   touch pyplot's global state; only ``ax=None`` in the ``plot_*`` functions opens a
   pyplot figure, for interactive use (``plt.show()``).
@@ -22,7 +26,8 @@ Artist layout of `plot_trajectory` (useful in tests and for restyling): ``ax.lin
 holds the n path lines (gid ``"path"``, in graph order) and, after a collision, one
 red ``x`` (gid ``"collision"``); ``ax.texts`` holds the agent labels; start and end
 markers are collections; heading and pursuit arrows are patches (gids ``"heading"``
-and ``"pursuit"``).
+and ``"pursuit"``); above 20 agents the pursuit arcs are one light `LineCollection`
+(gid ``"pursuit"``) and the colour bar is an extra axes of the figure.
 """
 
 from __future__ import annotations
@@ -39,14 +44,17 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import FancyArrowPatch
 
 from ..angles import wrap
+from ._legend import _agent_colorbar, _agent_handles, _draw_light_arcs, _stacking
 from ._style import _DASHES as _DASHES
 from ._style import _DPI as _DPI
 from ._style import _FIGURE_SUFFIXES as _FIGURE_SUFFIXES
 from ._style import _PURSUIT_GREY as _PURSUIT_GREY
+from ._style import LABEL_AGENTS as LABEL_AGENTS
 from ._style import MANY_AGENTS as MANY_AGENTS
 from ._style import _agent_colors as _agent_colors
 from ._style import _check_trajectory as _check_trajectory
 from ._style import _collision_point as _collision_point
+from ._style import _labelled as _labelled
 from ._style import _new_figure as _new_figure
 from ._style import _save_figure as _save_figure
 from ._style import _span as _span
@@ -133,8 +141,11 @@ def plot_trajectory(
     Each agent's path is a line in its own colour (cycle agents solid, branch agents
     dashed) from a hollow start marker to a filled end marker. At the final positions,
     a coloured arrow shows each agent's heading, a thin grey arrow points to the
-    agent it pursues, and the agent's label sits beside it. Above `MANY_AGENTS` agents
-    the paths are thin lines in one colormap, without labels or arrows.
+    agent it pursues, and the agent's label sits beside it (labels of agents that end
+    close together are stacked further out, so none hides another). The legend names
+    every agent's colour up to `LABEL_AGENTS` agents; beyond, every k-th agent is
+    labelled, a colour bar maps colours to agents and the pursuit arcs are light
+    lines. Above `MANY_AGENTS` agents the paths are thin and heading arrows are left out.
 
     Parameters
     ----------
@@ -194,10 +205,13 @@ def plot_trajectory(
     size = 6 if many else 36
     ax.scatter(*xy[0].T, s=size, facecolors="none", edgecolors=colors, lw=1.0, zorder=3)
     ax.scatter(*final.T, s=size, c=colors, edgecolors="k", lw=0.5 if many else 0.8, zorder=4)
-    if not many:
-        if arrows:
-            _draw_arrows(ax, traj, final, heading, colors, _span(xy))
-        _draw_labels(ax, g.labels, final, heading)
+    few = n <= LABEL_AGENTS
+    if arrows and not many:
+        _draw_arrows(ax, traj, final, heading, colors, _span(xy), pursuit=few)
+    if arrows and not few:
+        _draw_light_arcs(ax, final, g.targets)
+    shown = _labelled(n)
+    _draw_labels(ax, [g.labels[i] for i in shown], final[shown], heading[shown], _span(xy))
     hit = _collision_point(traj)
     if hit is not None:
         ax.plot(*hit, ls="", marker="x", ms=11, mew=2.5, color="red", gid="collision", zorder=6)
@@ -209,18 +223,24 @@ def plot_trajectory(
     ax.set_xlabel("x")
     ax.set_ylabel("y")
     if legend:
+        handles = _style_handles(traj, many) + (_agent_handles(traj, colors) if few else [])
         ax.legend(
-            handles=_style_handles(traj, many),
+            handles=handles,
             fontsize="small",
             loc="upper left",
             bbox_to_anchor=(1.02, 1.0),
             borderaxespad=0.0,
             frameon=False,
+            ncols=2 if len(handles) > 16 else 1,
         )
+        if not few:
+            _agent_colorbar(ax, traj, colors, shown)
     return ax
 
 
-def _draw_arrows(ax: Axes, traj: Trajectory, final, heading, colors, span: float) -> None:
+def _draw_arrows(
+    ax: Axes, traj: Trajectory, final, heading, colors, span: float, pursuit: bool = True
+) -> None:
     """Heading arrows (agent colour) and shortened grey pursuit arrows at the end."""
     length = 0.08 * span
     for i in range(traj.graph.n):
@@ -231,7 +251,7 @@ def _draw_arrows(ax: Axes, traj: Trajectory, final, heading, colors, span: float
         arrow.set_gid("heading")
         arrow.set_zorder(5)
         ax.add_patch(arrow)
-    targets = traj.graph.targets
+    targets = traj.graph.targets if pursuit else ()
     for i, j in enumerate(targets):
         mutual = targets[j] == i
         arrow = FancyArrowPatch(
@@ -250,15 +270,20 @@ def _draw_arrows(ax: Axes, traj: Trajectory, final, heading, colors, span: float
         ax.add_patch(arrow)
 
 
-def _draw_labels(ax: Axes, labels, final: np.ndarray, heading: np.ndarray) -> None:
-    """Agent labels beside the final positions (offset in points, so zoom-proof)."""
+def _draw_labels(ax: Axes, labels, final: np.ndarray, heading: np.ndarray, span: float) -> None:
+    """Agent labels beside the final positions (offset in points, so zoom-proof).
+
+    Labels of agents that end close together are pushed further out, one step per
+    earlier close agent, so each stays readable.
+    """
     offsets = _label_offsets(final, heading)
-    for label, p, d in zip(labels, final, offsets, strict=True):
+    stack = _stacking(final, span)
+    for label, p, d, k in zip(labels, final, offsets, stack, strict=True):
         ha, va = _alignment(d)
         ax.annotate(
             str(label),
             xy=p,
-            xytext=9.0 * d,
+            xytext=(9.0 + 11.0 * k) * d,
             textcoords="offset points",
             ha=ha,
             va=va,
