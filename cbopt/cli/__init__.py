@@ -24,6 +24,7 @@ from .common import EXIT_BAD_INPUT, Parser, short_message
 
 EXIT_INTERNAL = 1
 EXIT_INTERRUPTED = 130
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a command killed by it
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -51,6 +52,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so the interpreter's final flush cannot fail again."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    os.close(devnull)
+
+
 def _fail(message: str, code: int, lines: int = 1) -> int:
     print(short_message(message, lines), file=sys.stderr)
     return code
@@ -75,6 +83,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "or points)",
                 EXIT_BAD_INPUT,
             )
+        except BrokenPipeError:  # the reader of stdout left (`cbopt ... | head`): stop quietly
+            _silence_stdout()
+            return EXIT_BROKEN_PIPE
         except OSError as exc:  # a file that cannot be read or written
             where = f"{exc.filename}: " if exc.filename else ""
             return _fail(f"cbopt: error: {where}{exc.strerror or exc}", EXIT_BAD_INPUT)
