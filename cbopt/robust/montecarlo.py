@@ -185,7 +185,7 @@ def fraction(flags: Sequence[bool]) -> dict:
 
 
 def summarise(results: Sequence[Mapping], labels: Sequence[str]) -> dict:
-    """Fractions (with intervals), worst lag error and peak |u| over runs' results."""
+    """Fractions (with intervals), worst lag error and peak ``|u|`` over runs' results."""
     lags = [r["lag_error"] for r in results if r["lag_error"] is not None]
     return {
         "within": fraction([r["within"] for r in results]),
