@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 
-def _pursuer_lists(targets: Sequence[int]) -> tuple[tuple[int, ...], ...]:
+def pursuer_lists(targets: Sequence[int]) -> tuple[tuple[int, ...], ...]:
     """Per agent index, the indices of the agents that pursue it (ascending)."""
     lists: list[list[int]] = [[] for _ in targets]
     for i, t in enumerate(targets):
@@ -48,7 +48,7 @@ class Component:
 
 
 @dataclass(frozen=True)
-class _Decomposition:
+class Decomposition:
     """Per-agent tier, attach point and component, plus the components."""
 
     tier: tuple[int, ...]
@@ -76,7 +76,7 @@ def _find_cycles(targets: Sequence[int]) -> list[list[int]]:
     return cycles
 
 
-def _decompose(targets: Sequence[int], pursuers: Sequence[Sequence[int]]) -> _Decomposition:
+def decompose(targets: Sequence[int], pursuers: Sequence[Sequence[int]]) -> Decomposition:
     """Split a functional graph into cycles and branch tiers (iterative, O(n log n))."""
     n = len(targets)
     cycles = _find_cycles(targets)
@@ -112,4 +112,4 @@ def _decompose(targets: Sequence[int], pursuers: Sequence[Sequence[int]]) -> _De
         ordered = tuple(members[k:] + members[:k])
         c = rank[raw[ordered[0]]]
         components.append(Component(tuple(agents[c]), ordered, ordered[0], tuple(branches[c])))
-    return _Decomposition(tuple(tier), tuple(attach), tuple(component_of), tuple(components))
+    return Decomposition(tuple(tier), tuple(attach), tuple(component_of), tuple(components))

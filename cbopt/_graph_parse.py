@@ -24,7 +24,7 @@ _DIGITS = re.compile(r"[0-9]+")
 _LABEL_RULE = "a non-negative integer or a name matching [A-Za-z_][A-Za-z0-9_.-]*"
 
 
-def _as_label(value: object) -> Label | None:
+def as_label(value: object) -> Label | None:
     """Return the canonical label for `value`, or None if it is not a valid label."""
     if isinstance(value, bool):
         return None
@@ -38,9 +38,9 @@ def _as_label(value: object) -> Label | None:
     return None
 
 
-def _checked_label(value: object, where: str = "") -> Label:
+def checked_label(value: object, where: str = "") -> Label:
     """Return the canonical label for `value` or raise a GraphError."""
-    label = _as_label(value)
+    label = as_label(value)
     if label is None:
         shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
         raise GraphError(f"bad agent {shown}{where}: use {_LABEL_RULE}")
@@ -59,16 +59,16 @@ def parse_label(text: object, where: str = "") -> Label:
     >>> parse_label(" 4 "), parse_label("lead")
     (4, 'lead')
     """
-    return _checked_label(text.strip() if isinstance(text, str) else text, where)
+    return checked_label(text.strip() if isinstance(text, str) else text, where)
 
 
-def _format_labels(labels: Sequence[Label], limit: int = 10) -> str:
+def format_labels(labels: Sequence[Label], limit: int = 10) -> str:
     """Comma-separated labels, shortened for long lists."""
     text = ", ".join(str(label) for label in labels[:limit])
     return text if len(labels) <= limit else f"{text}, ... ({len(labels)} agents)"
 
 
-def _count(value: object, name: str) -> int:
+def checked_count(value: object, name: str) -> int:
     """Return `value` as an int count or raise a GraphError."""
     try:
         return operator.index(value)
@@ -76,17 +76,17 @@ def _count(value: object, name: str) -> int:
         raise GraphError(f"{name} must be an integer, got {value!r}") from None
 
 
-def _parse_arc(token: str) -> tuple[Label, Label]:
+def parse_arc(token: str) -> tuple[Label, Label]:
     """Parse one ``'pursuer>target'`` token."""
     arc = token.strip()
     parts = [part.strip() for part in arc.split(">")]
     if len(parts) != 2 or not all(parts):
         raise GraphError(f"bad arc {arc!r}: expected 'pursuer>target'")
     where = f" in arc {arc!r}"
-    return _checked_label(parts[0], where), _checked_label(parts[1], where)
+    return checked_label(parts[0], where), checked_label(parts[1], where)
 
 
-def _edge_labels(edge: object) -> tuple[Label, Label]:
+def edge_labels(edge: object) -> tuple[Label, Label]:
     """Validate one ``(pursuer, target)`` pair."""
     try:
         if isinstance(edge, str):
@@ -95,4 +95,4 @@ def _edge_labels(edge: object) -> tuple[Label, Label]:
     except (TypeError, ValueError):
         raise GraphError(f"bad edge {edge!r}: expected a (pursuer, target) pair") from None
     where = f" in edge {edge!r}"
-    return _checked_label(pursuer, where), _checked_label(target, where)
+    return checked_label(pursuer, where), checked_label(target, where)

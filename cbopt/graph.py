@@ -34,15 +34,15 @@ from numbers import Integral
 import numpy as np
 
 from ._decompose import Component as Component
-from ._decompose import _decompose, _Decomposition, _pursuer_lists
+from ._decompose import Decomposition, decompose, pursuer_lists
 from ._graph_parse import Label as Label
 from ._graph_parse import (
-    _as_label,
-    _checked_label,
-    _count,
-    _edge_labels,
-    _format_labels,
-    _parse_arc,
+    as_label,
+    checked_count,
+    checked_label,
+    edge_labels,
+    format_labels,
+    parse_arc,
 )
 from ._graph_parse import parse_label as parse_label
 from .errors import GraphError
@@ -83,7 +83,7 @@ class PursuitGraph:
     targets: tuple[int, ...]
 
     def __post_init__(self) -> None:
-        labels = tuple(_checked_label(label) for label in self.labels)
+        labels = tuple(checked_label(label) for label in self.labels)
         targets = tuple(self.targets)
         n = len(labels)
         if n == 0:
@@ -140,7 +140,7 @@ class PursuitGraph:
             raise GraphError(f"a pursuit graph string is needed, got {type(spec).__name__}")
         if not spec.strip():
             raise GraphError(_EMPTY)
-        return cls._from_pairs([_parse_arc(token) for token in spec.split(",")])
+        return cls._from_pairs([parse_arc(token) for token in spec.split(",")])
 
     @classmethod
     def from_edges(cls, edges: Iterable[tuple[Label, Label]]) -> PursuitGraph:
@@ -167,7 +167,7 @@ class PursuitGraph:
                 "from_edges takes (pursuer, target) pairs; use PursuitGraph.from_string "
                 f"for {edges!r}"
             )
-        return cls._from_pairs([_edge_labels(edge) for edge in edges])
+        return cls._from_pairs([edge_labels(edge) for edge in edges])
 
     @classmethod
     def _from_pairs(cls, pairs: Sequence[tuple[Label, Label]]) -> PursuitGraph:
@@ -190,7 +190,7 @@ class PursuitGraph:
             if missing not in index:
                 chasers = [p for p, t in zip(index, target_labels, strict=True) if t == missing]
                 raise GraphError(
-                    f"agent {missing} has no target (it is pursued by {_format_labels(chasers)})"
+                    f"agent {missing} has no target (it is pursued by {format_labels(chasers)})"
                 )
         return cls(tuple(index), tuple(index[t] for t in target_labels))
 
@@ -205,11 +205,11 @@ class PursuitGraph:
 
     @cached_property
     def _pursuers(self) -> tuple[tuple[int, ...], ...]:
-        return _pursuer_lists(self.targets)
+        return pursuer_lists(self.targets)
 
     @cached_property
-    def _decomposition(self) -> _Decomposition:
-        return _decompose(self.targets, self._pursuers)
+    def _decomposition(self) -> Decomposition:
+        return decompose(self.targets, self._pursuers)
 
     def index(self, label: Label) -> int:
         """Agent index of `label` (``"4"`` also finds the int label ``4``).
@@ -219,10 +219,10 @@ class PursuitGraph:
         >>> PursuitGraph.from_string("1>2,2>1,4>1").index("4")
         2
         """
-        key = _as_label(label.strip() if isinstance(label, str) else label)
+        key = as_label(label.strip() if isinstance(label, str) else label)
         i = None if key is None else self._index.get(key)
         if i is None:
-            raise GraphError(f"unknown agent {label!r} (agents: {_format_labels(self.labels)})")
+            raise GraphError(f"unknown agent {label!r} (agents: {format_labels(self.labels)})")
         return i
 
     def label(self, i: int) -> Label:
@@ -233,7 +233,7 @@ class PursuitGraph:
         >>> PursuitGraph.from_string("a>b,b>a").label(1)
         'b'
         """
-        i = _count(i, "agent index")
+        i = checked_count(i, "agent index")
         if not 0 <= i < self.n:
             raise GraphError(f"agent index {i} out of range 0..{self.n - 1}")
         return self.labels[i]
@@ -363,10 +363,10 @@ class PursuitGraph:
         >>> str(PursuitGraph.from_string("1>2,2>1").add_agent(3, "1"))
         '1>2,2>1,3>1'
         """
-        new = _checked_label(label)
+        new = checked_label(label)
         if new in self._index:
             raise GraphError(f"agent {new} already exists; choose a new label")
-        if _as_label(target) == new:
+        if as_label(target) == new:
             raise GraphError(f"agent {new} pursues itself")
         return PursuitGraph((*self.labels, new), (*self.targets, self.index(target)))
 
@@ -402,7 +402,7 @@ class PursuitGraph:
         name, new_target = self.labels[r], self.targets[r]
         chasers = self._pursuers[r]
         if chasers and retarget == "reject":
-            names = _format_labels([self.labels[p] for p in chasers])
+            names = format_labels([self.labels[p] for p in chasers])
             verb = "agent {} pursues" if len(chasers) == 1 else "agents {} pursue"
             raise GraphError(
                 f"cannot remove agent {name}: {verb.format(names)} it; "
@@ -427,7 +427,7 @@ class PursuitGraph:
         >>> str(PursuitGraph.from_string("1>2,2>1,3>4,4>3,5>3").subgraph(1))
         '3>4,4>3,5>3'
         """
-        k = _count(component, "component")
+        k = checked_count(component, "component")
         if not 0 <= k < len(self.components):
             raise GraphError(f"component {k} out of range 0..{len(self.components) - 1}")
         agents = self.components[k].agents
@@ -454,7 +454,7 @@ def cycle(m: int, labels: Sequence[Label] | None = None) -> PursuitGraph:
     >>> str(cycle(2, ["a", "b"]))
     'a>b,b>a'
     """
-    m = _count(m, "m")
+    m = checked_count(m, "m")
     if m < 2:
         raise GraphError(f"a pursuit cycle needs m >= 2 agents, got m={m}")
     names = tuple(range(1, m + 1)) if labels is None else tuple(labels)
@@ -476,7 +476,7 @@ def cycle_with_branches(m: int, branches: Sequence[Label]) -> PursuitGraph:
     targets = list(cycle(m).targets)
     for t in branches:
         k = len(targets) + 1
-        head = _as_label(t)
+        head = as_label(t)
         if not isinstance(head, int) or not 1 <= head < k:
             raise GraphError(f"branch agent {k} cannot pursue {t!r}: agents so far are 1..{k - 1}")
         targets.append(head - 1)
@@ -491,10 +491,10 @@ def chain(m: int, length: int, attach: Label = 1) -> PursuitGraph:
     >>> str(chain(3, 3))
     '1>2,2>3,3>1,4>1,5>4,6>5'
     """
-    m, length = _count(m, "m"), _count(length, "length")
+    m, length = checked_count(m, "m"), checked_count(length, "length")
     if length < 0:
         raise GraphError(f"chain length must be >= 0, got {length}")
-    head = _as_label(attach)
+    head = as_label(attach)
     if not isinstance(head, int) or not 1 <= head <= m:
         raise GraphError(f"chain attach point {attach!r} is not a cycle agent 1..{m}")
     return cycle_with_branches(m, [head, *range(m + 1, m + length)] if length else [])
@@ -514,10 +514,10 @@ def random_graph(
     >>> g.n, g.is_connected, max(g.tier) <= 2
     (8, True, True)
     """
-    n, m = _count(n, "n"), _count(m, "m")
+    n, m = checked_count(n, "n"), checked_count(m, "m")
     if m < 2 or n < m:
         raise GraphError(f"random_graph needs 2 <= m <= n, got n={n}, m={m}")
-    if max_tier is not None and _count(max_tier, "max_tier") < 1 and n > m:
+    if max_tier is not None and checked_count(max_tier, "max_tier") < 1 and n > m:
         raise GraphError(f"max_tier must be >= 1 when n > m, got {max_tier}")
     if not isinstance(rng, np.random.Generator):
         raise TypeError("rng must be a numpy.random.Generator, e.g. np.random.default_rng(0)")

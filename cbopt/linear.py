@@ -51,9 +51,10 @@ import control as ct
 import numpy as np
 
 from ._results import freeze_arrays
+from ._structure import maybe_expand
 from .equilibria import Equilibrium
 from .graph import Label
-from .models import GraphStructure, _maybe_expand, model_for, model_for_structure
+from .models import GraphStructure, model_for, model_for_structure
 
 TIMES = ("tau", "t")
 
@@ -157,7 +158,7 @@ def _shape_map_jacobian(structure: GraphStructure) -> ca.Function:
         ["w", "alpha"],
         ["jac_theta_w", "jac_rho_tilde_w"],
     )
-    return _maybe_expand(f, structure.n)
+    return maybe_expand(f, structure.n)
 
 
 def _frozen(x: np.ndarray) -> np.ndarray:

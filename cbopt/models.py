@@ -48,93 +48,11 @@ from ._shape_numeric import controls_numeric as controls_numeric
 from ._shape_numeric import shape_controls_numeric as shape_controls_numeric
 from ._shape_numeric import shape_numeric as shape_numeric
 from ._shape_numeric import similarity_shape_numeric as similarity_shape_numeric
+from ._structure import GraphStructure as GraphStructure
+from ._structure import maybe_expand
+from ._structure import tree_prefix_sum as tree_prefix_sum
 from .angles import wrap_smooth
 from .graph import PursuitGraph
-
-_EXPAND_LIMIT = 64  # expand MX to SX below this size (SX VM wins only for small n)
-
-
-@dataclass(frozen=True)
-class GraphStructure:
-    """The integer structure of a graph that the symbolic models depend on.
-
-    Attributes
-    ----------
-    targets : tuple of int
-        ``targets[i]`` is the index of agent i's target.
-    component : tuple of int
-        Component index of each agent.
-    references : tuple of int
-        Reference agent index of each component.
-    """
-
-    targets: tuple[int, ...]
-    component: tuple[int, ...]
-    references: tuple[int, ...]
-
-    @classmethod
-    def of(cls, graph: PursuitGraph) -> GraphStructure:
-        """Extract the structure of `graph`."""
-        return cls(
-            tuple(graph.targets),
-            tuple(graph.component_of),
-            tuple(c.reference for c in graph.components),
-        )
-
-    @property
-    def n(self) -> int:
-        """Number of agents."""
-        return len(self.targets)
-
-    @property
-    def n_components(self) -> int:
-        """Number of weakly connected components."""
-        return len(self.references)
-
-    @cached_property
-    def free(self) -> np.ndarray:
-        """Agents whose similarity coordinate ``w`` is a state (not ref or its target)."""
-        fixed = set(self.references) | {self.targets[r] for r in self.references}
-        return np.array([i for i in range(self.n) if i not in fixed], dtype=int)
-
-    @cached_property
-    def tree_parent(self) -> np.ndarray:
-        """Parent of each agent in the tree that cuts every reference arc.
-
-        Reference agents are their own parent; every other agent's parent is its
-        target, so following parents from any agent reaches its reference.
-        """
-        parent = np.asarray(self.targets, dtype=int).copy()
-        refs = np.asarray(self.references, dtype=int)
-        parent[refs] = refs
-        return parent
-
-
-def tree_prefix_sum(values: ca.MX | np.ndarray, parent: np.ndarray) -> ca.MX | np.ndarray:
-    """Sum `values` along each agent's path to its root, by pointer jumping.
-
-    ``out[i] = values[i] + values[parent[i]] + ...`` up to (excluding) the root,
-    whose own value must be zero. Works on numpy arrays and on MX column
-    vectors (or 2 x n MX rows summed column-wise) in ``ceil(log2(depth))``
-    vectorised rounds: no Python loop over agents.
-    """
-    anc = parent.copy()
-    out = values
-    while True:
-        if isinstance(out, np.ndarray):
-            out = out + out[..., anc]
-        elif out.size1() == 1 or out.size2() == 1:
-            out = out + out[anc.tolist()]
-        else:
-            out = out + out[:, anc.tolist()]
-        new = anc[anc]
-        if np.array_equal(new, anc):
-            return out
-        anc = new
-
-
-def _maybe_expand(f: ca.Function, n: int) -> ca.Function:
-    return f.expand() if n <= _EXPAND_LIMIT else f
 
 
 def _columns(x: ca.MX, n: int) -> tuple[ca.MX, ca.MX, ca.MX]:
@@ -183,7 +101,7 @@ class CBModel:
         """Full closed-loop model ``(x[3n], p[2n]) -> xdot[3n]`` (paper eqs. 1, 6)."""
         x, p, xdot, _, _ = self._full_expressions()
         f = ca.Function("cb_dynamics", [x, p], [xdot], ["x", "p"], ["xdot"])
-        return _maybe_expand(f, self.n)
+        return maybe_expand(f, self.n)
 
     @cached_property
     def hoisted_dynamics(self) -> ca.Function:
@@ -203,13 +121,13 @@ class CBModel:
         x, p, xdot, _, _ = self._full_expressions()
         jac = ca.jacobian(xdot, x)
         f = ca.Function("cb_dynamics_jac", [x, p], [jac], ["x", "p"], ["jac_xdot_x"])
-        return _maybe_expand(f, self.n)
+        return maybe_expand(f, self.n)
 
     @cached_property
     def controls(self) -> ca.Function:
         """CB steering ``(x, p) -> u[n]`` (paper eq. 6)."""
         x, p, _, u, _ = self._full_expressions()
-        return _maybe_expand(ca.Function("cb_controls", [x, p], [u], ["x", "p"], ["u"]), self.n)
+        return maybe_expand(ca.Function("cb_controls", [x, p], [u], ["x", "p"], ["u"]), self.n)
 
     @cached_property
     def shape(self) -> ca.Function:
@@ -217,7 +135,7 @@ class CBModel:
         x, _, _, _, a = self._full_expressions()
         kappa, theta = ca.atan2(a.sin_kappa, a.cos_kappa), ca.atan2(a.sin_theta, a.cos_theta)
         f = ca.Function("cb_shape", [x], [kappa, theta, a.rho], ["x"], ["kappa", "theta", "rho"])
-        return _maybe_expand(f, self.n)
+        return maybe_expand(f, self.n)
 
     # ------------------------------------------------------------- shape dynamics
     @cached_property
@@ -249,7 +167,7 @@ class CBModel:
             ["kappa", "theta", "rho", "p"],
             ["kappa_dot", "theta_dot", "rho_dot"],
         )
-        return _maybe_expand(f, n)
+        return maybe_expand(f, n)
 
     def _manifold_expressions(self, lengths: str):
         """Symbols theta, lengths, alpha and the manifold rates (`cbopt._law`)."""
@@ -284,7 +202,7 @@ class CBModel:
             ["theta", "rho", "alpha"],
             ["theta_dot", "rho_dot"],
         )
-        return _maybe_expand(f, self.n)
+        return maybe_expand(f, self.n)
 
     def _pure_shape_expressions(self):
         st = self.structure
@@ -311,7 +229,7 @@ class CBModel:
             ["theta", "rho_tilde", "alpha"],
             ["theta_dot", "rho_tilde_dot", "lambda_dot"],
         )
-        return _maybe_expand(f, self.n)
+        return maybe_expand(f, self.n)
 
     # ------------------------------------------------------ similarity coordinates
     def _w_full(self, w: ca.MX) -> ca.MX:
@@ -365,7 +283,7 @@ class CBModel:
             ["w", "alpha"],
             ["w_dot", "lambda_dot", "omega"],
         )
-        return _maybe_expand(f, self.n)
+        return maybe_expand(f, self.n)
 
     @cached_property
     def similarity_jacobian(self) -> ca.Function:
@@ -382,7 +300,7 @@ class CBModel:
             ["w", "alpha"],
             ["jac_w", "jac_alpha"],
         )
-        return _maybe_expand(f, self.n)
+        return maybe_expand(f, self.n)
 
     @cached_property
     def pure_shape_jacobian(self) -> ca.Function:
@@ -401,7 +319,7 @@ class CBModel:
             ["theta", "rho_tilde", "alpha"],
             ["jac_state", "jac_alpha"],
         )
-        return _maybe_expand(f, self.n)
+        return maybe_expand(f, self.n)
 
     @cached_property
     def similarity_shape(self) -> ca.Function:
@@ -418,7 +336,7 @@ class CBModel:
             ["w", "alpha"],
             ["theta", "rho_tilde", "heading"],
         )
-        return _maybe_expand(f, self.n)
+        return maybe_expand(f, self.n)
 
     @cached_property
     def similarity_from_full(self) -> ca.Function:
@@ -442,7 +360,7 @@ class CBModel:
         wx, wy = (zx * ddx + zy * ddy) / den, (zy * ddx - zx * ddy) / den
         free = st.free.tolist()
         w = ca.horzcat(take(wx, free), take(wy, free)).T if free else ca.MX(2, 0)
-        return _maybe_expand(ca.Function("cb_w_from_x", [x], [w], ["x"], ["w"]), n)
+        return maybe_expand(ca.Function("cb_w_from_x", [x], [w], ["x"], ["w"]), n)
 
     # -------------------------------------------------------- state from shape
     @cached_property
@@ -488,7 +406,7 @@ class CBModel:
             ["kappa", "theta", "rho", "frame"],
             ["x", "closure"],
         )
-        return _maybe_expand(f, n)
+        return maybe_expand(f, n)
 
 
 @functools.lru_cache(maxsize=64)

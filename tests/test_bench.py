@@ -95,13 +95,13 @@ def test_matched_accuracy_loosens_the_baseline_until_it_is_no_more_accurate():
         FIG2B_GRAPH,
         _final_error,
         _matched_accuracy,
-        _solve_ivp_runner,
+        solve_ivp_runner,
     )
     from cbopt.initial import manifold_state
 
     s = cb_system(FIG2B_GRAPH, FIG2B_ALPHA)
     x0, t = manifold_state(s, seed=0), np.linspace(0.0, 5.0, 6)
-    ref = _solve_ivp_runner(s, x0, t, "DOP853", 1e-12, 1e-12, numpy_rhs)().y[:, -1]
+    ref = solve_ivp_runner(s, x0, t, "DOP853", 1e-12, 1e-12, numpy_rhs)().y[:, -1]
     ref = ref.reshape(4, 3)[:, :2]
     tols = (1e-8, 1e-10)
     # a cbopt error 100x the baseline's: the baseline is loosened until it matches
@@ -111,7 +111,7 @@ def test_matched_accuracy_loosens_the_baseline_until_it_is_no_more_accurate():
     err = float(re.search(r"\(error (\S+) >=", note).group(1))
     assert loose > 1e-8 and err >= 1e-8
     # independent: that tolerance really gives at least cbopt's error
-    sol = _solve_ivp_runner(s, x0, t, "DOP853", loose, 1e-10 * loose / 1e-8, numpy_rhs)()
+    sol = solve_ivp_runner(s, x0, t, "DOP853", loose, 1e-10 * loose / 1e-8, numpy_rhs)()
     assert _final_error(sol.y[:, -1].reshape(4, 3)[:, :2], ref) >= 1e-8
     # a baseline already no more accurate than cbopt is the matched comparison
     secs, note = _matched_accuracy(s, x0, t, "DOP853", tols, (1e-6, 1e-8), ref, 1, numpy_rhs)

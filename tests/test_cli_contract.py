@@ -130,9 +130,9 @@ def test_every_verb_checks_its_outputs_first(capsys, tmp_path, no_work, argv, fr
 
 
 def test_suffixes_match_the_figure_writers():
-    from cbopt.plotting._style import _FIGURE_SUFFIXES
+    from cbopt.plotting._style import FIGURE_SUFFIXES
 
-    assert cli_common.FIGURE_SUFFIXES == _FIGURE_SUFFIXES
+    assert cli_common.FIGURE_SUFFIXES == FIGURE_SUFFIXES
 
 
 # --- sizes: estimated up front -------------------------------------------------------------

@@ -27,7 +27,7 @@ from PIL import Image
 from cbopt import cb_system, random_state, simulate
 from cbopt._progress import progress_reporter
 from cbopt.plotting import animation
-from cbopt.plotting._style import _new_figure, _save_figure
+from cbopt.plotting._style import new_figure, save_figure
 from cbopt.plotting.trajectories import plot_trajectory
 
 FIG2B = ("1>2,2>3,3>1,4>1", [math.pi / 3, math.pi / 4, 5 * math.pi / 12, math.pi / 6])
@@ -150,12 +150,12 @@ def test_indexer_is_exact_on_palette_colours_and_nearest_elsewhere():
 # ------------------------------------------------------------------------ PNGs
 def test_png_writer_gives_the_pixels_of_savefig(circling, tmp_path):
     def figure():
-        fig = _new_figure((7.0, 5.5))
+        fig = new_figure((7.0, 5.5))
         plot_trajectory(circling, fig.add_subplot(), title="Fig 2b")
         return fig
 
     figure().savefig(tmp_path / "savefig.png", dpi=150)
-    out = _save_figure(figure(), tmp_path / "fast.png")
+    out = save_figure(figure(), tmp_path / "fast.png")
     with Image.open(tmp_path / "savefig.png") as a, Image.open(out) as b:
         assert a.size == b.size == (1050, 825)
         assert round(b.info["dpi"][0]) == 150

@@ -30,6 +30,7 @@ from .core import (
     format_notes,
     format_table,
     log,
+    single_threaded,
     time_alternating,
 )
 from .placement import bench_placement_rows
@@ -121,7 +122,7 @@ def run_benchmarks(
     log(progress, "cbopt benchmarks (ratio = baseline / cbopt, > 1: cbopt faster)")
     log(progress, "  " + ", ".join(f"{k} {v}" for k, v in environment().items()))
     results: list[BenchResult] = []
-    with simulation._single_threaded():  # honest baselines: no threaded BLAS
+    with single_threaded():  # honest baselines: no threaded BLAS
         for section in SUITES:
             log(progress, f"{section.__module__.rsplit('.', 1)[-1]} benchmarks")
             results.extend(section(quick, targets, progress))

@@ -13,8 +13,17 @@ from ..initial import manifold_state, on_manifold
 from ..pools import process_pool
 from ..simulate import simulate
 from ..system import CBSystem, cb_system
-from .core import BenchmarkError, BenchResult, fmt_s, log_result, summarise, time_alternating
-from .simulation import FIG2B_ALPHA, FIG2B_GRAPH, _single_threaded, _solve_ivp_runner, numpy_rhs
+from .core import (
+    BenchmarkError,
+    BenchResult,
+    fmt_s,
+    log_result,
+    single_threaded,
+    summarise,
+    time_alternating,
+)
+from .rhs import numpy_rhs
+from .simulation import FIG2B_ALPHA, FIG2B_GRAPH, solve_ivp_runner
 
 
 def fig2b_cases(cases: int, seed: int = 0, jitter: float = 0.02, spread: float = 0.05):
@@ -45,13 +54,13 @@ def fig2b_cases(cases: int, seed: int = 0, jitter: float = 0.02, spread: float =
 def _stacked_scipy(graph: PursuitGraph, alpha, x0, t, method: str):
     """One solve_ivp over every case stacked into one system (numpy RHS)."""
     big = CBSystem(stacked_graph(graph, x0.shape[0]), tuple(alpha.reshape(-1)), (1.0,) * alpha.size)
-    return _solve_ivp_runner(big, x0.reshape(-1), t, method, 1e-8, 1e-10, numpy_rhs)
+    return solve_ivp_runner(big, x0.reshape(-1), t, method, 1e-8, 1e-10, numpy_rhs)
 
 
 def _reference(graph: PursuitGraph, alpha, x0, t) -> np.ndarray:
     """Final positions (n, 2) of one case by solve_ivp DOP853 at rtol = atol = 1e-12."""
     system = CBSystem(graph, tuple(alpha), (1.0,) * graph.n)
-    sol = _solve_ivp_runner(system, x0, t, "DOP853", 1e-12, 1e-12, numpy_rhs)()
+    sol = solve_ivp_runner(system, x0, t, "DOP853", 1e-12, 1e-12, numpy_rhs)()
     return sol.y[:, -1].reshape(graph.n, 3)[:, :2]
 
 
@@ -84,7 +93,7 @@ def bench_batch(
     def run_cbopt():
         return simulate_batch(system, x0, t, alpha=alpha)
 
-    with _single_threaded():
+    with single_threaded():
         t0 = time.perf_counter()
         res = run_cbopt()
         cold = time.perf_counter() - t0

@@ -8,6 +8,7 @@ met``); `time_alternating` runs cbopt and its baseline in ABBA order;
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import time
 from collections.abc import Callable, Sequence
@@ -181,3 +182,12 @@ def format_table(results: Sequence[BenchResult]) -> str:
 def format_notes(results: Sequence[BenchResult]) -> str:
     """A Markdown list of each benchmark's note (accuracy, rates, matched ratios)."""
     return "\n".join(f"- **{r.name}**, n = {r.n}: {r.note}" for r in results if r.note)
+
+
+def single_threaded():
+    """Limit BLAS/OpenMP pools to one thread (honest scipy baselines), if possible."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl is a dev dependency
+        return contextlib.nullcontext()
+    return threadpool_limits(1)

@@ -12,11 +12,11 @@ Benchmarks
     2 s at 100,000 (the performance issue).
 ``placement_search``
     `place_agents` with the parent search (greedy nearest-ahead plus improvement passes)
-    and separation, as `cbopt.placement.bench_placement` sets it up, cold. Budget 1 s at
+    and separation (`search_case`), cold. Budget 1 s at
     n = 1000.
 
 Baseline of both: what a user writes without the many-agent NLP, a Python loop of one
-cached 1-D IPOPT placement per agent (``_solve_1d``, started at the exact bearing) with
+cached 1-D IPOPT placement per agent (``solve_1d``, started at the exact bearing) with
 the same parents, on at most `base_n` agents and scaled linearly to n (the note says
 when). Before timing, the loop's bearings must match cbopt's within 1e-7 rad and cbopt
 must report success (`BenchmarkError` otherwise).
@@ -24,8 +24,7 @@ must report success (`BenchmarkError` otherwise).
 
 from __future__ import annotations
 
-import contextlib
-import io
+import functools
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -71,7 +70,7 @@ def fixed_case(n: int, seed: int = 0) -> tuple[CBSystem, dict, dict]:
 
 
 def search_case(n: int, seed: int = 0) -> tuple[CBSystem, list, float]:
-    """`bench_placement`'s case: jittered evenly spaced lags; returns the separation."""
+    """The ``placement`` rows' case: jittered evenly spaced lags; returns the separation."""
     system = fig2b_cycle()
     rng = np.random.default_rng(seed)
     step = TWO_PI / (n + 1)
@@ -84,7 +83,7 @@ def search_case(n: int, seed: int = 0) -> tuple[CBSystem, list, float]:
 
 def loop_of_1d(system: CBSystem, requests: Mapping, parents: Mapping) -> dict:
     """The baseline: one 1-D placement NLP per agent, in a Python loop (bearings, rad)."""
-    from ..placement.common import EDGE, _solve_1d
+    from ..placement._common import EDGE, solve_1d
 
     station = {lab: st.lag_ref for lab, st in circling(system).stations.items()}
     station |= requests  # a new parent is taken at its requested station
@@ -93,7 +92,7 @@ def loop_of_1d(system: CBSystem, requests: Mapping, parents: Mapping) -> dict:
     for lab, tgt in requests.items():
         r = float(np.mod(tgt - station[parents[lab]], TWO_PI))
         p = [r, 0.0, ar, 0.0, MIN_MARGIN, 0.0]
-        out[lab] = _solve_1d("circling", [r / 2], p, EDGE, math.pi - EDGE, MIN_MARGIN)[0]
+        out[lab] = solve_1d("circling", [r / 2], p, EDGE, math.pi - EDGE, MIN_MARGIN)[0]
     return out
 
 
@@ -212,29 +211,36 @@ def _seconds(fn: Callable) -> float:
 
 
 def bench_placement_rows(sizes: Sequence[int], progress: bool = True) -> list[BenchResult]:
-    """Station placement time against agent count (one NLP vs a loop of 1-D NLPs).
+    """``placement`` rows: one NLP vs a loop of 1-D NLPs, against agent count.
 
-    Wraps `cbopt.placement.bench_placement` (cold build included, parent search,
-    min_margin 0.1, separation) as `BenchResult` rows; one run per size.
+    `search_case` (jittered evenly spaced lags, parent search, ``min_margin = 0.1``,
+    separation a quarter of the spacing), cold (solver caches cleared); the baseline
+    places the same agents with cbopt's parents, one 1-D NLP each, no separation.
+    One run per size.
     """
-    from ..placement import bench_placement
+    from ..placement import clear_solver_caches, place_agents
 
-    with contextlib.redirect_stdout(io.StringIO()):
-        rows = bench_placement(tuple(sizes))
     out = []
-    for r in rows:
-        res = BenchResult(
+    for n in sizes:
+        system, requests, sep = search_case(n)
+        clear_solver_caches()
+        t0 = time.perf_counter()
+        res = place_agents(system, requests, min_margin=MIN_MARGIN, min_separation=sep)
+        total = time.perf_counter() - t0
+        chosen = {lab: a.pursues for lab, a in res.agents.items()}
+        loop = _seconds(functools.partial(loop_of_1d, system, dict(requests), chosen))
+        row = BenchResult(
             "placement",
             "loop of per-agent 1-D NLPs (no separation)",
-            int(r["k"]),
-            float(r["total_s"]),
-            float(r["loop_s"]),
-            float(r["ratio"]),
-            note=f"build {r['build_s']:.3f} s, solve {r['solve_s']:.3f} s, "
-            f"{r['iterations']} IPOPT iterations, {r['status']}",
+            int(n),
+            total,
+            loop,
+            loop / total,
+            note=f"build {res.stats['build_time']:.3f} s, solve {res.stats['solver_time']:.3f} s, "
+            f"{res.stats['iterations']} IPOPT iterations, {res.stats['status']}",
         )
-        log_result(progress, res)
-        out.append(res)
+        log_result(progress, row)
+        out.append(row)
     return out
 
 

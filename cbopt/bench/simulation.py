@@ -5,7 +5,7 @@ numerically *before* timing anything (a `BenchmarkError` otherwise), then times
 the two alternately (ABBA order) over several repeats and reports medians, the
 min/max spread and the ratio ``baseline_s / cbopt_s`` (> 1: cbopt is faster).
 The baseline RHS `numpy_rhs` and the RHS benchmarks (``model_build_rhs``,
-``rhs_eval``) live in `cbopt.bench.rhs` and are re-exported here; `suite`
+``rhs_eval``) live in `cbopt.bench.rhs`; `suite`
 runs both sections.
 
 Benchmarks
@@ -30,7 +30,6 @@ CVODES (serial N_Vector) use one core. Run ``python -m cbopt.bench [--quick]``.
 
 from __future__ import annotations
 
-import contextlib
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
@@ -42,15 +41,16 @@ from ..initial import manifold_state, on_manifold
 from ..models import CBModel, GraphStructure
 from ..simulate import simulate
 from ..system import CBSystem, cb_system
-from .core import BenchmarkError, BenchResult, fmt_s, log_result, summarise, time_alternating
-
-# the baseline RHS and RHS benchmarks moved to cbopt.bench.rhs; re-exported here
-from .rhs import RHS as RHS
-from .rhs import _check_rhs as _check_rhs
-from .rhs import _rhs_case as _rhs_case
-from .rhs import bench_model_build as bench_model_build
-from .rhs import bench_rhs_eval as bench_rhs_eval
-from .rhs import numpy_rhs as numpy_rhs
+from .core import (
+    BenchmarkError,
+    BenchResult,
+    fmt_s,
+    log_result,
+    single_threaded,
+    summarise,
+    time_alternating,
+)
+from .rhs import RHS, bench_model_build, bench_rhs_eval, numpy_rhs
 
 FIG2B_GRAPH = "1>2,2>3,3>1,4>1"
 FIG2B_ALPHA = (np.pi / 3, np.pi / 4, 5 * np.pi / 12, np.pi / 6)  # paper Fig 2b, circling
@@ -73,7 +73,7 @@ def circling_state(system: CBSystem, perturbation: float = 0.05, seed: int = 0) 
     return on_manifold(system, np.column_stack([pos, np.zeros(n)]).reshape(-1))
 
 
-def _solve_ivp_runner(system: CBSystem, x0, timepts, method, rtol, atol, rhs: RHS):
+def solve_ivp_runner(system: CBSystem, x0, timepts, method, rtol, atol, rhs: RHS):
     """A closure running solve_ivp with `rhs` on `system`; it returns the solution."""
     from scipy.integrate import solve_ivp  # dev dependency, only needed here
 
@@ -109,15 +109,6 @@ def _check_final(what: str, traj, sol, tol: float) -> float:
             f"{what}: final positions of cbopt and the baseline differ by {diff:.3g} > {tol:g}"
         )
     return diff
-
-
-def _single_threaded():
-    """Limit BLAS/OpenMP pools to one thread (honest scipy baselines), if possible."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - threadpoolctl is a dev dependency
-        return contextlib.nullcontext()
-    return threadpool_limits(1)
 
 
 def _final_error(final_positions: np.ndarray, reference: np.ndarray | None) -> float:
@@ -193,17 +184,17 @@ def bench_simulate(
     def run_cbopt():
         return simulate(system, x0, timepts, rtol=rtol, atol=atol)
 
-    with _single_threaded():
+    with single_threaded():
         t0 = time.perf_counter()
         traj = run_cbopt()
         cold = time.perf_counter() - t0
         ref = None
         if reference:
-            ref_run = _solve_ivp_runner(system, x0, timepts, "DOP853", 1e-12, 1e-12, baseline_rhs)
+            ref_run = solve_ivp_runner(system, x0, timepts, "DOP853", 1e-12, 1e-12, baseline_rhs)
             ref = ref_run().y[:, -1].reshape(n, 3)[:, :2]
         runners, first, nfev, errors = [], [], {}, {}
         for m in methods:
-            run = _solve_ivp_runner(system, x0, timepts, m, rtol, atol, baseline_rhs)
+            run = solve_ivp_runner(system, x0, timepts, m, rtol, atol, baseline_rhs)
             t1 = time.perf_counter()
             sol = run()
             t2 = time.perf_counter()
@@ -262,7 +253,7 @@ def _matched_accuracy(system, x0, timepts, method, tols, errors, ref, repeats, r
     n = system.n
     for k in (1, 2, 3):
         loose = (rtol * 10.0**k, atol * 10.0**k)
-        run = _solve_ivp_runner(system, x0, timepts, method, *loose, rhs)
+        run = solve_ivp_runner(system, x0, timepts, method, *loose, rhs)
         err = _final_error(run().y[:, -1].reshape(n, 3)[:, :2], ref)
         if err >= err_cb:
             (t,) = time_alternating([run], repeats)

@@ -140,7 +140,7 @@ def centre(alpha_ref: float, sign: int = 1) -> Centre | None:
     )
 
 
-def _separatrix_tau(theta0: float, sigma: float, sign: int, rho_tilde: float = 0.0) -> float:
+def separatrix_tau(theta0: float, sigma: float, sign: int, rho_tilde: float = 0.0) -> float:
     """Tau at which the E = 0 orbit from theta0 reaches `rho_tilde` (0: collision).
 
     On ``E = 0``: ``rho_tilde = (1 + sign sin theta)/sigma`` and ``theta' = -sign sigma``
@@ -153,7 +153,7 @@ def _separatrix_tau(theta0: float, sigma: float, sign: int, rho_tilde: float = 0
 
 # --------------------------------------------------------------- the set-up
 @dataclass(frozen=True)
-class _Setup:
+class BranchSetup:
     """Validated indices and the circling values that b's equations see."""
 
     b: int
@@ -185,7 +185,7 @@ def _upstream(system: CBSystem, b: int) -> tuple[CBSystem, list[int]]:
 
 
 @functools.lru_cache(maxsize=128)
-def _setup(system: CBSystem, label: Label) -> _Setup:
+def branch_setup(system: CBSystem, label: Label) -> BranchSetup:
     g = system.graph
     b = g.index(label)
     if g.tier[b] == 0:
@@ -215,7 +215,7 @@ def _setup(system: CBSystem, label: Label) -> _Setup:
     ref = g.components[g.component_of[b]].reference
     j = g.targets[b]
     arc = line_of_sight_rate(math.sin(alpha[j]), math.sin(theta[j]), 1.0 / rho[j])
-    return _Setup(b, j, sign, float(wrap(alpha[ref])), tuple(theta), tuple(rho), arc)
+    return BranchSetup(b, j, sign, float(wrap(alpha[ref])), tuple(theta), tuple(rho), arc)
 
 
 @functools.lru_cache(maxsize=128)
@@ -253,7 +253,7 @@ def branch_dynamics_2d(system: CBSystem, label: Label) -> ca.Function:
     >>> f([0.0, 0.5]).T  # theta' = 1/0.5 - 2 sin(pi/3), rho' = -cos(0)
     DM([[0.267949, -1]])
     """
-    st = _setup(system, label)
+    st = branch_setup(system, label)
     z = ca.SX.sym("z", 2)
     theta = ca.SX(ca.DM(st.theta_eq))
     rho = ca.SX(ca.DM(st.rho_eq))

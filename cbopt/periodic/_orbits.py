@@ -26,12 +26,12 @@ from ..graph import Label
 from ..simulate import IntegratorMethod
 from ..system import CBSystem
 from ._dynamics import (
-    _separatrix_tau,
-    _Setup,
-    _setup,
+    BranchSetup,
     branch_dynamics_2d,
+    branch_setup,
     centre,
     conserved_quantity,
+    separatrix_tau,
 )
 
 KINDS = ("libration", "rotation", "separatrix")
@@ -298,7 +298,7 @@ def orbit_through(
     >>> o.kind, o.winding, round(o.period_tau, 4)
     ('libration', 0, 5.136)
     """
-    st = _setup(system, label)
+    st = branch_setup(system, label)
     theta0, rho0 = float(wrap(float(theta0))), float(rho_tilde0)
     if not (math.isfinite(theta0) and math.isfinite(rho0) and rho0 > 0):
         raise ParameterError(f"need finite theta0 and rho_tilde0 > 0, got {theta0}, {rho0}")
@@ -363,7 +363,7 @@ def orbit_through(
     )
 
 
-def _start_energy(theta0: float, rho0: float, st: _Setup) -> float:
+def _start_energy(theta0: float, rho0: float, st: BranchSetup) -> float:
     """The conserved quantity at the start; refused where it overflows."""
     with np.errstate(over="ignore", invalid="ignore"):
         e0 = float(conserved_quantity(theta0, rho0, st.alpha_ref, st.sign))
@@ -432,10 +432,10 @@ class _Result:
         )
 
 
-def _separatrix(flow: _Flow, z0, st: _Setup, rho_stop: float, samples: int, res: _Result):
+def _separatrix(flow: _Flow, z0, st: BranchSetup, rho_stop: float, samples: int, res: _Result):
     sigma, sign = st.sigma, st.sign
-    t_c = _separatrix_tau(z0[0], sigma, sign)
-    t_end = _separatrix_tau(z0[0], sigma, sign, rho_stop) if sigma * rho_stop < 2 else 0.0
+    t_c = separatrix_tau(z0[0], sigma, sign)
+    t_end = separatrix_tau(z0[0], sigma, sign, rho_stop) if sigma * rho_stop < 2 else 0.0
     zs = z0[None, :]
     if t_end > 0.0:
         zs = np.vstack([z0, flow.run(z0, t_end, _sample_grid(samples))])

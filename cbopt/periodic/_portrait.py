@@ -15,11 +15,11 @@ import numpy as np
 from ..errors import ParameterError
 from ..graph import Label
 from ..system import CBSystem
-from ._dynamics import _Setup, _setup, branch_dynamics_2d, centre, conserved_quantity
+from ._dynamics import BranchSetup, branch_dynamics_2d, branch_setup, centre, conserved_quantity
 from ._orbits import orbit_through
 
 
-def _default_starts(st: _Setup, k: int, rho_range: tuple[float, float]):
+def _default_starts(st: BranchSetup, k: int, rho_range: tuple[float, float]):
     """k starting points on the fixed line theta = sign pi/2 (levels of E)."""
     line, sigma = st.sign * math.pi / 2, st.sigma
     if sigma > 0:
@@ -87,7 +87,7 @@ def phase_portrait(
     >>> pp["dtheta"].shape, pp["orbits"][0].kind
     ((5, 5), 'libration')
     """
-    st = _setup(system, label)
+    st = branch_setup(system, label)
     if n < 2 or not (0 < rho_range[0] < rho_range[1]) or not theta_range[0] < theta_range[1]:
         raise ParameterError("need n >= 2, 0 < rho_min < rho_max and theta_min < theta_max")
     th = np.linspace(*theta_range, n)

@@ -69,7 +69,8 @@ Design
   carries the new `CBSystem`.
 """
 
-from .common import branch_values as branch_values
+from ._caches import clear_solver_caches as clear_solver_caches
+from ._common import branch_values as branch_values
 from .many import cover as cover
 from .many import place_agents as place_agents
 from .results import AgentTable as AgentTable
@@ -80,5 +81,3 @@ from .results import Placement as Placement
 from .single import place_agent as place_agent
 from .single import place_pure_shape as place_pure_shape
 from .single import place_rectilinear as place_rectilinear
-from .timing import bench_placement as bench_placement
-from .timing import clear_solver_caches as clear_solver_caches

@@ -33,8 +33,19 @@ from types import SimpleNamespace
 import casadi as ca
 import numpy as np
 
-from .common import _CA, _NP, _OK, EDGE, EXACT, TWO_PI, _Circle, _ipopt, _lag_error, _margin
-from .common import _rh_rows as rh_rows
+from ._common import (
+    CA_OPS,
+    EDGE,
+    EXACT,
+    NP_OPS,
+    SOLVED,
+    TWO_PI,
+    Circle,
+    branch_margin,
+    ipopt_options,
+    lag_error,
+    rh_rows,
+)
 
 MARGIN_TOL = 1e-7  # a margin this far below min_margin still counts as met (1/tau)
 _WARM = {"ipopt.mu_init": 1e-8, "ipopt.constr_mult_init_max": 0.0}
@@ -54,9 +65,9 @@ def _separable_solver(k: int, thread: int) -> tuple[ca.Function, float]:
     a, p = ca.MX.sym("alpha", k), ca.MX.sym("p", k + 2)
     r, ar, m = p[:k], p[k], p[k + 1]
     f = ca.sum1(1 - ca.cos(2 * ca.sign(ca.sin(ar)) * a - r))
-    h1, h2 = rh_rows(_CA, a, ar, 0.0, m)
+    h1, h2 = rh_rows(CA_OPS, a, ar, 0.0, m)
     nlp = {"x": a, "p": p, "f": f, "g": ca.vertcat(h1, h2)}
-    solver = ca.nlpsol("place_fixed", "ipopt", nlp, _ipopt(1e-10) | _WARM)
+    solver = ca.nlpsol("place_fixed", "ipopt", nlp, ipopt_options(1e-10) | _WARM)
     return solver, time.perf_counter() - start
 
 
@@ -110,7 +121,7 @@ def relative_lags(lag_ref_e: np.ndarray, tgt: np.ndarray, parent: np.ndarray) ->
     return np.mod(tgt - station[parent], TWO_PI)
 
 
-def solve_fixed(circ: _Circle, rel: np.ndarray, m: float | None) -> SimpleNamespace:
+def solve_fixed(circ: Circle, rel: np.ndarray, m: float | None) -> SimpleNamespace:
     """Solve the separable NLP for the relative lags `rel`; bearings in radians."""
     k = len(rel)
     solver, build, cached = separable_solver(k)
@@ -138,7 +149,7 @@ def solve_fixed(circ: _Circle, rel: np.ndarray, m: float | None) -> SimpleNamesp
     return SimpleNamespace(
         alpha=alpha,
         status=st["return_status"],
-        converged=st["return_status"] in _OK,
+        converged=st["return_status"] in SOLVED,
         iterations=int(st["iter_count"]),
         time=secs,
         build=build,
@@ -167,7 +178,7 @@ def chain_stations(lag_ref_e: np.ndarray, parent: np.ndarray, lag: np.ndarray) -
     raise RuntimeError("chain_stations: the parents form a cycle")  # rejected on input
 
 
-def check(circ: _Circle, lag_ref_e, parent, alpha, tgt, m: float | None) -> SimpleNamespace:
+def check(circ: Circle, lag_ref_e, parent, alpha, tgt, m: float | None) -> SimpleNamespace:
     """Closed-form check of every placed agent (numpy, vectorised).
 
     Returns the lag behind the parent and behind the reference (rad), the wrapped error
@@ -180,9 +191,9 @@ def check(circ: _Circle, lag_ref_e, parent, alpha, tgt, m: float | None) -> Simp
     exists = finite & (a > 0.5 * EDGE) & (a < math.pi - 0.5 * EDGE)
     lag = np.mod(2 * a, TWO_PI)
     lag_ref = chain_stations(lag_ref_e, parent, lag)
-    err = np.where(exists, _lag_error(lag_ref, tgt), math.pi)
+    err = np.where(exists, lag_error(lag_ref, tgt), math.pi)
     with np.errstate(all="ignore"):
-        margin = np.where(exists, _margin(_NP, a * s, circ.alpha_ref, 0.0), -np.inf)
+        margin = np.where(exists, branch_margin(NP_OPS, a * s, circ.alpha_ref, 0.0), -np.inf)
     stable = np.ones(len(a), dtype=bool) if m is None else margin >= m - MARGIN_TOL
     on = err <= EXACT
     return SimpleNamespace(

@@ -15,17 +15,17 @@ import numpy as np
 from ..errors import CBoptError, GraphError, ParameterError
 from ..graph import Label, PursuitGraph
 from ..system import CBSystem
-from .common import TWO_PI, _Circle
+from ._common import TWO_PI, Circle
 
 
 def parse_requests(
-    circ: _Circle, system: CBSystem, requests: Mapping | Sequence
+    circ: Circle, system: CBSystem, requests: Mapping | Sequence
 ) -> tuple[list, np.ndarray]:
     """New labels and target lags behind the reference agent (radians, in [0, 2 pi)).
 
     Parameters
     ----------
-    circ : _Circle
+    circ : Circle
         The collective's circling equilibrium.
     system : CBSystem
     requests : mapping or sequence

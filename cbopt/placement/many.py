@@ -17,25 +17,25 @@ from ..equilibria import circling
 from ..errors import ParameterError
 from ..graph import Label, PursuitGraph
 from ..system import CBSystem
-from .common import (
-    _CA,
-    _NP,
-    _OK,
+from ._common import (
+    CA_OPS,
     EDGE,
     EXACT,
+    NP_OPS,
+    SOLVED,
     TWO_PI,
-    _Circle,
-    _circle,
-    _half_range,
-    _ipopt,
-    _lag_error,
-    _level,
-    _m,
-    _margin,
-    _rh_rows,
-    _small,
+    Circle,
+    branch_margin,
     branch_values,
+    circle_of,
     fa,
+    fmt_margin,
+    fmt_small,
+    half_range,
+    ipopt_options,
+    lag_error,
+    margin_level,
+    rh_rows,
 )
 from .fixed import (
     check,
@@ -73,12 +73,12 @@ def _multi_solver_for(n_total: int, pos: tuple, ppos: tuple, gaps: bool, thread:
     zn, zp = z[list(pos)], z[list(ppos)]
     f = ca.dot(w, 1 - ca.cos(zn - tgt)) - cover * gap
     link = zn - zp - 2 * ca.sign(ca.sin(ar)) * a + TWO_PI * nwrap
-    h1, h2 = _rh_rows(_CA, a, ar, 0.0, m)
+    h1, h2 = rh_rows(CA_OPS, a, ar, 0.0, m)
     rows = [link, h1, h2]
     if gaps:
         rows.append(ca.vertcat(z[1:] - z[:-1], z[0] + TWO_PI - z[n_total - 1]) - gap)
     nlp = {"x": ca.vertcat(z, a, gap), "p": p, "f": f, "g": ca.vertcat(*rows)}
-    solver = ca.nlpsol("place_many", "ipopt", nlp, _ipopt(1e-12))
+    solver = ca.nlpsol("place_many", "ipopt", nlp, ipopt_options(1e-12))
     return solver, time.perf_counter() - start
 
 
@@ -90,7 +90,7 @@ class _Layout:
     posof: np.ndarray  # agent -> position in the fixed cyclic order
 
 
-def _layout(circ: _Circle, graph: PursuitGraph, new_lags: np.ndarray) -> _Layout:
+def _layout(circ: Circle, graph: PursuitGraph, new_lags: np.ndarray) -> _Layout:
     n_e = graph.n - len(new_lags)
     lam = np.concatenate([[circ.lag_ref[lab] for lab in graph.labels[:n_e]], new_lags])
     is_new = np.arange(graph.n) >= n_e
@@ -110,7 +110,9 @@ def _choose(circ, lay, lam, m, rule, allow_chains, fixed) -> np.ndarray:
     allowed[:, n_e:] = earlier if allow_chains else False
     allowed &= (rel > 2 * EDGE) & (rel < TWO_PI - 2 * EDGE)
     with np.errstate(all="ignore"):
-        mar = np.where(allowed, _margin(_NP, circ.sense * rel / 2, circ.alpha_ref, 0.0), -np.inf)
+        mar = np.where(
+            allowed, branch_margin(NP_OPS, circ.sense * rel / 2, circ.alpha_ref, 0.0), -np.inf
+        )
     ok = mar >= (-np.inf if m is None else m + 1e-6)  # a buffer: no borderline parents
     score = np.where(ok, rel if rule == "nearest-ahead" else -mar, np.inf)
     choice = np.argmin(score, axis=1)
@@ -131,7 +133,7 @@ def _solve(circ, lay, parent, lam_init, tgt, w, cover, m, sep):
         n_total, tuple(pos.tolist()), tuple(ppos.tolist()), gaps_on
     )
     nwrap = (ppos > pos).astype(float)
-    a_lo, a_hi = _half_range(circ.sense)
+    a_lo, a_hi = half_range(circ.sense)
     z_lo, z_hi = np.full(n_total, -math.pi), np.full(n_total, 3 * math.pi)
     z_lo[lay.posof[:n_e]] = z_hi[lay.posof[:n_e]] = lay.lam0[:n_e]
     z0 = np.empty(n_total)
@@ -162,13 +164,13 @@ def _solve(circ, lay, parent, lam_init, tgt, w, cover, m, sep):
     z, alpha = x[:n_total], np.clip(x[n_total : n_total + k], a_lo, a_hi)
     gaps = np.diff(np.concatenate([z, [z[0] + TWO_PI]]))
     margin = branch_values(alpha, circ.alpha_ref)["margin"]
-    err = _lag_error(z[pos], tgt) * (w > 0)
+    err = lag_error(z[pos], tgt) * (w > 0)
     if gaps_on:
         smallest = float(gaps[pair].min()) if pair.any() else math.inf
     else:  # order not enforced: the gaps of the sorted stations (no requirement)
         ring = np.sort(np.mod(z, TWO_PI))
         smallest = float(np.diff(np.concatenate([ring, [ring[0] + TWO_PI]])).min())
-    ok = st["return_status"] in _OK
+    ok = st["return_status"] in SOLVED
     ok = ok and (m is None or margin.min() >= m - 1e-7) and (smallest >= sep - 1e-7 or not gaps_on)
     return SimpleNamespace(
         parent=parent,
@@ -245,7 +247,7 @@ def _finish(circ, lay, best, tried, sols, elapsed, tgt, m, sep, cover, extra) ->
     lag_ref = np.array([eq.stations[lab].lag_ref for lab in lay.labels])
     v = branch_values(best.alpha, circ.alpha_ref)
     lag = np.mod(v["lag"], TWO_PI)
-    err = _lag_error(lag_ref[n_e:], tgt) if not cover else np.zeros(k)
+    err = lag_error(lag_ref[n_e:], tgt) if not cover else np.zeros(k)
     agents = _table(lay.labels, n_e, best.parent, best.alpha, lag, lag_ref[n_e:], tgt, err, v)
     if cover:
         agents.columns["target_lag_ref"] = None
@@ -256,7 +258,7 @@ def _finish(circ, lay, best, tried, sols, elapsed, tgt, m, sep, cover, extra) ->
         head = "covered" if cover else f"placed {k} agents"
         message = (
             f"{head}: max lag error {float(err.max(initial=0)):.2g} rad, smallest margin "
-            f"{_m(float(v['margin'].min()))}, smallest gap {fa(smallest)}"
+            f"{fmt_margin(float(v['margin'].min()))}, smallest gap {fa(smallest)}"
         )
     else:
         message = _explain_many(circ, lay, best, err, m, sep, len(lag_ref))
@@ -281,7 +283,7 @@ def _finish(circ, lay, best, tried, sols, elapsed, tgt, m, sep, cover, extra) ->
 
 def _explain_many(circ, lay, sol, err, m, sep, n_total) -> str:
     parts = []
-    if sol.status not in _OK:
+    if sol.status not in SOLVED:
         parts.append(f"the NLP did not converge ({sol.status})")
     if sep > 0 and n_total * sep > TWO_PI + 1e-12:
         parts.append(
@@ -308,7 +310,7 @@ def _explain_many(circ, lay, sol, err, m, sep, n_total) -> str:
             why.append(f"margin >= {m:g} via {lay.labels[par]} allows lags {fa(lo)} to {fa(hi)}")
         if min(rel, TWO_PI - rel) < 1e-3 and err[j] < 1e-3:
             why.append(
-                f"it is {_small(min(rel, TWO_PI - rel))} from {lay.labels[par]}'s station: "
+                f"it is {fmt_small(min(rel, TWO_PI - rel))} from {lay.labels[par]}'s station: "
                 "alpha_b sits at the existence bound alpha_b = 0 (choose another parent)"
             )
         if par >= n_e and err[par - n_e] > EXACT:
@@ -316,9 +318,9 @@ def _explain_many(circ, lay, sol, err, m, sep, n_total) -> str:
         at = lay.posof[u]
         prev, nxt = at_pos[at - 1], at_pos[(at + 1) % n_total]
         for v in (prev, nxt):
-            if sep > 0 and _lag_error(lam[v], lam[u]) < sep:
+            if sep > 0 and lag_error(lam[v], lam[u]) < sep:
                 why.append(f"separation {fa(sep)} from {lay.labels[v]} (at {fa(lam[v])})")
-        if why and window is not None and sol.status not in _OK:
+        if why and window is not None and sol.status not in SOLVED:
             why.append(
                 f"the fixed cyclic order keeps it between {lay.labels[prev]} at "
                 f"{fa(lam[prev])} and {lay.labels[nxt]} at {fa(lam[nxt])}"
@@ -328,7 +330,8 @@ def _explain_many(circ, lay, sol, err, m, sep, n_total) -> str:
             why.append(f"the margin of its pursuer {lay.labels[n_e + kids[0]]}")
         parts.append(
             f"agent {lay.labels[u]} misses lag {fa(lam[u])} behind {circ.ref} by "
-            f"{_small(err[j])} (margin {_m(sol.margin[j])}): {'; '.join(why) or 'see the solver'}"
+            f"{fmt_small(err[j])} (margin {fmt_margin(sol.margin[j])}): "
+            f"{'; '.join(why) or 'see the solver'}"
         )
     if len(bad) > 5:
         parts.append(f"... {len(bad) - 5} more agents off station")
@@ -361,7 +364,7 @@ def _place_fixed(circ, graph, tgt, fixed, m, start) -> MultiPlacement:
     lag_ref_e = np.array([circ.lag_ref[lab] for lab in graph.labels[:n_e]])
     rel = relative_lags(lag_ref_e, tgt, parent)
     sol = solve_fixed(circ, rel, m)
-    a_lo, a_hi = _half_range(circ.sense)
+    a_lo, a_hi = half_range(circ.sense)
     chk = check(circ, lag_ref_e, parent, np.clip(sol.alpha, a_lo, a_hi), tgt, m)
     alpha = np.where(np.isfinite(sol.alpha), np.clip(sol.alpha, a_lo, a_hi), np.nan)
     bad_alpha = np.flatnonzero(~np.isfinite(alpha))
@@ -381,7 +384,7 @@ def _place_fixed(circ, graph, tgt, fixed, m, start) -> MultiPlacement:
     if ok:
         message = (
             f"placed {k} agents (fixed parents): max lag error {float(chk.err.max()):.2g} rad, "
-            f"smallest margin {_m(float(chk.margin.min()))}, smallest gap {fa(smallest)}"
+            f"smallest margin {fmt_margin(float(chk.margin.min()))}, smallest gap {fa(smallest)}"
         )
     else:
         lay = _layout(circ, graph, tgt)
@@ -471,11 +474,11 @@ def place_agents(
     (True, 50.0, 'fixed parents: separable NLP')
     """
     start = time.perf_counter()
-    circ = _circle(system)
+    circ = circle_of(system)
     labels, tgt = parse_requests(circ, system, requests)
     graph = new_graph(system, labels)
     fixed = fixed_parents(graph, system.n, parents)
-    m, sep = _level(min_margin), float(min_separation)
+    m, sep = margin_level(min_margin), float(min_separation)
     if not (math.isfinite(sep) and sep >= 0):
         raise ParameterError(f"min_separation must be finite and >= 0 (rad), got {sep}")
     if len(fixed) == len(labels) and sep == 0:
@@ -513,7 +516,7 @@ def cover(
     >>> r.success, round(math.degrees(r.smallest_gap), 6)
     (True, 37.5)
     """
-    circ = _circle(system)
+    circ = circle_of(system)
     k = int(k)
     if k < 1:
         raise ParameterError(f"coverage needs k >= 1 new agents, got {k}")
@@ -533,7 +536,7 @@ def cover(
         [ring[i] + arcs[i] * np.arange(1, c + 1) / (c + 1) for i, c in enumerate(count)]
     )
     graph = new_graph(system, labels)
-    m, sep = _level(min_margin), float(min_separation)
+    m, sep = margin_level(min_margin), float(min_separation)
     args = (guess, np.zeros(k), 1.0, m, sep, {}, allow_chains, max_passes)
     lay, best, tried, sols, elapsed = _place_many(circ, graph, guess, *args)
     extra = {"gap_bound": float(np.min(arcs / (count + 1))), "allocation": count.tolist()}

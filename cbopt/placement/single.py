@@ -13,22 +13,22 @@ from ..equilibria import pure_shape, rectilinear
 from ..errors import ParameterError
 from ..graph import Label
 from ..system import CBSystem
-from .common import (
-    _OK,
+from ._common import (
     EDGE,
     EXACT,
+    SOLVED,
     TWO_PI,
-    _circle,
-    _feasible,
-    _half_range,
-    _lag_error,
-    _level,
-    _m,
-    _new_label,
-    _solve_1d,
     branch_values,
+    circle_of,
     degenerate_station,
     fa,
+    fmt_margin,
+    half_range,
+    is_feasible,
+    lag_error,
+    margin_level,
+    new_label,
+    solve_1d,
 )
 from .results import Candidate, Placement
 
@@ -78,17 +78,17 @@ def place_agent(
     (True, 3, 25.0, 0.929)
     """
     start = time.perf_counter()
-    circ = _circle(system)
+    circ = circle_of(system)
     g = system.graph
-    label = _new_label(g, label)
+    label = new_label(g, label)
     behind = circ.ref if behind is None else g.label(g.index(behind))
     target = float(np.mod(float(target_lag) + circ.lag_ref[behind], TWO_PI))
     names = g.labels if parents is None else [g.label(g.index(p)) for p in parents]
     names = tuple(dict.fromkeys(names))
     if not names:
         raise ParameterError("parents is empty: give at least one candidate parent")
-    lo, hi = _half_range(circ.sense, alpha_bounds)
-    m = _level(min_margin)
+    lo, hi = half_range(circ.sense, alpha_bounds)
+    m = margin_level(min_margin)
     tried, iters, secs = [], 0, 0.0
     statuses = {}
     for par in names:
@@ -97,12 +97,12 @@ def place_agent(
         x_in = float(np.clip(exact if exact is not None else lo, lo, hi))
         starts = [x_in, lo + 0.01 * (hi - lo), hi - 0.01 * (hi - lo)]
         p = [r, 0.0, circ.alpha_ref, 0.0, m or 0.0, 0.0]
-        alpha, _, status, it, sec = _solve_1d("circling", starts, p, lo, hi, m)
+        alpha, _, status, it, sec = solve_1d("circling", starts, p, lo, hi, m)
         iters, secs = iters + it, secs + sec
         v = branch_values([alpha] + ([exact] if exact is not None else []), circ.alpha_ref)
         lag_ref = float(np.mod(circ.lag_ref[par] + v["lag"][0], TWO_PI))
-        err = float(_lag_error(lag_ref, target))
-        ok = status in _OK and _feasible(alpha, circ.alpha_ref, 0.0, m, lo, hi)
+        err = float(lag_error(lag_ref, target))
+        ok = status in SOLVED and is_feasible(alpha, circ.alpha_ref, 0.0, m, lo, hi)
         ex_m = float(v["margin"][1]) if exact is not None else None
         tried.append(Candidate(par, alpha, err, float(v["margin"][0]), ok, status, exact, ex_m))
         statuses[par] = status
@@ -111,7 +111,7 @@ def place_agent(
         best = max(exact_ok, key=lambda c: c.margin)
         message = (
             f"agent {label} pursues {best.parent} with alpha {fa(best.alpha)}: lag "
-            f"{fa(np.mod(target_lag, TWO_PI))} behind {behind}, margin {_m(best.margin)}"
+            f"{fa(np.mod(target_lag, TWO_PI))} behind {behind}, margin {fmt_margin(best.margin)}"
         )
     else:
         real = [c for c in tried if not degenerate_station(c.alpha)] or tried
@@ -161,7 +161,7 @@ def _explain(circ, target_lag, target, behind, tried, m, bounds, best) -> str:
         elif m is not None and c.exact_margin < m:
             binds.add(f"margin >= {m:g}")
     need = [
-        f"alpha {fa(c.exact_alpha)} via {c.parent} (margin {_m(c.exact_margin)})"
+        f"alpha {fa(c.exact_alpha)} via {c.parent} (margin {fmt_margin(c.exact_margin)})"
         for c in tried
         if c.exact_alpha is not None
     ]
@@ -180,10 +180,13 @@ def _explain(circ, target_lag, target, behind, tried, m, bounds, best) -> str:
     peak = math.sqrt(2.0) * abs(math.sin(circ.alpha_ref))
     if good:
         mu, par, a = max(good)
-        text += f"; via {par}, alpha {fa(a)} gives margin {_m(mu)}"
+        text += f"; via {par}, alpha {fa(a)} gives margin {fmt_margin(mu)}"
     elif alts:
         mu, par, a = max(alts)
-        text += f"; best achievable at this station: via {par}, alpha {fa(a)} gives margin {_m(mu)}"
+        text += (
+            f"; best achievable at this station: via {par}, alpha {fa(a)} gives margin "
+            f"{fmt_margin(mu)}"
+        )
     if m is not None and m > peak:
         text += (
             f"; no agent on this circle reaches margin {m:g}: the largest is "
@@ -199,12 +202,12 @@ def _explain(circ, target_lag, target, behind, tried, m, bounds, best) -> str:
         )
     elif best.feasible and best.lag_error > EXACT:
         # towards alpha_b -> 0 the station tends to the parent's own (margin -> 0+)
-        limit = float(_lag_error(circ.lag_ref[best.parent], target))
+        limit = float(lag_error(circ.lag_ref[best.parent], target))
         nearer = (m is None or m <= 0) and limit < best.lag_error - EXACT
         text += (
             f"; the closest {'non-degenerate ' if nearer else ''}station meeting the "
             f"constraints is {fa(best.lag_error)} off, via {best.parent} with alpha "
-            f"{fa(best.alpha)} (margin {_m(best.margin)})"
+            f"{fa(best.alpha)} (margin {fmt_margin(best.margin)})"
         )
         if nearer:
             text += (
@@ -262,7 +265,7 @@ def place_pure_shape(
         reason = eq.reason if eq is not None else "the collective is not connected"
         raise ParameterError(f"no pure-shape equilibrium k={k}: {reason}")
     g = system.graph
-    label = _new_label(g, label)
+    label = new_label(g, label)
     parent = g.label(g.index(parent))
     tau = float(eq.tau)
     ar = float(system.alpha[g.components[0].reference])
@@ -271,12 +274,12 @@ def place_pure_shape(
         tau + (EDGE if sense > 0 else -math.pi + EDGE),
         tau + (math.pi - EDGE if sense > 0 else -EDGE),
     )
-    m = _level(min_margin)
+    m = margin_level(min_margin)
     starts = list(np.linspace(lo, hi, 9)[1:-1])
     p = [float(rho_tilde), float(theta), ar, tau, m or 0.0, float(theta_weight)]
-    alpha, f, status, iters, _ = _solve_1d("pure_shape", starts, p, lo, hi, m)
+    alpha, f, status, iters, _ = solve_1d("pure_shape", starts, p, lo, hi, m)
     v = {key: float(val[0]) for key, val in branch_values(alpha, ar, tau).items()}
-    ok = status in _OK and _feasible(alpha, ar, tau, m, lo, hi)
+    ok = status in SOLVED and is_feasible(alpha, ar, tau, m, lo, hi)
     resid = math.sqrt(max(f, 0.0))
     got = {"rho_tilde": v["rho_tilde"], "theta": float(wrap(v["theta"]))}
     if resid < EXACT:
@@ -291,7 +294,8 @@ def place_pure_shape(
     cand = Candidate(parent, alpha, resid, v["margin"], ok, status)
     return Placement(
         success=ok,
-        message=message + f"; alpha {fa(alpha)}, margin {_m(v['margin'])} on tau_{k} = {tau:.6g}",
+        message=message
+        + f"; alpha {fa(alpha)}, margin {fmt_margin(v['margin'])} on tau_{k} = {tau:.6g}",
         label=label,
         pursues=parent,
         alpha=alpha,
@@ -329,13 +333,13 @@ def place_rectilinear(system: CBSystem, label: Label, theta: float, parent: Labe
     if not eq.exists:
         raise ParameterError(f"no rectilinear equilibrium: {eq.reason}")
     g = system.graph
-    label, parent = _new_label(g, label), g.label(g.index(parent))
+    label, parent = new_label(g, label), g.label(g.index(parent))
     alpha = float(wrap(float(theta) - math.pi))
     margin = math.cos(alpha)
     message = (
         f"agent {label} pursues {parent} with alpha {fa(alpha)} (theta {fa(wrap(theta))}); "
         "the distance is neutral: every rho_tilde is an equilibrium, so it is not placed; "
-        f"margin {_m(margin)}/rho_tilde"
+        f"margin {fmt_margin(margin)}/rho_tilde"
     )
     return Placement(
         success=True,

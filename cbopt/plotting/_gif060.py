@@ -18,34 +18,32 @@ from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
 from ._style import (
-    _DASHES,
-    _PURSUIT_GREY,
+    DASHES,
     MANY_AGENTS,
-    _agent_colors,
-    _collision_point,
-    _target_path,
-)
-from .animation import (
-    _frame_states,
-    _pursuit_segments,
-    _square_limits,
-    _time_format,
+    PURSUIT_GREY,
+    agent_colors,
+    collision_point,
+    frame_states,
+    pursuit_segments,
+    square_limits,
+    target_path,
+    time_format,
 )
 
 
 def animate_trajectory_060(traj, path, *, frames=120, fps=20, tail=None, progress=None):
     """cbopt 0.6.0's `animate_trajectory` (`progress` is accepted and ignored)."""
-    out = _target_path(path, ".gif", (".gif",))
+    out = target_path(path, ".gif", (".gif",))
     g = traj.graph
     n, many = g.n, g.n > MANY_AGENTS
     times = np.linspace(traj.time[0], traj.time[-1], int(frames))
-    at = _frame_states(traj, times)
-    xlim, ylim = _square_limits(traj.positions)
+    at = frame_states(traj, times)
+    xlim, ylim = square_limits(traj.positions)
     span = xlim[1] - xlim[0]
-    colors = _agent_colors(n)
+    colors = agent_colors(n)
     targets = np.asarray(g.targets)
-    fmt = _time_format(times)
-    hit = _collision_point(traj)
+    fmt = time_format(times)
+    hit = collision_point(traj)
     fig = Figure(figsize=(5.0, 5.0), dpi=80)
     FigureCanvasAgg(fig)
     ax = fig.add_axes((0.12, 0.1, 0.84, 0.82))
@@ -53,10 +51,10 @@ def animate_trajectory_060(traj, path, *, frames=120, fps=20, tail=None, progres
     ax.set_aspect("equal", adjustable="box")
     lw = 0.5 if many else 1.5
     paths = [
-        ax.plot([], [], color=colors[i], lw=lw, ls=_DASHES if g.tier[i] else "-")[0]
+        ax.plot([], [], color=colors[i], lw=lw, ls=DASHES if g.tier[i] else "-")[0]
         for i in range(n)
     ]
-    pursuit = LineCollection([], colors=_PURSUIT_GREY, linewidths=0.8, zorder=1)
+    pursuit = LineCollection([], colors=PURSUIT_GREY, linewidths=0.8, zorder=1)
     ax.add_collection(pursuit, autolim=False)
     dots = ax.scatter(*at[0, :, :2].T, s=6 if many else 30, c=colors, edgecolors="k", zorder=4)
     quiver, labels = None, []
@@ -92,7 +90,7 @@ def animate_trajectory_060(traj, path, *, frames=120, fps=20, tail=None, progres
         if quiver is not None:
             quiver.set_offsets(state[:, :2])
             quiver.set_UVC(np.cos(state[:, 2]), np.sin(state[:, 2]))
-            pursuit.set_segments(_pursuit_segments(state[:, :2], targets, 0.025 * span))
+            pursuit.set_segments(pursuit_segments(state[:, :2], targets, 0.025 * span))
             for text, p in zip(labels, state[:, :2], strict=True):
                 text.xy = tuple(p)
         done = hit is not None and f == len(times) - 1

@@ -3,9 +3,9 @@
 Holds the per-agent colours (``tab10`` up to 10 agents, ``tab20`` up to 20, a sampled
 ``turbo`` map up to `MANY_AGENTS` and ``viridis`` beyond), the line styles and greys
 shared by static figures and GIFs, the `tail` time window, output-path checking, the
-pyplot-free figure factory and `_save_figure`, which every figure writer of
-`cbopt.plotting` uses. Public names are re-exported by `cbopt.plotting.trajectories`;
-nothing here is part of the public API.
+pyplot-free figure factory, `save_figure`, which every figure writer of
+`cbopt.plotting` uses, and the frame helpers of the GIF writers. Only `MANY_AGENTS`
+is public (re-exported by `cbopt.plotting.trajectories`).
 """
 
 from __future__ import annotations
@@ -29,14 +29,14 @@ if TYPE_CHECKING:
 MANY_AGENTS = 50
 """Above this many agents, figures drop per-agent labels and arrows."""
 
-_DPI = 150
-_FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
-_PURSUIT_GREY = "0.55"
-_DASHES = (0, (5.0, 2.5))
+DPI = 150
+FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
+PURSUIT_GREY = "0.55"
+DASHES = (0, (5.0, 2.5))
 
 
 # ------------------------------------------------------------------- helpers
-def _agent_colors(n: int) -> np.ndarray:
+def agent_colors(n: int) -> np.ndarray:
     """One RGBA colour per agent index, shape (n, 4)."""
     if n <= 10:
         return colormaps["tab10"](np.arange(n))
@@ -47,7 +47,7 @@ def _agent_colors(n: int) -> np.ndarray:
     return colormaps["viridis"](np.linspace(0.0, 1.0, n))
 
 
-def _window(time: np.ndarray, tail: float | None) -> int:
+def tail_start(time: np.ndarray, tail: float | None) -> int:
     """First sample index of the last `tail` time units (0 for the whole run)."""
     if tail is None:
         return 0
@@ -56,14 +56,14 @@ def _window(time: np.ndarray, tail: float | None) -> int:
     return int(np.searchsorted(time, time[-1] - tail, side="left"))
 
 
-def _span(xy: np.ndarray) -> float:
+def xy_span(xy: np.ndarray) -> float:
     """Largest extent of a point cloud (..., 2), never zero."""
     pts = xy.reshape(-1, 2)
     extent = float(np.max(np.ptp(pts, axis=0)))
     return extent if extent > 0 else 1.0
 
 
-def _collision_point(traj: Trajectory) -> np.ndarray | None:
+def collision_point(traj: Trajectory) -> np.ndarray | None:
     """Midpoint of the colliding pair at the end of a collision run."""
     if traj.status != "collision" or traj.collision is None:
         return None
@@ -72,7 +72,7 @@ def _collision_point(traj: Trajectory) -> np.ndarray | None:
     return 0.5 * (traj.positions[-1, i] + traj.positions[-1, j])
 
 
-def _target_path(path: str | pathlib.Path, default: str, allowed: Sequence[str]) -> pathlib.Path:
+def target_path(path: str | pathlib.Path, default: str, allowed: Sequence[str]) -> pathlib.Path:
     """Output path with a checked suffix (default added if none); parent dirs created."""
     out = pathlib.Path(path)
     if not out.suffix:
@@ -83,14 +83,14 @@ def _target_path(path: str | pathlib.Path, default: str, allowed: Sequence[str])
     return out
 
 
-def _new_figure(figsize: tuple[float, float], dpi: float = 100) -> Figure:
+def new_figure(figsize: tuple[float, float], dpi: float = 100) -> Figure:
     """A pyplot-free figure with an Agg canvas."""
     fig = Figure(figsize=figsize, dpi=dpi, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
 
 
-def _save_figure(fig: Figure, out: pathlib.Path, dpi: float = _DPI) -> pathlib.Path:
+def save_figure(fig: Figure, out: pathlib.Path, dpi: float = DPI) -> pathlib.Path:
     """Write `fig` to `out` at `dpi` (PNG, PDF or SVG, by the suffix); returns `out`.
 
     A PNG comes from one draw of the Agg canvas (layout and rendering in one pass,
@@ -115,6 +115,38 @@ def _save_figure(fig: Figure, out: pathlib.Path, dpi: float = _DPI) -> pathlib.P
     return out
 
 
-def _check_trajectory(traj: Trajectory) -> None:
+def check_trajectory(traj: Trajectory) -> None:
     if traj.time.size < 1 or traj.states.ndim != 3:
         raise ValueError("the trajectory holds no samples")
+
+
+# -------------------------------------------------------------- frame helpers
+def frame_states(traj: Trajectory, times: np.ndarray) -> np.ndarray:
+    """States (F, n, 3) linearly interpolated at `times` (headings are unwrapped)."""
+    flat = traj.states.reshape(traj.time.size, -1)
+    cols = [np.interp(times, traj.time, flat[:, c]) for c in range(flat.shape[1])]
+    return np.stack(cols, axis=1).reshape(times.size, traj.graph.n, 3)
+
+
+def square_limits(xy: np.ndarray, margin: float = 0.1) -> tuple[tuple, tuple]:
+    """Equal x and y ranges around all points, with a relative margin."""
+    pts = xy.reshape(-1, 2)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    centre, half = 0.5 * (lo + hi), 0.5 * xy_span(pts) * (1.0 + 2.0 * margin)
+    return (centre[0] - half, centre[0] + half), (centre[1] - half, centre[1] + half)
+
+
+def time_format(times: np.ndarray) -> str:
+    """Format giving distinct text to consecutive frame times."""
+    step = float(np.min(np.diff(times))) if times.size > 1 else 1.0
+    decimals = max(0, math.ceil(-math.log10(step))) if step > 0 else 3
+    return f"t = {{:.{min(decimals, 9)}f}}"
+
+
+def pursuit_segments(pos: np.ndarray, targets: np.ndarray, gap: float) -> np.ndarray:
+    """Segments (n, 2, 2) from each agent toward its target, shortened by `gap` at both ends."""
+    d = pos[targets] - pos
+    dist = np.linalg.norm(d, axis=1, keepdims=True)
+    unit = np.divide(d, dist, out=np.zeros_like(d), where=dist > 0)
+    cut = np.minimum(gap, 0.45 * dist)
+    return np.stack([pos + cut * unit, pos[targets] - cut * unit], axis=1)

@@ -20,7 +20,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ._style import _save_figure
+from ._style import save_figure
 
 if TYPE_CHECKING:
     from ..continuation import AlphaLocus
@@ -36,7 +36,7 @@ def _figure(size=(5.5, 4.2)) -> tuple[Figure, Axes]:
 def _save(fig: Figure, path) -> pathlib.Path:
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    return _save_figure(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_eigenvalue_plane(report: StabilityReport, ax: Axes) -> Axes:

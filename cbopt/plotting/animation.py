@@ -2,8 +2,9 @@
 
 `animate_trajectory` writes an animated GIF using the same per-agent colours and
 line styles as the static figures in `cbopt.plotting.trajectories` (see its
-Conventions), which also re-exports it. The private helpers here interpolate frame
-states, fix square axes limits, format the clock and shorten the pursuit lines.
+Conventions); the frame helpers it shares with them (interpolated frame states,
+square axes limits, the clock's format, shortened pursuit lines) live in
+`cbopt.plotting._style`.
 
 How a GIF is made (fast enough for the command line: ~10 ms a frame): `_scene`
 builds the figure once and marks the moving artists animated, so one full draw
@@ -34,51 +35,22 @@ from matplotlib.font_manager import FontProperties
 from PIL import Image, ImageDraw, ImageFont
 
 from ._style import (
-    _DASHES,
-    _PURSUIT_GREY,
+    DASHES,
     MANY_AGENTS,
-    _agent_colors,
-    _check_trajectory,
-    _collision_point,
-    _span,
-    _target_path,
-    _window,
+    PURSUIT_GREY,
+    agent_colors,
+    check_trajectory,
+    collision_point,
+    frame_states,
+    pursuit_segments,
+    square_limits,
+    tail_start,
+    target_path,
+    time_format,
 )
 
 if TYPE_CHECKING:
     from ..simulate import Trajectory
-
-
-# ------------------------------------------------------------------ animation
-def _frame_states(traj: Trajectory, times: np.ndarray) -> np.ndarray:
-    """States (F, n, 3) linearly interpolated at `times` (headings are unwrapped)."""
-    flat = traj.states.reshape(traj.time.size, -1)
-    cols = [np.interp(times, traj.time, flat[:, c]) for c in range(flat.shape[1])]
-    return np.stack(cols, axis=1).reshape(times.size, traj.graph.n, 3)
-
-
-def _square_limits(xy: np.ndarray, margin: float = 0.1) -> tuple[tuple, tuple]:
-    """Equal x and y ranges around all points, with a relative margin."""
-    pts = xy.reshape(-1, 2)
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    centre, half = 0.5 * (lo + hi), 0.5 * _span(pts) * (1.0 + 2.0 * margin)
-    return (centre[0] - half, centre[0] + half), (centre[1] - half, centre[1] + half)
-
-
-def _time_format(times: np.ndarray) -> str:
-    """Format giving distinct text to consecutive frame times."""
-    step = float(np.min(np.diff(times))) if times.size > 1 else 1.0
-    decimals = max(0, math.ceil(-math.log10(step))) if step > 0 else 3
-    return f"t = {{:.{min(decimals, 9)}f}}"
-
-
-def _pursuit_segments(pos: np.ndarray, targets: np.ndarray, gap: float) -> np.ndarray:
-    """Segments (n, 2, 2) from each agent toward its target, shortened by `gap` at both ends."""
-    d = pos[targets] - pos
-    dist = np.linalg.norm(d, axis=1, keepdims=True)
-    unit = np.divide(d, dist, out=np.zeros_like(d), where=dist > 0)
-    cut = np.minimum(gap, 0.45 * dist)
-    return np.stack([pos + cut * unit, pos[targets] - cut * unit], axis=1)
 
 
 # --------------------------------------------------------------------- scene
@@ -118,21 +90,21 @@ def _scene(traj: Trajectory, frames: int, tail: float | None) -> _Scene:
     g = traj.graph
     n, many = g.n, g.n > MANY_AGENTS
     times = np.linspace(traj.time[0], traj.time[-1], frames)
-    at = _frame_states(traj, times)
-    xlim, ylim = _square_limits(traj.positions)
+    at = frame_states(traj, times)
+    xlim, ylim = square_limits(traj.positions)
     span = xlim[1] - xlim[0]
-    colors = _agent_colors(n)
+    colors = agent_colors(n)
     targets = np.asarray(g.targets)
-    fmt = _time_format(times)
-    hit = _collision_point(traj)
+    fmt = time_format(times)
+    hit = collision_point(traj)
     fig, ax = _axes(xlim, ylim)
     points = fig.dpi / 72.0  # pixels per point
     lw = 0.5 if many else 1.5
     paths = [
-        ax.plot([], [], color=colors[i], lw=lw, ls=_DASHES if g.tier[i] else "-")[0]
+        ax.plot([], [], color=colors[i], lw=lw, ls=DASHES if g.tier[i] else "-")[0]
         for i in range(n)
     ]
-    pursuit = LineCollection([], colors=_PURSUIT_GREY, linewidths=0.8, zorder=1)
+    pursuit = LineCollection([], colors=PURSUIT_GREY, linewidths=0.8, zorder=1)
     ax.add_collection(pursuit, autolim=False)
     dots = ax.scatter(*at[0, :, :2].T, s=6 if many else 30, c=colors, edgecolors="k", zorder=4)
     quiver = None
@@ -164,7 +136,7 @@ def _scene(traj: Trajectory, frames: int, tail: float | None) -> _Scene:
         if quiver is not None:
             quiver.set_offsets(state[:, :2])
             quiver.set_UVC(np.cos(state[:, 2]), np.sin(state[:, 2]))
-            pursuit.set_segments(_pursuit_segments(state[:, :2], targets, 0.025 * span))
+            pursuit.set_segments(pursuit_segments(state[:, :2], targets, 0.025 * span))
         done = hit is not None and f == len(times) - 1
         marker.set_visible(done)
         if done:
@@ -380,13 +352,13 @@ def animate_trajectory(
     --------
     >>> animate_trajectory(traj, tmp / "run.gif", frames=60)  # doctest: +SKIP
     """
-    _check_trajectory(traj)
+    check_trajectory(traj)
     if int(frames) != frames or frames < 1:
         raise ValueError(f"frames must be a positive integer, got {frames}")
     if not (math.isfinite(fps) and fps > 0):
         raise ValueError(f"fps must be > 0, got {fps}")
     if tail is not None:
-        _window(traj.time, tail)  # validates tail
-    out = _target_path(path, ".gif", (".gif",))
+        tail_start(traj.time, tail)  # validates tail
+    out = target_path(path, ".gif", (".gif",))
     _write_gif(_scene(traj, int(frames), tail), out, fps, progress)
     return out

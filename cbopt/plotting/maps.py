@@ -21,7 +21,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from ._style import _save_figure
+from ._style import save_figure
 
 CATEGORY_COLORS = {
     "rectilinear": "#1f77b4",
@@ -50,7 +50,7 @@ def _figure(size=(6.0, 4.6), ncols: int = 1) -> tuple[Figure, list[Axes]]:
 def _save(fig: Figure, path) -> pathlib.Path:
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    return _save_figure(fig, path)
+    return save_figure(fig, path)
 
 
 def category_colors(categories: Sequence[str]) -> dict[str, str]:

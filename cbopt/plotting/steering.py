@@ -36,7 +36,7 @@ from ..steering import (
     transient_example,
     write_summary,
 )
-from ._style import _save_figure
+from ._style import save_figure
 
 if TYPE_CHECKING:
     from ..steering import BranchStation, FeedbackResult, SteeringResult
@@ -57,7 +57,7 @@ def _save(fig: Figure, path) -> pathlib.Path:
     if path.suffix.lower() != ".png":
         raise ValueError(f"cannot write {path.name!r}: steering figures are PNG files")
     path.parent.mkdir(parents=True, exist_ok=True)
-    return _save_figure(fig, path)
+    return save_figure(fig, path)
 
 
 def _draw_circle_frame(ax: Axes, station: BranchStation, safety: float | None = None) -> None:

@@ -4,7 +4,7 @@
 `plot_shape` its arc lengths and distance to the CB manifold over time, and
 `fig2_panel` a grid of runs like the paper's Fig 2. The GIF animation
 `animate_trajectory` lives in `cbopt.plotting.animation` and the shared colours,
-styles and path helpers in `cbopt.plotting._style`; both are re-exported here.
+styles and path helpers in `cbopt.plotting._style`.
 
 Conventions
 -----------
@@ -39,24 +39,20 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import FancyArrowPatch
 
 from ..angles import wrap
-from ._style import _DASHES as _DASHES
-from ._style import _DPI as _DPI
-from ._style import _FIGURE_SUFFIXES as _FIGURE_SUFFIXES
-from ._style import _PURSUIT_GREY as _PURSUIT_GREY
+from ._style import (
+    DASHES,
+    FIGURE_SUFFIXES,
+    PURSUIT_GREY,
+    agent_colors,
+    check_trajectory,
+    collision_point,
+    new_figure,
+    save_figure,
+    tail_start,
+    target_path,
+    xy_span,
+)
 from ._style import MANY_AGENTS as MANY_AGENTS
-from ._style import _agent_colors as _agent_colors
-from ._style import _check_trajectory as _check_trajectory
-from ._style import _collision_point as _collision_point
-from ._style import _new_figure as _new_figure
-from ._style import _save_figure as _save_figure
-from ._style import _span as _span
-from ._style import _target_path as _target_path
-from ._style import _window as _window
-from .animation import _frame_states as _frame_states
-from .animation import _pursuit_segments as _pursuit_segments
-from .animation import _square_limits as _square_limits
-from .animation import _time_format as _time_format
-from .animation import animate_trajectory as animate_trajectory
 
 if TYPE_CHECKING:
     from ..classify import Outcome
@@ -102,15 +98,15 @@ def _style_handles(traj: Trajectory, many: bool) -> list[Line2D]:
     """Legend proxies explaining line styles and markers (not added to any axes)."""
     handles = [Line2D([], [], color="0.2", lw=1.6, label="cycle agent")]
     if any(t > 0 for t in traj.graph.tier):
-        handles.append(Line2D([], [], color="0.2", lw=1.6, ls=_DASHES, label="branch agent"))
+        handles.append(Line2D([], [], color="0.2", lw=1.6, ls=DASHES, label="branch agent"))
     size = 4 if many else 7
     handles += [
         Line2D([], [], ls="", marker="o", ms=size, mfc="none", mec="0.2", label="start"),
         Line2D([], [], ls="", marker="o", ms=size, mfc="0.2", mec="k", label="end"),
     ]
     if not many:
-        handles.append(Line2D([], [], color=_PURSUIT_GREY, lw=0.9, label="pursues"))
-    if _collision_point(traj) is not None:
+        handles.append(Line2D([], [], color=PURSUIT_GREY, lw=0.9, label="pursues"))
+    if collision_point(traj) is not None:
         handles.append(
             Line2D([], [], ls="", marker="x", ms=8, mew=2, color="red", label="collision")
         )
@@ -169,14 +165,14 @@ def plot_trajectory(
     >>> len(ax.lines), [t.get_text() for t in ax.texts]
     (3, ['1', '2', '3'])
     """
-    _check_trajectory(traj)
+    check_trajectory(traj)
     if ax is None:
         _, ax = plt.subplots(figsize=(7.0, 5.5), layout="constrained")
     g = traj.graph
     n = g.n
     many = n > MANY_AGENTS
-    colors = _agent_colors(n)
-    k0 = _window(traj.time, tail)
+    colors = agent_colors(n)
+    k0 = tail_start(traj.time, tail)
     xy = traj.positions[k0:]
     final = traj.positions[-1]
     heading = traj.states[-1, :, 2]
@@ -187,7 +183,7 @@ def plot_trajectory(
             xy[:, i, 1],
             color=colors[i],
             lw=lw,
-            ls=_DASHES if g.tier[i] > 0 else "-",
+            ls=DASHES if g.tier[i] > 0 else "-",
             gid="path",
             zorder=2,
         )
@@ -196,9 +192,9 @@ def plot_trajectory(
     ax.scatter(*final.T, s=size, c=colors, edgecolors="k", lw=0.5 if many else 0.8, zorder=4)
     if not many:
         if arrows:
-            _draw_arrows(ax, traj, final, heading, colors, _span(xy))
+            _draw_arrows(ax, traj, final, heading, colors, xy_span(xy))
         _draw_labels(ax, g.labels, final, heading)
-    hit = _collision_point(traj)
+    hit = collision_point(traj)
     if hit is not None:
         ax.plot(*hit, ls="", marker="x", ms=11, mew=2.5, color="red", gid="collision", zorder=6)
     text = _title(traj, title, outcome)
@@ -239,7 +235,7 @@ def _draw_arrows(ax: Axes, traj: Trajectory, final, heading, colors, span: float
             final[j],
             arrowstyle="-|>",
             mutation_scale=8,
-            color=_PURSUIT_GREY,
+            color=PURSUIT_GREY,
             lw=0.8,
             shrinkA=6,
             shrinkB=7,
@@ -290,10 +286,10 @@ def save_trajectory_figure(traj: Trajectory, path: str | pathlib.Path, **kwargs)
     --------
     >>> save_trajectory_figure(traj, tmp / "run.png")  # doctest: +SKIP
     """
-    out = _target_path(path, ".png", _FIGURE_SUFFIXES)
-    fig = _new_figure((7.0, 5.5))
+    out = target_path(path, ".png", FIGURE_SUFFIXES)
+    fig = new_figure((7.0, 5.5))
     plot_trajectory(traj, fig.add_subplot(), **kwargs)
-    return _save_figure(fig, out)
+    return save_figure(fig, out)
 
 
 # ---------------------------------------------------------------- plot_shape
@@ -331,7 +327,7 @@ def plot_shape(traj: Trajectory, ax: Axes | Sequence[Axes] | None = None) -> Axe
     >>> ax_rho, ax_dev = Figure().subplots(2, 1, sharex=True)
     >>> plot_shape(traj, (ax_rho, ax_dev))  # doctest: +SKIP
     """
-    _check_trajectory(traj)
+    check_trajectory(traj)
     twin = isinstance(ax, Axes)
     if ax is None:
         _, (ax_rho, ax_dev) = plt.subplots(
@@ -344,13 +340,13 @@ def plot_shape(traj: Trajectory, ax: Axes | Sequence[Axes] | None = None) -> Axe
     g = traj.graph
     n = g.n
     many = n > MANY_AGENTS
-    colors = _agent_colors(n)
+    colors = agent_colors(n)
     dev = np.abs(wrap(traj.kappa - np.asarray(traj.system.alpha)))
     floor = 1e-16
     lw = 0.5 if many else 1.4
     for i in range(n):
         arc = f"{g.label(i)}→{g.label(g.targets[i])}"
-        ls = _DASHES if g.tier[i] > 0 else "-"
+        ls = DASHES if g.tier[i] > 0 else "-"
         ax_rho.plot(traj.time, traj.rho[:, i], color=colors[i], lw=lw, ls=ls, label=arc)
         ax_dev.plot(
             traj.time,
@@ -436,9 +432,9 @@ def fig2_panel(
     outcomes = [None] * len(trajs) if outcomes is None else list(outcomes)
     if len(outcomes) != len(trajs):
         raise ValueError(f"got {len(trajs)} trajectories but {len(outcomes)} outcomes")
-    out = _target_path(path, ".png", _FIGURE_SUFFIXES)
+    out = target_path(path, ".png", FIGURE_SUFFIXES)
     rows, cols = _grid(len(trajs))
-    fig = _new_figure((4.3 * cols, 4.1 * rows + 0.5))
+    fig = new_figure((4.3 * cols, 4.1 * rows + 0.5))
     axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
     handles: dict[str, Line2D] = {}
     for k, (ax, traj, text, outcome) in enumerate(zip(axes, trajs, titles, outcomes, strict=False)):
@@ -453,4 +449,4 @@ def fig2_panel(
     order = ["cycle agent", "branch agent", "start", "end", "pursues", "collision"]
     shown = [handles[name] for name in order if name in handles]
     fig.legend(handles=shown, loc="outside lower center", ncols=len(shown), fontsize="small")
-    return _save_figure(fig, out)
+    return save_figure(fig, out)

@@ -26,7 +26,7 @@ agent on its parent. A compromise that ends there is the solver stopping at its 
 (the lag error falls only towards alpha_b -> 0), so it is never suggested."""
 EXACT = 1e-7  # a station error below this (rad) counts as exact
 FEAS = 1e-8  # constraint tolerance when judging a solution
-_OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 fa = format_angle
 
@@ -36,8 +36,8 @@ def _sqrt_pos_ca(u):
     return ca.if_else(u > 0, ca.sqrt(ca.fmax(u, 1e-300)), 0)
 
 
-_CA = SimpleNamespace(sin=ca.sin, cos=ca.cos, sqrt_pos=_sqrt_pos_ca)
-_NP = SimpleNamespace(sin=np.sin, cos=np.cos, sqrt_pos=lambda u: np.sqrt(np.maximum(u, 0.0)))
+CA_OPS = SimpleNamespace(sin=ca.sin, cos=ca.cos, sqrt_pos=_sqrt_pos_ca)
+NP_OPS = SimpleNamespace(sin=np.sin, cos=np.cos, sqrt_pos=lambda u: np.sqrt(np.maximum(u, 0.0)))
 
 
 def _block(xp, alpha, alpha_ref, tau):
@@ -47,13 +47,13 @@ def _block(xp, alpha, alpha_ref, tau):
     return q, c, 2.0 * xp.sin(alpha_ref - tau) ** 2
 
 
-def _margin(xp, alpha, alpha_ref, tau):
+def branch_margin(xp, alpha, alpha_ref, tau):
     q, c, det = _block(xp, alpha, alpha_ref, tau)
     half = 0.5 * c / q  # -trace/2
     return half - xp.sqrt_pos(half**2 - det)
 
 
-def _rh_rows(xp, alpha, alpha_ref, tau, m):
+def rh_rows(xp, alpha, alpha_ref, tau, m):
     """Routh-Hurwitz rows of ``A + m I`` times q: first ``<= 0``, second ``>= 0``."""
     q, c, det = _block(xp, alpha, alpha_ref, tau)
     return -c + 2.0 * m * q, q * det - m * c + m**2 * q
@@ -67,7 +67,7 @@ def _branch_function() -> ca.Function:
         "theta": ca.pi - a + 2 * tau,
         "rho_tilde": ca.sin(a - tau) / ca.sin(ar - tau),
         "lag": 2 * ca.sign(ca.sin(ar - tau)) * a,  # circling (tau = 0), not wrapped
-        "margin": _margin(_CA, a, ar, tau),
+        "margin": branch_margin(CA_OPS, a, ar, tau),
     }
     exprs = [*out.values(), *(ca.jacobian(e, a) for e in out.values())]
     names = [*out, *(f"d_{k}" for k in out)]
@@ -113,7 +113,7 @@ def _branch_map(n: int) -> ca.Function:
 
 # ------------------------------------------------------------------- shared pieces
 @dataclass(frozen=True)
-class _Circle:
+class Circle:
     system: CBSystem
     ref: Label
     alpha_ref: float
@@ -121,7 +121,7 @@ class _Circle:
     lag_ref: dict
 
 
-def _circle(system: CBSystem) -> _Circle:
+def circle_of(system: CBSystem) -> Circle:
     g = system.graph
     if not g.is_connected:
         raise ParameterError(f"station placement needs one connected collective, got {g}")
@@ -131,14 +131,14 @@ def _circle(system: CBSystem) -> _Circle:
     ref = g.components[0].reference
     lags = {lab: st.lag_ref for lab, st in eq.stations.items()}
     sense = 1.0 if eq.details["sense"] == "ccw" else -1.0
-    return _Circle(system, g.label(ref), float(system.alpha[ref]), sense, lags)
+    return Circle(system, g.label(ref), float(system.alpha[ref]), sense, lags)
 
 
-def _new_label(graph: PursuitGraph, label: Label) -> Label:
+def new_label(graph: PursuitGraph, label: Label) -> Label:
     return graph.add_agent(label, graph.labels[0]).labels[-1]
 
 
-def _half_range(sense: float, bounds=None) -> tuple[float, float]:
+def half_range(sense: float, bounds=None) -> tuple[float, float]:
     lo, hi = (EDGE, math.pi - EDGE) if sense > 0 else (-math.pi + EDGE, -EDGE)
     if bounds is not None:
         lo, hi = max(lo, float(bounds[0])), min(hi, float(bounds[1]))
@@ -151,7 +151,7 @@ def _half_range(sense: float, bounds=None) -> tuple[float, float]:
     return lo, hi
 
 
-def _level(min_margin: float | None) -> float | None:
+def margin_level(min_margin: float | None) -> float | None:
     if min_margin is None or min_margin == -math.inf:
         return None
     if not math.isfinite(float(min_margin)):
@@ -159,7 +159,7 @@ def _level(min_margin: float | None) -> float | None:
     return float(min_margin)
 
 
-def _ipopt(tol: float) -> dict:
+def ipopt_options(tol: float) -> dict:
     return {
         "print_time": False,
         "ipopt.print_level": 0,
@@ -184,11 +184,13 @@ def _single_solver_for(kind: str, thread: int) -> ca.Function:
     else:
         rho = ca.sin(a - tau) / ca.sin(ar - tau)
         f = (rho - t1) ** 2 + 2 * w * (1 - ca.cos(ca.pi - a + 2 * tau - t2))
-    g = ca.vertcat(*_rh_rows(_CA, a, ar, tau, m))
-    return ca.nlpsol(f"place_{kind}", "ipopt", {"x": a, "p": p, "f": f, "g": g}, _ipopt(1e-12))
+    g = ca.vertcat(*rh_rows(CA_OPS, a, ar, tau, m))
+    return ca.nlpsol(
+        f"place_{kind}", "ipopt", {"x": a, "p": p, "f": f, "g": g}, ipopt_options(1e-12)
+    )
 
 
-def _solve_1d(kind, starts, p, lo, hi, m):
+def solve_1d(kind, starts, p, lo, hi, m):
     """Best of several starts: (alpha, objective, status, iterations, seconds)."""
     solver = _single_solver(kind)
     big = math.inf
@@ -201,7 +203,7 @@ def _solve_1d(kind, starts, p, lo, hi, m):
         st = solver.stats()
         iters += int(st["iter_count"])
         alpha = float(np.clip(float(res["x"]), lo, hi))
-        ok = st["return_status"] in _OK
+        ok = st["return_status"] in SOLVED
         # a degenerate compromise only wins if nothing else is found (exact ones always do)
         f = float(res["f"])
         key = (not ok, degenerate_station(alpha, p[3]) and f >= 1e-14, f)
@@ -223,23 +225,23 @@ def degenerate_station(alpha_b: float, tau: float = 0.0) -> bool:
     return abs(math.sin(float(alpha_b) - float(tau))) < DEGENERATE
 
 
-def _feasible(alpha, alpha_ref, tau, m, lo, hi) -> bool:
+def is_feasible(alpha, alpha_ref, tau, m, lo, hi) -> bool:
     if not lo - 1e-12 <= alpha <= hi + 1e-12:
         return False
     if m is None:
         return True
-    h1, h2 = _rh_rows(_NP, alpha, alpha_ref, tau, m)
+    h1, h2 = rh_rows(NP_OPS, alpha, alpha_ref, tau, m)
     return bool(h1 <= FEAS and h2 >= -FEAS)
 
 
-def _m(value: float) -> str:
+def fmt_margin(value: float) -> str:
     """A margin with 3 decimals and no '-0.000'."""
     return f"{round(float(value), 3) + 0.0:.3f}"
 
 
-def _small(angle: float) -> str:
+def fmt_small(angle: float) -> str:
     return f"{angle:.2g} rad" if abs(angle) < 1e-3 else fa(angle)
 
 
-def _lag_error(a, b):
+def lag_error(a, b):
     return np.abs(wrap(np.asarray(a, dtype=float) - np.asarray(b, dtype=float)))
