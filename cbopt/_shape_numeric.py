@@ -20,7 +20,7 @@ from . import _law as law
 from ._law import NUMPY
 
 if TYPE_CHECKING:  # annotation only: cbopt.models imports this module
-    from .models import GraphStructure
+    from ._structure import GraphStructure
 
 
 def _arcs(states: np.ndarray, targets: np.ndarray) -> law.Arcs:

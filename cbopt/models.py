@@ -5,9 +5,7 @@ graph *structure* (alphas and gains are inputs, so one model serves every
 parameter value) and vectorised: each quantity is one MX array expression over
 all agents, never one symbolic expression per agent, so building and evaluating
 the models for 100,000 agents takes well under a second. Their numpy twins for
-many samples at once (`shape_numeric`, `shape_controls_numeric`,
-`controls_numeric`, `similarity_shape_numeric`) live in the private
-`cbopt._shape_numeric` and are re-exported here.
+many samples at once live in the private `cbopt._shape_numeric`.
 
 Conventions (paper, as corrected)
 ---------------------------------
@@ -44,10 +42,7 @@ import numpy as np
 
 from . import _law as law
 from ._law import CASADI
-from ._shape_numeric import controls_numeric as controls_numeric
-from ._shape_numeric import shape_controls_numeric as shape_controls_numeric
-from ._shape_numeric import shape_numeric as shape_numeric
-from ._shape_numeric import similarity_shape_numeric as similarity_shape_numeric
+from ._shape_numeric import shape_numeric  # noqa: F401 (cbopt.simulate imports it from here)
 from ._structure import GraphStructure as GraphStructure
 from ._structure import maybe_expand
 from ._structure import tree_prefix_sum as tree_prefix_sum

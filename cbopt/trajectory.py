@@ -16,9 +16,9 @@ from types import MappingProxyType
 import numpy as np
 
 from ._results import brief, freeze_arrays, graph_text, read_only
+from ._shape_numeric import shape_controls_numeric
 from .errors import SimulationError
 from .graph import Label, PursuitGraph
-from .models import shape_controls_numeric
 from .system import CBSystem
 
 

@@ -15,13 +15,8 @@ from hypothesis import strategies as st
 
 import cbopt._law as law
 from cbopt import random_graph
-from cbopt.models import (
-    GraphStructure,
-    controls_numeric,
-    model_for,
-    model_for_structure,
-    shape_controls_numeric,
-)
+from cbopt._shape_numeric import controls_numeric, shape_controls_numeric
+from cbopt.models import GraphStructure, model_for, model_for_structure
 from cbopt.rhs import fast_dynamics, hoisted_parameters
 from cbopt.simulate import integrator_for
 

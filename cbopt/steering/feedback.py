@@ -11,11 +11,12 @@ import casadi as ca
 import numpy as np
 
 from .._law import CASADI
+from .._shape_numeric import controls_numeric, shape_numeric
 from ..angles import wrap_smooth
 from ..errors import ParameterError
 from ..graph import Label
 from ..linear import linearize, lqr_gain
-from ..models import GraphStructure, controls_numeric, model_for_structure, shape_numeric
+from ..models import GraphStructure, model_for_structure
 from ..simulate import IntegratorMethod, call_integrator, simulate
 from ..system import CBSystem
 from .results import FeedbackResult as FeedbackResult

@@ -11,9 +11,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._results import read_only
+from .._shape_numeric import shape_numeric
 from ..errors import ParameterError
 from ..graph import Label
-from ..models import GraphStructure, shape_numeric
+from ..models import GraphStructure
 from ..simulate import IntegratorMethod, Trajectory, simulate
 from ..system import CBSystem
 from ._nlp import IPOPT_DEFAULTS, steering_nlp

@@ -8,12 +8,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._shape_numeric import shape_numeric
 from ..angles import wrap
 from ..equilibria import Equilibrium, circling
 from ..errors import ParameterError
 from ..graph import Label
 from ..initial import state_from_shape
-from ..models import shape_numeric
 from ..stability import stability
 from ..system import CBSystem
 
