@@ -57,6 +57,15 @@ from .simulate import (
 from .system import CBSystem
 from .trajectory import BatchResult as BatchResult
 
+__all__ = [
+    "GUARD_FACTOR",
+    "MAX_SUB",
+    "STACK_MAX_STEPS",
+    "BatchResult",
+    "simulate_batch",
+    "stacked_graph",
+]
+
 MAX_SUB = 16
 """Most sub-samples per output interval in a stacked run (closer cases leave the stack)."""
 GUARD_FACTOR = 20.0

@@ -50,6 +50,14 @@ from pathlib import Path
 
 import casadi as ca
 
+__all__ = [
+    "FLAGS",
+    "cache_dir",
+    "compiled",
+    "compiler",
+    "verified",
+]
+
 FLAGS = (
     "-O3",
     "-march=native",

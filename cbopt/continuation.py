@@ -25,6 +25,14 @@ from .graph import Label
 from .stability import stability
 from .system import CBSystem
 
+__all__ = [
+    "BISECT_STEPS",
+    "AlphaLocus",
+    "Event",
+    "equilibrium_at",
+    "sweep_alpha",
+]
+
 
 @dataclass(frozen=True)
 class Event:

@@ -17,6 +17,14 @@ from .initial import random_state
 from .simulate import Trajectory, simulate
 from .system import CBSystem, cb_system
 
+__all__ = [
+    "FIG2",
+    "FIG2_GRAPH",
+    "DemoResult",
+    "Scenario",
+    "run_scenario",
+]
+
 PI = math.pi
 FIG2_GRAPH = "1>2,2>3,3>1,4>1"
 

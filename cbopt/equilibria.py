@@ -62,6 +62,22 @@ from .graph import Label, PursuitGraph
 from .initial import state_from_shape
 from .system import CBSystem
 
+__all__ = [
+    "ANGLE_TOL",
+    "KINDS",
+    "TOL",
+    "Equilibrium",
+    "Station",
+    "circling",
+    "component_system",
+    "equilibria",
+    "pure_shape",
+    "pure_shape_station",
+    "pure_shape_tau",
+    "rectilinear",
+    "station_signs",
+]
+
 KINDS = ("rectilinear", "circling", "pure_shape")
 ANGLE_TOL = 1e-9
 """The one degeneracy tolerance (radians) of every existence test (module docstring)."""

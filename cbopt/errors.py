@@ -5,6 +5,15 @@ one into a short message on stderr and exit code 2. Anything else reaching the
 command line is a bug in cbopt and is reported as an internal error (exit 1).
 """
 
+__all__ = [
+    "CBoptError",
+    "GraphError",
+    "OutputError",
+    "ParameterError",
+    "SimulationError",
+    "TooLargeError",
+]
+
 
 class CBoptError(ValueError):
     """Base class for every error cbopt raises on bad input.

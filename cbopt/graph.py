@@ -47,6 +47,17 @@ from ._graph_parse import (
 from ._graph_parse import parse_label as parse_label
 from .errors import GraphError
 
+__all__ = [
+    "Component",
+    "Label",
+    "PursuitGraph",
+    "chain",
+    "cycle",
+    "cycle_with_branches",
+    "parse_label",
+    "random_graph",
+]
+
 _EMPTY = "empty pursuit graph: give arcs like '1>2,2>1'"
 
 

@@ -15,6 +15,14 @@ from .graph import PursuitGraph
 from .models import model_for
 from .system import CBSystem
 
+__all__ = [
+    "manifold_state",
+    "on_manifold",
+    "random_state",
+    "state_from_shape",
+    "state_from_similarity",
+]
+
 
 def random_state(
     graph: PursuitGraph,

@@ -56,6 +56,21 @@ from .equilibria import Equilibrium
 from .graph import Label
 from .models import GraphStructure, model_for, model_for_structure
 
+__all__ = [
+    "TIMES",
+    "AgentControllability",
+    "Controllability",
+    "DampingTable",
+    "LinearResponses",
+    "Linearization",
+    "controllability",
+    "damping_table",
+    "linearize",
+    "lqr_gain",
+    "poles",
+    "responses",
+]
+
 TIMES = ("tau", "t")
 
 

@@ -49,6 +49,14 @@ from ._structure import tree_prefix_sum as tree_prefix_sum
 from .angles import wrap_smooth
 from .graph import PursuitGraph
 
+__all__ = [
+    "CBModel",
+    "GraphStructure",
+    "model_for",
+    "model_for_structure",
+    "tree_prefix_sum",
+]
+
 
 def _columns(x: ca.MX, n: int) -> tuple[ca.MX, ca.MX, ca.MX]:
     """x, y and heading of every agent (columns) of a flat full state ``x[3n]``."""

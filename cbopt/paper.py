@@ -28,6 +28,26 @@ from .simulate import simulate
 from .stability import stability
 from .system import cb_system
 
+__all__ = [
+    "PITFALL_ALPHA",
+    "Claim",
+    "all_claims",
+    "claim_circling",
+    "claim_collinear",
+    "claim_fig2",
+    "claim_fig2c_bad_branch",
+    "claim_periodic",
+    "claim_pitfall",
+    "claim_prop41",
+    "claim_pure_shape",
+    "claim_rectilinear",
+    "claim_rectilinear_remark",
+    "claims_markdown",
+    "paper_figures",
+    "periodic_figures",
+    "write_paper_report",
+]
+
 PI = math.pi
 
 

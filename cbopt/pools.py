@@ -27,6 +27,13 @@ import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 
+__all__ = [
+    "POLL",
+    "ProcessPool",
+    "end_with_parent",
+    "process_pool",
+]
+
 POLL = 0.5
 """Seconds between parent-pid checks where the parent has no sentinel."""
 

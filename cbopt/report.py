@@ -23,6 +23,10 @@ from .equilibria import Equilibrium
 from .stability import StabilityReport, closed_form_branch_eigenvalues
 from .system import CBSystem
 
+__all__ = [
+    "write_stability_report",
+]
+
 
 def _c(v: complex) -> str:
     return f"{v.real:+.6f} {'+' if v.imag >= 0 else '-'} {abs(v.imag):.6f}j"

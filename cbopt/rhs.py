@@ -30,6 +30,16 @@ from .compiled import compiled
 from .models import GraphStructure, model_for_structure
 from .sampling import arc_lengths_squared
 
+__all__ = [
+    "ARC_BLOCK",
+    "ARC_MIN_AGENTS",
+    "COMPILE_MIN_AGENTS",
+    "arc_minima",
+    "fast_dynamics",
+    "hoisted_parameters",
+    "min_arc_squared",
+]
+
 COMPILE_MIN_AGENTS = 1
 """Systems with at least this many agents get a compiled right-hand side
 (``CBOPT_COMPILE_MIN_AGENTS`` overrides it)."""

@@ -22,6 +22,19 @@ import numpy as np
 from . import _law as law
 from ._law import NUMPY
 
+__all__ = [
+    "CHEAP_SUB",
+    "CHEAP_VALUES",
+    "OUTPUT_BUDGET",
+    "ROW_WISE_AGENTS",
+    "arc_lengths",
+    "arc_lengths_squared",
+    "refine_grid",
+    "safe_steps",
+    "subdivision",
+    "vouched",
+]
+
 OUTPUT_BUDGET = 25_000_000
 """Most values (samples x 3n) held in one integrator call's oversampled output."""
 CHEAP_VALUES = 200_000

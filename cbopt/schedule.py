@@ -30,6 +30,15 @@ from .graph import Label, parse_label
 from .simulate import Collision, Trajectory, simulate
 from .system import CBSystem
 
+__all__ = [
+    "Event",
+    "Join",
+    "Loss",
+    "ScheduledRun",
+    "parse_event",
+    "simulate_schedule",
+]
+
 
 @dataclass(frozen=True)
 class Join:

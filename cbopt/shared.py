@@ -22,6 +22,12 @@ from multiprocessing.shared_memory import SharedMemory
 
 import numpy as np
 
+__all__ = [
+    "attached",
+    "create_block",
+    "owned_view",
+]
+
 
 def create_block(nbytes: int, prefix: str) -> SharedMemory | None:
     """A new block of `nbytes` bytes, space reserved; None if there is no room for it.

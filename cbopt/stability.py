@@ -46,6 +46,15 @@ from .graph import Label
 from .models import model_for
 from .system import CBSystem
 
+__all__ = [
+    "VERDICTS",
+    "AgentModes",
+    "StabilityReport",
+    "closed_form_branch_eigenvalues",
+    "stability",
+    "stability_all",
+]
+
 VERDICTS = ("stable", "unstable", "marginal")
 
 

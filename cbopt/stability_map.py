@@ -51,6 +51,16 @@ from .errors import ParameterError
 from .graph import PursuitGraph
 from .models import model_for
 
+__all__ = [
+    "BLOCK",
+    "GRAPH",
+    "THREADS",
+    "VERDICTS",
+    "StabilityMap",
+    "branch_kernel",
+    "stability_map",
+]
+
 GRAPH = "1>2,2>1,3>1"
 """The Prop 4.1 graph: agents 1 <-> 2 in mutual pursuit, agent 3 pursues agent 1."""
 

@@ -23,6 +23,11 @@ from ._per_agent import per_agent
 from .errors import ParameterError
 from .graph import Label, PursuitGraph
 
+__all__ = [
+    "CBSystem",
+    "cb_system",
+]
+
 
 @dataclass(frozen=True)
 class CBSystem:

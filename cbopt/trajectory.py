@@ -21,6 +21,12 @@ from .errors import SimulationError
 from .graph import Label, PursuitGraph
 from .system import CBSystem
 
+__all__ = [
+    "BatchResult",
+    "Collision",
+    "Trajectory",
+]
+
 
 @dataclass(frozen=True)
 class Collision:

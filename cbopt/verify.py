@@ -27,6 +27,11 @@ from .equilibria import Equilibrium
 from .models import GraphStructure, model_for, model_for_structure
 from .simulate import simulate
 
+__all__ = [
+    "Verification",
+    "verify",
+]
+
 
 @dataclass(frozen=True)
 class Verification:

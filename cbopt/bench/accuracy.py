@@ -43,6 +43,16 @@ from ..system import CBSystem, cb_system
 from .rhs import numpy_rhs
 from .simulation import circling_state
 
+__all__ = [
+    "CASES",
+    "RTOLS",
+    "AccuracyRow",
+    "accuracy_markdown",
+    "accuracy_rows",
+    "main",
+    "write_accuracy",
+]
+
 RTOLS = (1e-6, 1e-8, 1e-10, 1e-12)
 """Nominal relative tolerances studied (atol = rtol / 100)."""
 REFERENCE_RTOL, REFERENCE_ATOL = 1e-13, 1e-15

@@ -25,6 +25,14 @@ from .core import (
 from .rhs import numpy_rhs
 from .simulation import FIG2B_ALPHA, FIG2B_GRAPH, solve_ivp_runner
 
+__all__ = [
+    "TARGETS",
+    "bench_batch",
+    "bench_batch_workers",
+    "fig2b_cases",
+    "suite",
+]
+
 
 def fig2b_cases(cases: int, seed: int = 0, jitter: float = 0.02, spread: float = 0.05):
     """`cases` perturbed copies of the paper's Fig 2b circling formation.

@@ -16,6 +16,19 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+__all__ = [
+    "BenchResult",
+    "BenchmarkError",
+    "fmt_s",
+    "format_notes",
+    "format_table",
+    "log",
+    "log_result",
+    "single_threaded",
+    "summarise",
+    "time_alternating",
+]
+
 
 class BenchmarkError(RuntimeError):
     """cbopt and the baseline disagree, or the benchmark case is invalid."""

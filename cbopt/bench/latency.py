@@ -40,6 +40,19 @@ import numpy as np
 from .._progress import progress_reporter
 from .core import BenchmarkError, BenchResult, log_result
 
+__all__ = [
+    "CASES",
+    "FIG2B",
+    "TARGETS",
+    "TIMEOUT_S",
+    "TWO_TIER",
+    "TWO_TIER_ALPHA",
+    "LatencyCase",
+    "bench_latency",
+    "run_command",
+    "suite",
+]
+
 FIG2B = ("--graph", "1>2,2>3,3>1,4>1")
 TWO_TIER = "1>2,2>3,3>1,4>1,5>2,6>3,7>4,8>5,9>6"
 TWO_TIER_ALPHA = "pi/3,pi/4,5*pi/12,pi/6,pi/5,pi/7,pi/8,pi/9,pi/10"

@@ -37,6 +37,20 @@ from ..graph import PursuitGraph
 from ..system import CBSystem
 from .core import BenchmarkError, BenchResult, log_result, summarise, time_alternating
 
+__all__ = [
+    "AGREE",
+    "FIG2B_CYCLE",
+    "MIN_MARGIN",
+    "bench_placement_fixed",
+    "bench_placement_rows",
+    "bench_placement_search",
+    "fig2b_cycle",
+    "fixed_case",
+    "loop_of_1d",
+    "search_case",
+    "suite",
+]
+
 TWO_PI = 2.0 * math.pi
 FIG2B_CYCLE = (PursuitGraph((1, 2, 3), (1, 2, 0)), (math.pi / 3, math.pi / 4, 5 * math.pi / 12))
 MIN_MARGIN = 0.1

@@ -41,6 +41,13 @@ from ..rhs import fast_dynamics, hoisted_parameters
 from ..system import CBSystem, cb_system
 from .core import BenchmarkError, BenchResult, fmt_s, log_result, summarise, time_alternating
 
+__all__ = [
+    "RHS",
+    "bench_model_build",
+    "bench_rhs_eval",
+    "numpy_rhs",
+]
+
 RHS = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
 

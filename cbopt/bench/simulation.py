@@ -52,6 +52,18 @@ from .core import (
 )
 from .rhs import RHS, bench_model_build, bench_rhs_eval, numpy_rhs
 
+__all__ = [
+    "FIG2B_ALPHA",
+    "FIG2B_GRAPH",
+    "bench_scaling",
+    "bench_simulate",
+    "bench_simulate_cycle",
+    "bench_simulate_fig2b",
+    "circling_state",
+    "solve_ivp_runner",
+    "suite",
+]
+
 FIG2B_GRAPH = "1>2,2>3,3>1,4>1"
 FIG2B_ALPHA = (np.pi / 3, np.pi / 4, 5 * np.pi / 12, np.pi / 6)  # paper Fig 2b, circling
 

@@ -39,6 +39,22 @@ from ..equilibria import TOL
 from ..stability_map import VERDICTS, stability_map
 from .core import BenchmarkError, BenchResult, log_result, summarise, time_alternating
 
+__all__ = [
+    "ALPHA_DIFF",
+    "GRID",
+    "GRID_QUICK",
+    "LOOP_POINTS",
+    "LOOP_POINTS_QUICK",
+    "TARGETS",
+    "check_closed_form",
+    "check_loop",
+    "eig_tolerance",
+    "grid",
+    "loop_eigvals",
+    "numpy_closed_form",
+    "suite",
+]
+
 ALPHA_DIFF = math.pi / 6
 """``alpha_1 - alpha_2`` of the benchmark plane (studies/paper.toml)."""
 

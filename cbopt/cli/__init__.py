@@ -21,6 +21,13 @@ from ..errors import CBoptError
 from . import analysis, bench, place, simulate, study
 from .common import EXIT_BAD_INPUT, Parser, short_message
 
+__all__ = [
+    "EXIT_INTERNAL",
+    "EXIT_INTERRUPTED",
+    "build_parser",
+    "main",
+]
+
 EXIT_INTERNAL = 1
 EXIT_INTERRUPTED = 130
 

@@ -23,6 +23,16 @@ from .common import (
     system_from_args,
 )
 
+__all__ = [
+    "MAX_LOCUS_POINTS",
+    "REPORT_LOCUS_POINTS",
+    "WORK_LIMIT",
+    "add_equilibria_parser",
+    "add_locus_parser",
+    "add_periodic_parser",
+    "add_stability_parser",
+]
+
 MAX_LOCUS_POINTS = 20_000
 """Most ``locus --points`` (each is an equilibrium and its spectrum)."""
 REPORT_LOCUS_POINTS = 181

@@ -10,6 +10,10 @@ from pathlib import Path
 from ..errors import CBoptError
 from .common import jsonable, output_file, output_folder, path_arg
 
+__all__ = [
+    "add_parser",
+]
+
 
 # -------------------------------------------------------------------- bench
 def add_parser(sub) -> None:

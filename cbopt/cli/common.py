@@ -25,6 +25,28 @@ from ..errors import CBoptError, OutputError, ParameterError
 from ..graph import PursuitGraph
 from ..system import CBSystem
 
+__all__ = [
+    "ANIMATION_SUFFIXES",
+    "EXIT_BAD_INPUT",
+    "FIGURE_SUFFIXES",
+    "MAX_ANGLE",
+    "MAX_MESSAGE",
+    "REPORT_SUFFIXES",
+    "Parser",
+    "add_system_args",
+    "check_angle",
+    "count",
+    "header",
+    "jsonable",
+    "number",
+    "output_file",
+    "output_folder",
+    "path_arg",
+    "print_json",
+    "short_message",
+    "system_from_args",
+]
+
 EXIT_BAD_INPUT = 2
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
 """What the figure writers of `cbopt.plotting` accept (``.png`` is added when none)."""

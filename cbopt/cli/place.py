@@ -11,6 +11,15 @@ from ..errors import CBoptError, ParameterError, TooLargeError
 from ..graph import Label, parse_label
 from .common import add_system_args, check_angle, count, header, print_json, system_from_args
 
+__all__ = [
+    "ADD_HELP",
+    "COVERAGE_SECONDS",
+    "MAX_COVERAGE",
+    "MAX_MARGIN",
+    "add_parser",
+    "parse_add",
+]
+
 MAX_COVERAGE = 10_000
 """Most agents ``--coverage`` places (dense NLP: ~70 s at 10,000, quadratic growth)."""
 MAX_MARGIN = 1e6

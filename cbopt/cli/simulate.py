@@ -23,6 +23,12 @@ from .common import (
     system_from_args,
 )
 
+__all__ = [
+    "MAX_T_FINAL",
+    "add_demo_parser",
+    "add_parser",
+]
+
 MAX_T_FINAL = 1e6
 
 

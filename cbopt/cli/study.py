@@ -20,6 +20,13 @@ from .._limits import short_text
 from ..study.errors import StudyError
 from .common import count, output_folder, path_arg, print_json
 
+__all__ = [
+    "EXIT_FAILED_CASES",
+    "EXIT_INTERRUPTED",
+    "WORKERS_PER_CORE",
+    "add_parser",
+]
+
 EXIT_FAILED_CASES = 1
 EXIT_INTERRUPTED = 130
 WORKERS_PER_CORE = 8

@@ -59,3 +59,15 @@ from ._orbits import KINDS as KINDS
 from ._orbits import Orbit as Orbit
 from ._orbits import orbit_through as orbit_through
 from ._portrait import phase_portrait as phase_portrait
+
+__all__ = [
+    "ALPHA_TOL",
+    "KINDS",
+    "Centre",
+    "Orbit",
+    "branch_dynamics_2d",
+    "centre",
+    "conserved_quantity",
+    "orbit_through",
+    "phase_portrait",
+]

@@ -81,3 +81,18 @@ from .results import Placement as Placement
 from .single import place_agent as place_agent
 from .single import place_pure_shape as place_pure_shape
 from .single import place_rectilinear as place_rectilinear
+
+__all__ = [
+    "AgentTable",
+    "Candidate",
+    "MultiPlacement",
+    "PlacedAgent",
+    "Placement",
+    "branch_values",
+    "clear_solver_caches",
+    "cover",
+    "place_agent",
+    "place_agents",
+    "place_pure_shape",
+    "place_rectilinear",
+]

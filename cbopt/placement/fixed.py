@@ -47,6 +47,17 @@ from ._common import (
     rh_rows,
 )
 
+__all__ = [
+    "MARGIN_TOL",
+    "chain_stations",
+    "check",
+    "closed_form_start",
+    "lag_window",
+    "relative_lags",
+    "separable_solver",
+    "solve_fixed",
+]
+
 MARGIN_TOL = 1e-7  # a margin this far below min_margin still counts as met (1/tau)
 _WARM = {"ipopt.mu_init": 1e-8, "ipopt.constr_mult_init_max": 0.0}
 

@@ -17,6 +17,12 @@ from ..graph import Label, PursuitGraph
 from ..system import CBSystem
 from ._common import TWO_PI, Circle
 
+__all__ = [
+    "fixed_parents",
+    "new_graph",
+    "parse_requests",
+]
+
 
 def parse_requests(
     circ: Circle, system: CBSystem, requests: Mapping | Sequence

@@ -47,6 +47,11 @@ from .fixed import (
 from .inputs import fixed_parents, new_graph, parse_requests
 from .results import AgentTable, MultiPlacement
 
+__all__ = [
+    "cover",
+    "place_agents",
+]
+
 
 # ------------------------------------------------------------------ many agents
 def _multi_solver(n_total: int, pos: tuple, ppos: tuple, gaps: bool) -> tuple:

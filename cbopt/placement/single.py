@@ -32,6 +32,12 @@ from ._common import (
 )
 from .results import Candidate, Placement
 
+__all__ = [
+    "place_agent",
+    "place_pure_shape",
+    "place_rectilinear",
+]
+
 
 # ------------------------------------------------------------------ one agent
 def place_agent(

@@ -22,6 +22,15 @@ from matplotlib.figure import Figure
 
 from ._style import save_figure
 
+__all__ = [
+    "plot_alpha_locus",
+    "plot_eigenvalue_plane",
+    "plot_phase_portrait",
+    "save_alpha_locus",
+    "save_eigenvalue_plane",
+    "save_phase_portrait",
+]
+
 if TYPE_CHECKING:
     from ..continuation import AlphaLocus
     from ..stability import StabilityReport

@@ -49,6 +49,10 @@ from ._style import (
     time_format,
 )
 
+__all__ = [
+    "animate_trajectory",
+]
+
 if TYPE_CHECKING:
     from ..simulate import Trajectory
 

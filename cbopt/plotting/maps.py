@@ -23,6 +23,18 @@ from matplotlib.patches import Patch
 
 from ._style import save_figure
 
+__all__ = [
+    "CATEGORY_COLORS",
+    "Boundary",
+    "category_colors",
+    "plot_category_map",
+    "save_category_map",
+    "save_histogram",
+    "save_line",
+    "save_loss_matrix",
+    "save_stability_map",
+]
+
 CATEGORY_COLORS = {
     "rectilinear": "#1f77b4",
     "circling": "#2ca02c",

@@ -38,6 +38,15 @@ from ..steering import (
 )
 from ._style import save_figure
 
+__all__ = [
+    "feedback_demo",
+    "plot_feedback",
+    "plot_steering",
+    "save_feedback_figure",
+    "save_steering_figure",
+    "transient_demo",
+]
+
 if TYPE_CHECKING:
     from ..steering import BranchStation, FeedbackResult, SteeringResult
 

@@ -54,6 +54,14 @@ from ._style import (
 )
 from ._style import MANY_AGENTS as MANY_AGENTS
 
+__all__ = [
+    "MANY_AGENTS",
+    "fig2_panel",
+    "plot_shape",
+    "plot_trajectory",
+    "save_trajectory_figure",
+]
+
 if TYPE_CHECKING:
     from ..classify import Outcome
     from ..simulate import Trajectory

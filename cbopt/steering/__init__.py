@@ -47,3 +47,21 @@ from .stations import corotating_positions as corotating_positions
 from .stations import station_error as station_error
 from .stations import station_lags as station_lags
 from .stations import station_state as station_state
+
+__all__ = [
+    "BranchStation",
+    "FeedbackResult",
+    "ShootingOptions",
+    "SteeringResult",
+    "branch_station",
+    "corotating_positions",
+    "feedback_example",
+    "heading_model",
+    "hold_station",
+    "station_error",
+    "station_lags",
+    "station_state",
+    "steer_to_station",
+    "transient_example",
+    "write_summary",
+]

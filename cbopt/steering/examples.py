@@ -23,6 +23,13 @@ from .stations import (
     branch_station,
 )
 
+__all__ = [
+    "FIG2B",
+    "feedback_example",
+    "transient_example",
+    "write_summary",
+]
+
 # ------------------------------------------------------------------ examples
 PI = math.pi
 FIG2B = ("1>2,2>3,3>1,4>1", (PI / 3, PI / 4, 5 * PI / 12, PI / 6))

@@ -27,6 +27,14 @@ from .stations import (
     station_state,
 )
 
+__all__ = [
+    "DESIGNS",
+    "HOLD_METHOD",
+    "FeedbackResult",
+    "heading_model",
+    "hold_station",
+]
+
 # ------------------------------------------------------------------ feedback
 DESIGNS = ("shape", "heading")
 

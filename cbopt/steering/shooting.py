@@ -22,6 +22,14 @@ from .results import SteeringResult as SteeringResult
 from .results import clearance, simulated_samples
 from .stations import BranchStation, branch_station, station_error, station_lags
 
+__all__ = [
+    "NLP_METHOD",
+    "VERIFY_TIGHTER",
+    "ShootingOptions",
+    "SteeringResult",
+    "steer_to_station",
+]
+
 NLP_METHOD = IntegratorMethod(
     "cvodes", rtol=1e-8, atol=1e-10, max_num_steps=100_000, steps_per_interval=4, multistep="adams"
 )

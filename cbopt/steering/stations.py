@@ -17,6 +17,15 @@ from ..initial import state_from_shape
 from ..stability import stability
 from ..system import CBSystem
 
+__all__ = [
+    "BranchStation",
+    "branch_station",
+    "corotating_positions",
+    "station_error",
+    "station_lags",
+    "station_state",
+]
+
 
 # ---------------------------------------------------------------- stations
 @dataclass(frozen=True)

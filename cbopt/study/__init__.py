@@ -35,3 +35,32 @@ from .spec import StudySpec as StudySpec
 from .spec import load_study as load_study
 from .status import study_status as study_status
 from .store import Store as Store
+
+__all__ = [
+    "BOUNDARIES",
+    "Boundary",
+    "Case",
+    "Param",
+    "Plan",
+    "ReportContext",
+    "RunSummary",
+    "Store",
+    "StudyError",
+    "StudySpec",
+    "StudyWarning",
+    "Task",
+    "case_id",
+    "collect",
+    "export_study",
+    "get_task",
+    "load_study",
+    "plan_study",
+    "register_report_generator",
+    "register_task",
+    "run_study",
+    "store_path",
+    "study_folder",
+    "study_status",
+    "task_names",
+    "write_report",
+]

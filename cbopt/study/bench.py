@@ -13,6 +13,11 @@ import tempfile
 import time
 from pathlib import Path
 
+__all__ = [
+    "BENCH_STUDY",
+    "bench_throughput",
+]
+
 BENCH_STUDY = """
 name = "bench"
 task = "simulate"

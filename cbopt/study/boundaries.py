@@ -15,6 +15,11 @@ import numpy as np
 
 from ..angles import wrap
 
+__all__ = [
+    "BOUNDARIES",
+    "Boundary",
+]
+
 
 @dataclass(frozen=True)
 class Boundary:

@@ -31,6 +31,20 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+__all__ = [
+    "HEARTBEAT",
+    "SCHEMA",
+    "STALE_AFTER",
+    "Heartbeat",
+    "Owner",
+    "birth",
+    "claim",
+    "join",
+    "leave",
+    "pid_alive",
+    "reap",
+]
+
 HEARTBEAT = 5.0
 """Seconds between a run's heartbeats."""
 STALE_AFTER = 60.0

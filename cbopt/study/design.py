@@ -18,6 +18,19 @@ from .registry import Metric, Param, register_task
 from .report import ReportContext, register_report_generator
 from .tasks import system_from_params
 
+__all__ = [
+    "COVERAGE_METRICS",
+    "COVERAGE_PARAMS",
+    "FEEDBACK_METRICS",
+    "FEEDBACK_PARAMS",
+    "STEER_PARAMS",
+    "TRANSIENT_METRICS",
+    "coverage_task",
+    "feedback_task",
+    "steering_figures",
+    "transient_task",
+]
+
 COVERAGE_PARAMS = {
     "k": Param("int", required=True, doc="number of new agents"),
     "min_margin": Param("number", 0.1, doc="smallest admissible margin (1/tau)"),

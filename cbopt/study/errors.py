@@ -4,6 +4,12 @@ from __future__ import annotations
 
 from ..errors import CBoptError
 
+__all__ = [
+    "StudyError",
+    "StudyWarning",
+    "located",
+]
+
 
 class StudyError(CBoptError):
     """A study file is invalid, or a study cannot be run as asked.

@@ -22,6 +22,15 @@ from .runner import DEFAULT_RESULTS, store_path, study_folder
 from .spec import StudySpec
 from .store import Store
 
+__all__ = [
+    "FORMATS",
+    "TRAILING",
+    "Record",
+    "collect",
+    "export_study",
+    "flat_rows",
+]
+
 FORMATS = ("parquet", "csv")
 TRAILING = ("error", "elapsed", "worker", "finished_at")
 

@@ -17,6 +17,11 @@ from .boundaries import BOUNDARIES
 from .export import Record
 from .spec import PartSpec, PlotSpec
 
+__all__ = [
+    "Figure",
+    "draw",
+]
+
 
 @dataclass(frozen=True)
 class Figure:

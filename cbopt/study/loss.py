@@ -20,6 +20,12 @@ import numpy as np
 from .registry import Metric, Param, register_task
 from .tasks import SIMULATE_PARAMS, initial_state, sim_options, system_from_params, timepts
 
+__all__ = [
+    "LOSS_METRICS",
+    "LOSS_PARAMS",
+    "loss_task",
+]
+
 LOSS_PARAMS: dict[str, Param] = {
     **SIMULATE_PARAMS,
     "t_final": Param(

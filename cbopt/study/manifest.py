@@ -14,6 +14,17 @@ from pathlib import Path
 from .plan import Plan
 from .records import to_jsonable
 
+__all__ = [
+    "PACKAGES",
+    "describe",
+    "git_commit",
+    "now",
+    "read",
+    "seeds",
+    "versions",
+    "write",
+]
+
 PACKAGES = ("cbopt", "casadi", "numpy", "scipy", "control", "matplotlib", "pyarrow", "dask")
 PACKAGES += ("distributed", "tqdm")
 

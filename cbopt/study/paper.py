@@ -10,6 +10,10 @@ from __future__ import annotations
 from ..paper import all_claims, claims_markdown, paper_figures
 from .report import ReportContext, register_report_generator
 
+__all__ = [
+    "paper_report",
+]
+
 
 def paper_report(context: ReportContext) -> list[str]:
     """Figures into the study folder, then the claims as Markdown lines."""

@@ -37,6 +37,17 @@ from .spec import PartSpec, StudySpec
 from .sweeps import Row
 from .values import PerAgent, Value, checked, element_param
 
+__all__ = [
+    "CASE_BYTES",
+    "PLOT_METRICS",
+    "Case",
+    "Plan",
+    "check_metrics",
+    "check_size",
+    "plan_study",
+    "resolve",
+]
+
 CASE_BYTES = 4096
 """Memory of one planned case, an upper bound (its parameters, id and bookkeeping)."""
 

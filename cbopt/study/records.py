@@ -13,6 +13,15 @@ from collections.abc import Mapping
 
 import numpy as np
 
+__all__ = [
+    "canonical",
+    "case_id",
+    "dumps",
+    "flatten",
+    "select",
+    "to_jsonable",
+]
+
 
 def to_jsonable(obj):
     """Plain JSON types: numpy scalars and arrays unwrapped, tuples as lists.

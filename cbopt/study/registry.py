@@ -33,6 +33,23 @@ from dataclasses import dataclass, field
 from .errors import StudyError
 from .values import SCALAR_KINDS, VECTOR_KINDS
 
+__all__ = [
+    "ENTRY_POINT_GROUP",
+    "META_PARAMS",
+    "METRIC_KINDS",
+    "PLACEHOLDERS",
+    "SCALAR_METRIC_KINDS",
+    "SYSTEM_PARAMS",
+    "Metric",
+    "Param",
+    "Task",
+    "get_task",
+    "metrics_selected",
+    "register_task",
+    "task_names",
+    "usable_metrics",
+]
+
 
 @dataclass(frozen=True)
 class Param:

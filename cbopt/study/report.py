@@ -25,6 +25,16 @@ from .records import select
 from .runner import DEFAULT_RESULTS, study_folder
 from .spec import PartSpec, StudySpec
 
+__all__ = [
+    "MAX_CASE_ROWS",
+    "MAX_CATEGORIES",
+    "Generator",
+    "ReportContext",
+    "register_report_generator",
+    "report_generators",
+    "write_report",
+]
+
 MAX_CASE_ROWS = 40
 MAX_CATEGORIES = 12
 

@@ -33,6 +33,16 @@ from .spec import StudySpec
 from .store import Store
 from .worker import run_chunk
 
+__all__ = [
+    "DEFAULT_RESULTS",
+    "WAIT_POLL",
+    "RunSummary",
+    "auto_chunk",
+    "run_study",
+    "store_path",
+    "study_folder",
+]
+
 DEFAULT_RESULTS = "results"
 WAIT_POLL = 0.5
 """Seconds between looks at the cases other runs hold, when this run has nothing to do."""

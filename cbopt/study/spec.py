@@ -36,6 +36,21 @@ from .schema import PartTable, StudyFile, validate
 from .sweeps import Sweep, build_sweep, flatten_table, short_name
 from .values import Value, check_var_name, parse_value, show
 
+__all__ = [
+    "IMPORTS_REFUSED",
+    "MAX_DEPTH",
+    "MAX_FILE_BYTES",
+    "PART_KEYS",
+    "PLOT_OPTIONS",
+    "TOP_KEYS",
+    "PartSpec",
+    "PlotSpec",
+    "ReportSpec",
+    "StudySpec",
+    "load_study",
+    "param_for",
+]
+
 IMPORTS_REFUSED = (
     "imports: study files cannot import code; a package provides tasks through an entry "
     "point in the group 'cbopt.tasks' (or call cbopt.study.register_task from Python first)"

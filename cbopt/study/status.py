@@ -10,6 +10,12 @@ from .runner import DEFAULT_RESULTS, store_path
 from .spec import StudySpec
 from .store import Store
 
+__all__ = [
+    "PartStatus",
+    "StudyStatus",
+    "study_status",
+]
+
 
 @dataclass(frozen=True)
 class PartStatus:

@@ -34,6 +34,16 @@ from . import claims
 from .claims import Owner
 from .errors import StudyError
 
+__all__ = [
+    "COLUMNS",
+    "CaseResult",
+    "Store",
+    "StoreError",
+    "StoredCase",
+    "damaged",
+    "inspect",
+]
+
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS cases (
     id TEXT PRIMARY KEY,

@@ -18,6 +18,23 @@ from ..simulate import RTOL_RANGE
 from ..system import CBSystem
 from .registry import Metric, Param, register_task
 
+__all__ = [
+    "EQUILIBRIA_METRICS",
+    "SIMULATE_METRICS",
+    "SIMULATE_PARAMS",
+    "STABILITY_METRICS",
+    "STABILITY_PARAMS",
+    "equilibria_task",
+    "equilibrium_name",
+    "initial_state",
+    "sample_count",
+    "sim_options",
+    "simulate_task",
+    "stability_task",
+    "system_from_params",
+    "timepts",
+]
+
 SIMULATE_PARAMS: dict[str, Param] = {
     "t_final": Param(
         "number", 200.0, positive=True, doc="simulated time (time units)", maximum=1e6

@@ -25,6 +25,13 @@ from .records import dumps
 from .registry import Task
 from .store import CaseResult
 
+__all__ = [
+    "init_worker",
+    "run_case",
+    "run_chunk",
+    "worker_name",
+]
+
 _CASADI_LOCK = threading.Lock()
 
 
