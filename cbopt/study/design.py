@@ -14,8 +14,8 @@ import math
 from collections.abc import Mapping
 from pathlib import Path
 
-from .registry import Metric, Param, register_task
-from .report import ReportContext, register_report_generator
+from .registry import Metric, Param, make_task
+from .report import ReportContext
 from .tasks import system_from_params
 
 __all__ = [
@@ -24,6 +24,7 @@ __all__ = [
     "FEEDBACK_METRICS",
     "FEEDBACK_PARAMS",
     "STEER_PARAMS",
+    "TASKS",
     "TRANSIENT_METRICS",
     "coverage_task",
     "feedback_task",
@@ -197,28 +198,30 @@ def steering_figures(context: ReportContext) -> list[str]:
     return lines
 
 
-register_task(
-    "coverage",
-    coverage_task,
-    1,
-    COVERAGE_PARAMS,
-    doc="coverage placement",
-    metrics=COVERAGE_METRICS,
+TASKS = (
+    make_task(
+        "coverage",
+        coverage_task,
+        1,
+        COVERAGE_PARAMS,
+        doc="coverage placement",
+        metrics=COVERAGE_METRICS,
+    ),
+    make_task(
+        "transient",
+        transient_task,
+        2,
+        STEER_PARAMS,
+        doc="transient-aware placement",
+        metrics=TRANSIENT_METRICS,
+    ),
+    make_task(
+        "feedback",
+        feedback_task,
+        2,
+        FEEDBACK_PARAMS,
+        doc="holding a station by LQR",
+        metrics=FEEDBACK_METRICS,
+    ),
 )
-register_task(
-    "transient",
-    transient_task,
-    2,
-    STEER_PARAMS,
-    doc="transient-aware placement",
-    metrics=TRANSIENT_METRICS,
-)
-register_task(
-    "feedback",
-    feedback_task,
-    2,
-    FEEDBACK_PARAMS,
-    doc="holding a station by LQR",
-    metrics=FEEDBACK_METRICS,
-)
-register_report_generator("steering_figures", steering_figures)
+"""The module's built-in study tasks (see `cbopt.study.registry.builtin_tasks`)."""

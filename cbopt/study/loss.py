@@ -17,12 +17,13 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .registry import Metric, Param, register_task
+from .registry import Metric, Param, make_task
 from .tasks import SIMULATE_PARAMS, initial_state, sim_options, system_from_params, timepts
 
 __all__ = [
     "LOSS_METRICS",
     "LOSS_PARAMS",
+    "TASKS",
     "loss_task",
 ]
 
@@ -117,4 +118,7 @@ def loss_task(params: Mapping[str, object]) -> dict:
     }
 
 
-register_task("loss", loss_task, 1, LOSS_PARAMS, doc="agent-loss robustness", metrics=LOSS_METRICS)
+TASKS = (
+    make_task("loss", loss_task, 1, LOSS_PARAMS, doc="agent-loss robustness", metrics=LOSS_METRICS),
+)
+"""The module's built-in study tasks (see `cbopt.study.registry.builtin_tasks`)."""

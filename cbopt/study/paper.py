@@ -8,7 +8,7 @@ appends the claim-by-claim comparison of `cbopt.paper` to the study's report, so
 from __future__ import annotations
 
 from ..paper import all_claims, claims_markdown, paper_figures
-from .report import ReportContext, register_report_generator
+from .report import ReportContext
 
 __all__ = [
     "paper_report",
@@ -27,6 +27,3 @@ def paper_report(context: ReportContext) -> list[str]:
     )
     lines = [] if tiny else [figures, "", "![Fig 2](fig2.png)", ""]
     return lines + claims_markdown(all_claims(quick=tiny), context.folder)
-
-
-register_report_generator("paper", paper_report)

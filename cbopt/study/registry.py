@@ -6,8 +6,10 @@ parameters, ``var.<name>``, ``tag``) returning a JSON-ready dictionary. Its
 *version* enters every case id, so bumping it re-runs the cases of a changed
 task instead of mixing old and new results.
 
-The built-in tasks (``simulate``, ``equilibria``, ``stability``, ``loss``) are
-registered on first lookup; `register_task` adds more, from Python. Another
+The built-in tasks (``simulate``, ``equilibria``, ``stability``, ``loss``,
+``coverage``, ``transient``, ``feedback``) form a table built on first lookup
+(`builtin_tasks`; importing their modules registers nothing); `register_task`
+adds more, from Python. Another
 package provides tasks through entry points in the group ``cbopt.tasks``
 (`ENTRY_POINT_GROUP`), each named after its task and pointing at the `Task`
 that `register_task` returned, e.g. in its ``pyproject.toml``::
@@ -17,19 +19,22 @@ that `register_task` returned, e.g. in its ``pyproject.toml``::
 
 An entry point is loaded (its module imported) only when a study names a task
 that is not registered yet, never because of anything else in a study file.
-The registry is the runner's one module-level table; workers never consult
-it: the `Task` object itself is shipped with each chunk, its function pickled
-by reference.
+The tasks registered from Python or loaded from entry points live in one table
+object (`cbopt.study._named.NamedTable`, created on first use); workers never
+consult it: the `Task` object itself is shipped with each chunk, its function
+pickled by reference.
 """
 
 from __future__ import annotations
 
-import importlib
+import functools
 import importlib.metadata
 import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
+from ._named import NamedTable
 from .errors import StudyError
 from .values import SCALAR_KINDS, VECTOR_KINDS
 
@@ -43,7 +48,9 @@ __all__ = [
     "Metric",
     "Param",
     "Task",
+    "builtin_tasks",
     "get_task",
+    "make_task",
     "metrics_selected",
     "register_task",
     "task_names",
@@ -167,12 +174,11 @@ class Task:
         return base | dict(self.params) | META_PARAMS
 
 
-_REGISTRY: dict[str, Task] = {}
 ENTRY_POINT_GROUP = "cbopt.tasks"
 """Entry point group through which installed packages provide study tasks."""
 
 
-def register_task(
+def make_task(
     name: str,
     fn: Callable[[Mapping[str, object]], dict],
     version: str | int,
@@ -182,7 +188,7 @@ def register_task(
     doc: str = "",
     metrics: Mapping[str, Metric] | None = None,
 ) -> Task:
-    """Register `fn` as the study task `name` and return its `Task`.
+    """The study task `name`: `fn` with its version and parameters (nothing registered).
 
     Parameters
     ----------
@@ -205,33 +211,64 @@ def register_task(
 
     Examples
     --------
-    >>> def count_agents(params):
-    ...     return {"n": params["graph"].count(">")}
-    >>> register_task("count_agents", count_agents, 1).version
+    >>> make_task("count_agents", lambda params: {}, 1).version
     '1'
     """
     if not (isinstance(name, str) and name.isidentifier()):
         raise StudyError(f"task name must be an identifier, got {name!r}")
     described = None if metrics is None else tuple(metrics.items())
-    task = Task(name, fn, str(version), tuple((params or {}).items()), system, doc, described)
-    old = _REGISTRY.get(name)
+    return Task(name, fn, str(version), tuple((params or {}).items()), system, doc, described)
+
+
+def register_task(
+    name: str,
+    fn: Callable[[Mapping[str, object]], dict],
+    version: str | int,
+    params: Mapping[str, Param] | None = None,
+    *,
+    system: bool = True,
+    doc: str = "",
+    metrics: Mapping[str, Metric] | None = None,
+) -> Task:
+    """Register `fn` as the study task `name` and return its `Task`.
+
+    The arguments are those of `make_task`. Registering the same definition again
+    returns the registered `Task`; another task of a registered name is refused.
+
+    Examples
+    --------
+    >>> def count_agents(params):
+    ...     return {"n": params["graph"].count(">")}
+    >>> register_task("count_agents", count_agents, 1).version
+    '1'
+    """
+    task = make_task(name, fn, version, params, system=system, doc=doc, metrics=metrics)
+    old = _tasks().get(name)
     if old is not None and _same(old, task):
         return old
     if old is not None:
         raise StudyError(f"task {name!r} is already registered (by {old.fn.__module__})")
-    _REGISTRY[name] = task
+    _tasks().add(name, task)
     return task
+
+
+@functools.cache
+def _tasks() -> NamedTable[Task]:
+    """The one table of tasks: built-in ones, then those registered or loaded."""
+    return NamedTable(builtin_tasks)
+
+
+@functools.cache
+def builtin_tasks() -> Mapping[str, Task]:
+    """The built-in tasks by name (read-only; their modules are imported on first call)."""
+    from . import design, loss, tasks
+
+    return MappingProxyType({t.name: t for t in (*tasks.TASKS, *loss.TASKS, *design.TASKS)})
 
 
 def _same(a: Task, b: Task) -> bool:
     key = (a.fn.__module__, a.fn.__qualname__, a.version, a.params, a.system)
     return key == (b.fn.__module__, b.fn.__qualname__, b.version, b.params, b.system)
-
-
-def _builtins() -> None:
-    importlib.import_module(f"{__package__}.tasks")
-    importlib.import_module(f"{__package__}.loss")
-    importlib.import_module(f"{__package__}.design")
 
 
 def get_task(name: str) -> Task:
@@ -243,13 +280,13 @@ def get_task(name: str) -> Task:
         Listing the known tasks if there is none of that name, or saying which
         entry point failed to load.
     """
-    _builtins()
-    if name not in _REGISTRY:
+    if _tasks().get(name) is None:
         _from_entry_point(name)
-    if name not in _REGISTRY:
+    task = _tasks().get(name)
+    if task is None:
         known = ", ".join(dict.fromkeys([*task_names(), *_entry_point_names()]))
         raise StudyError(f"unknown task {name!r}; known tasks: {known}")
-    return _REGISTRY[name]
+    return task
 
 
 def _entry_points(name: str | None = None) -> list[importlib.metadata.EntryPoint]:
@@ -282,7 +319,7 @@ def _from_entry_point(name: str) -> None:
         raise StudyError(
             f"{where} must name the Task {name!r} that register_task returned, got {got}"
         )
-    if name not in _REGISTRY:
+    if _tasks().get(name) is None:
         register_task(
             name, task.fn, task.version, dict(task.params), system=task.system, doc=task.doc
         )
@@ -290,8 +327,7 @@ def _from_entry_point(name: str) -> None:
 
 def task_names() -> tuple[str, ...]:
     """Names of the registered tasks."""
-    _builtins()
-    return tuple(_REGISTRY)
+    return _tasks().names()
 
 
 # -------------------------------------------------------------- metric names

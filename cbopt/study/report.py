@@ -2,14 +2,15 @@
 
 Extra sections come from *report generators* named in the study's
 ``[report] generators = [...]``: functions ``fn(context) -> list of Markdown
-lines`` registered with `register_report_generator` (from Python, or by the
-module of a task's entry point, see `cbopt.study.registry`). An unknown
-generator name is skipped with a `StudyWarning` and a note in the report; it
-never fails the report.
+lines``, the built-in ``paper``, ``steering_figures`` and ``failures`` and those
+registered with `register_report_generator` (from Python, or by the module of a
+task's entry point, see `cbopt.study.registry`). An unknown generator name is
+skipped with a `StudyWarning` and a note in the report; it never fails the report.
 """
 
 from __future__ import annotations
 
+import functools
 import warnings
 from collections import Counter
 from collections.abc import Callable
@@ -17,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import manifest
+from ._named import NamedTable
 from .errors import StudyWarning
 from .export import Record, collect
 from .figures import draw
@@ -52,17 +54,29 @@ class ReportContext:
 
 
 Generator = Callable[[ReportContext], list[str]]
-_GENERATORS: dict[str, Generator] = {}
+
+
+def _builtin_generators() -> dict[str, Generator]:
+    from .design import steering_figures
+    from .paper import paper_report
+
+    return {"paper": paper_report, "steering_figures": steering_figures, "failures": _failures}
+
+
+@functools.cache
+def _generators() -> NamedTable[Generator]:
+    """The one table of report generators: built-in ones, then registered ones."""
+    return NamedTable(_builtin_generators)
 
 
 def register_report_generator(name: str, fn: Generator) -> None:
     """Make `fn` available as ``[report] generators = ["name"]``."""
-    _GENERATORS[name] = fn
+    _generators().add(name, fn)
 
 
 def report_generators() -> dict[str, Generator]:
-    """The registered report generators by name (a copy)."""
-    return dict(_GENERATORS)
+    """The report generators by name, built-in ones first (a copy)."""
+    return _generators().items()
 
 
 def _fmt(value: object) -> str:
@@ -195,7 +209,7 @@ def write_report(spec: StudySpec, results: str | Path = DEFAULT_RESULTS) -> Path
         lines += _part(part, records[part.name], figures, folder)
     options = dict(spec.report.options)
     for name in spec.report.generators:
-        fn = _GENERATORS.get(name)
+        fn = _generators().get(name)
         if fn is None:
             warnings.warn(
                 f"{spec.source}: report generator {name!r} is unknown; skipped",
@@ -220,6 +234,3 @@ def _failures(context: ReportContext) -> list[str]:
                 tb = (r.traceback or "").rstrip()
                 lines += [f"### `{part}` case `{r.id}`: {r.error}", "", "```", tb, "```", ""]
     return lines if len(lines) > 2 else [*lines, "No failed cases.", ""]
-
-
-register_report_generator("failures", _failures)

@@ -16,7 +16,7 @@ import numpy as np
 from ..graph import PursuitGraph
 from ..simulate import RTOL_RANGE
 from ..system import CBSystem
-from .registry import Metric, Param, register_task
+from .registry import Metric, Param, make_task
 
 __all__ = [
     "EQUILIBRIA_METRICS",
@@ -24,6 +24,7 @@ __all__ = [
     "SIMULATE_PARAMS",
     "STABILITY_METRICS",
     "STABILITY_PARAMS",
+    "TASKS",
     "equilibria_task",
     "equilibrium_name",
     "initial_state",
@@ -297,27 +298,30 @@ def stability_task(params: Mapping[str, object]) -> dict:
     return {"stable": stable, "n_exist": exist, **out}
 
 
-register_task(
-    "simulate",
-    simulate_task,
-    1,
-    SIMULATE_PARAMS,
-    doc="simulate and classify",
-    metrics=SIMULATE_METRICS,
+TASKS = (
+    make_task(
+        "simulate",
+        simulate_task,
+        1,
+        SIMULATE_PARAMS,
+        doc="simulate and classify",
+        metrics=SIMULATE_METRICS,
+    ),
+    make_task(
+        "equilibria",
+        equilibria_task,
+        1,
+        {},
+        doc="equilibria of every component",
+        metrics=EQUILIBRIA_METRICS,
+    ),
+    make_task(
+        "stability",
+        stability_task,
+        1,
+        STABILITY_PARAMS,
+        doc="eigenvalue stability",
+        metrics=STABILITY_METRICS,
+    ),
 )
-register_task(
-    "equilibria",
-    equilibria_task,
-    1,
-    {},
-    doc="equilibria of every component",
-    metrics=EQUILIBRIA_METRICS,
-)
-register_task(
-    "stability",
-    stability_task,
-    1,
-    STABILITY_PARAMS,
-    doc="eigenvalue stability",
-    metrics=STABILITY_METRICS,
-)
+"""The module's built-in study tasks (see `cbopt.study.registry.builtin_tasks`)."""
