@@ -69,7 +69,6 @@ FLAGS = (
 """Compiler flags (gcc): optimised for this CPU, vectorised libm."""
 
 _LOCK = threading.Lock()
-_WARNED: set[str] = set()
 
 
 def cache_dir() -> Path:
@@ -92,7 +91,6 @@ def compiler() -> str | None:
             return path
     if wanted:
         _warn_once(
-            f"CBOPT_CC={wanted}",
             f"CBOPT_CC={wanted!r} is not an executable compiler; using CasADi's "
             "interpreted virtual machine instead (same results, slower)",
         )
@@ -133,10 +131,9 @@ def _sources(f: ca.Function, derivatives: bool) -> list[str]:
     return out
 
 
-def _warn_once(key: str, text: str) -> None:
-    if key not in _WARNED:
-        _WARNED.add(key)
-        warnings.warn(text, RuntimeWarning, stacklevel=3)
+def _warn_once(text: str) -> None:
+    """A RuntimeWarning; Python's default filter shows each text once per call site."""
+    warnings.warn(text, RuntimeWarning, stacklevel=3)
 
 
 def _private_folder(folder: Path) -> bool:
@@ -158,7 +155,6 @@ def _private_folder(folder: Path) -> bool:
             problem = "is writable by other users (chmod 700 it)"
     if problem:
         _warn_once(
-            f"cache:{folder}",
             f"the compile cache {folder} {problem}; using CasADi's interpreted virtual "
             "machine instead (same results, slower)",
         )
@@ -295,7 +291,6 @@ def compiled(f: ca.Function, *, derivatives: bool = True) -> ca.Function | None:
                     _build(sources, target, cc)
         except (OSError, subprocess.SubprocessError) as exc:
             _warn_once(
-                f.name(),
                 f"cbopt could not compile {f.name()!r} ({exc}); using CasADi's "
                 "interpreted virtual machine instead (same results, slower)",
             )
@@ -303,7 +298,6 @@ def compiled(f: ca.Function, *, derivatives: bool = True) -> ca.Function | None:
         fast = _load(f.name(), target) if verified(target) else None
     if fast is None:
         _warn_once(
-            f.name(),
             f"cbopt could not load the compiled {f.name()!r} from {target}; using CasADi's "
             "interpreted virtual machine instead (same results, slower)",
         )

@@ -28,7 +28,6 @@ returned.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from collections.abc import Sequence
 
@@ -44,6 +43,7 @@ from ._method import STIFF_LIMIT as STIFF_LIMIT
 from ._method import IntegratorMethod as IntegratorMethod
 from ._method import check_method as check_method
 from ._method import multistep_for as multistep_for
+from ._threads import per_thread_cache
 from .errors import SimulationError
 from .models import (
     CBModel,
@@ -97,7 +97,7 @@ approach, or genuinely stiff) is redone by the careful path with the full
 
 
 # ----------------------------------------------------------------- integrators
-@functools.lru_cache(maxsize=128)
+@per_thread_cache(maxsize=128)  # one copy per thread (cbopt._threads)
 def integrator_for(
     structure: GraphStructure, kind: str, method: IntegratorMethod, grid: tuple[float, ...]
 ) -> ca.Function:

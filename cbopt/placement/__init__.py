@@ -33,7 +33,7 @@ the 1/sin singularity: ``-c + 2 m q <= 0`` and ``q det - m c + m^2 q >= 0``.
 Design
 ------
 - One agent (`place_agent`): one 1-D IPOPT NLP per candidate parent, built once
-  (`functools.lru_cache`), the relative target lag, alpha_ref and min_margin as NLP
+  (cached per thread), the relative target lag, alpha_ref and min_margin as NLP
   parameters; started at the exact alpha and at both ends of the alpha range (the station
   error ``1 - cos`` can have a local minimum at each end of the feasible interval). The
   best parent holds the station exactly, then has the largest margin.
@@ -57,8 +57,8 @@ Design
   agent count from vectorised MX expressions, started at the closed-form bearing, then
   every station and margin re-checked in closed form with numpy (chains summed by pointer
   doubling). 10,000 agents take about 0.1 s end to end, 100,000 about 1.3 s. Input checks
-  (`inputs`) are vectorised too. Every cached nlpsol belongs to one thread (the thread id
-  is part of the cache key); `clear_solver_caches` drops them for cold timings.
+  (`inputs`) are vectorised too. Every cached nlpsol belongs to one thread (one copy per
+  thread, `cbopt._threads`); `clear_solver_caches` drops them for cold timings.
 - Coverage: the count of new agents per arc between existing stations comes from the
   greedy allocation "next agent to the arc with the largest current gap arc/(n + 1)",
   which is optimal for max-min of decreasing functions; the NLP then places them.

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from ._common import _single_solver_for
-from .fixed import _separable_solver
-from .many import _multi_solver_for
+from ._common import single_solver
+from .fixed import separable_solver_for
+from .many import multi_solver_for
 
 
 def clear_solver_caches() -> None:
-    """Drop every cached placement NLP (the next call builds again; for cold timings)."""
-    _multi_solver_for.cache_clear()
-    _separable_solver.cache_clear()
-    _single_solver_for.cache_clear()
+    """Drop every thread's cached placement NLPs (the next call builds again; cold timings)."""
+    multi_solver_for.cache_clear()
+    separable_solver_for.cache_clear()
+    single_solver.cache_clear()

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import threading
 import time
 from dataclasses import dataclass
 from functools import cache, lru_cache
@@ -12,6 +11,7 @@ from types import SimpleNamespace
 import casadi as ca
 import numpy as np
 
+from .._threads import per_thread_cache
 from ..angles import format_angle, wrap
 from ..equilibria import circling
 from ..errors import ParameterError
@@ -169,14 +169,12 @@ def ipopt_options(tol: float) -> dict:
     }
 
 
-def _single_solver(kind: str) -> ca.Function:
-    """The calling thread's cached 1-D NLP (nlpsol objects are never shared by threads)."""
-    return _single_solver_for(kind, threading.get_ident())
+@per_thread_cache(maxsize=16)
+def single_solver(kind: str) -> ca.Function:
+    """The calling thread's 1-D NLP in alpha_b (`cbopt._threads`: one copy per thread).
 
-
-@lru_cache(maxsize=16)
-def _single_solver_for(kind: str, thread: int) -> ca.Function:
-    """1-D NLP in alpha_b; p = [target_1, target_2, alpha_ref, tau, min_margin, weight]."""
+    p = [target_1, target_2, alpha_ref, tau, min_margin, weight].
+    """
     a, p = ca.SX.sym("alpha_b"), ca.SX.sym("p", 6)
     t1, t2, ar, tau, m, w = ca.vertsplit(p)
     if kind == "circling":
@@ -192,7 +190,7 @@ def _single_solver_for(kind: str, thread: int) -> ca.Function:
 
 def solve_1d(kind, starts, p, lo, hi, m):
     """Best of several starts: (alpha, objective, status, iterations, seconds)."""
-    solver = _single_solver(kind)
+    solver = single_solver(kind)
     big = math.inf
     lbg, ubg = ([-big, 0.0], [0.0, big]) if m is not None else ([-big, -big], [big, big])
     best, iters, secs = None, 0, 0.0

@@ -25,14 +25,13 @@ a message that names it; nothing is returned as NaN.
 from __future__ import annotations
 
 import math
-import threading
 import time
-from functools import lru_cache
 from types import SimpleNamespace
 
 import casadi as ca
 import numpy as np
 
+from .._threads import per_thread_cache
 from ._common import (
     CA_OPS,
     EDGE,
@@ -59,18 +58,17 @@ __all__ = [
 ]
 
 MARGIN_TOL = 1e-7  # a margin this far below min_margin still counts as met (1/tau)
-_WARM = {"ipopt.mu_init": 1e-8, "ipopt.constr_mult_init_max": 0.0}
 
 
 def separable_solver(k: int) -> tuple[ca.Function, float, bool]:
     """The calling thread's cached separable NLP for k agents: (solver, build s, cached)."""
-    hits = _separable_solver.cache_info().hits
-    solver, build = _separable_solver(int(k), threading.get_ident())
-    return solver, build, _separable_solver.cache_info().hits > hits
+    hits = separable_solver_for.cache_info().hits
+    solver, build = separable_solver_for(int(k))
+    return solver, build, separable_solver_for.cache_info().hits > hits
 
 
-@lru_cache(maxsize=8)
-def _separable_solver(k: int, thread: int) -> tuple[ca.Function, float]:
+@per_thread_cache(maxsize=8)
+def separable_solver_for(k: int) -> tuple[ca.Function, float]:
     """x = alpha (k), p = [r (k, lag behind the parent, rad); alpha_ref; min_margin]."""
     start = time.perf_counter()
     a, p = ca.MX.sym("alpha", k), ca.MX.sym("p", k + 2)
@@ -78,7 +76,8 @@ def _separable_solver(k: int, thread: int) -> tuple[ca.Function, float]:
     f = ca.sum1(1 - ca.cos(2 * ca.sign(ca.sin(ar)) * a - r))
     h1, h2 = rh_rows(CA_OPS, a, ar, 0.0, m)
     nlp = {"x": a, "p": p, "f": f, "g": ca.vertcat(h1, h2)}
-    solver = ca.nlpsol("place_fixed", "ipopt", nlp, ipopt_options(1e-10) | _WARM)
+    warm = {"ipopt.mu_init": 1e-8, "ipopt.constr_mult_init_max": 0.0}  # starts near the optimum
+    solver = ca.nlpsol("place_fixed", "ipopt", nlp, ipopt_options(1e-10) | warm)
     return solver, time.perf_counter() - start
 
 

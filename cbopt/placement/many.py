@@ -3,16 +3,15 @@
 from __future__ import annotations
 
 import math
-import threading
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from functools import lru_cache
 from types import SimpleNamespace
 
 import casadi as ca
 import numpy as np
 
+from .._threads import per_thread_cache
 from ..equilibria import circling
 from ..errors import ParameterError
 from ..graph import Label, PursuitGraph
@@ -56,14 +55,14 @@ __all__ = [
 # ------------------------------------------------------------------ many agents
 def _multi_solver(n_total: int, pos: tuple, ppos: tuple, gaps: bool) -> tuple:
     """The calling thread's cached joint NLP: (solver, build s, cached)."""
-    hits = _multi_solver_for.cache_info().hits
-    solver, build = _multi_solver_for(n_total, pos, ppos, gaps, threading.get_ident())
-    return solver, build, _multi_solver_for.cache_info().hits > hits
+    hits = multi_solver_for.cache_info().hits
+    solver, build = multi_solver_for(n_total, pos, ppos, gaps)
+    return solver, build, multi_solver_for.cache_info().hits > hits
 
 
-@lru_cache(maxsize=8)
-def _multi_solver_for(n_total: int, pos: tuple, ppos: tuple, gaps: bool, thread: int):
-    """ONE NLP for k stations (MX); cached on the sizes, the index vectors and the thread.
+@per_thread_cache(maxsize=8)
+def multi_solver_for(n_total: int, pos: tuple, ppos: tuple, gaps: bool):
+    """ONE NLP for k stations (MX); cached per thread on the sizes and index vectors.
 
     x = [Z (n_total stations, sorted order); alpha (k new agents); gap],
     p = [target (k); weight (k); wrap (k); alpha_ref; min_margin; cover].

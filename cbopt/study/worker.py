@@ -2,7 +2,7 @@
 
 Workers receive the `Task` (its function pickled by reference) and the cases'
 resolved parameters, never a CasADi object: each process builds and caches
-its own integrators (`cbopt.simulate.integrator_for` is an ``lru_cache``).
+its own integrators (`cbopt.simulate.integrator_for` keeps one per thread).
 A process-wide lock lets only one chunk run at a time, so even a worker with
 several threads (a Dask worker joined with ``--nthreads > 1``) never calls one
 CasADi Function from two threads at once. Results go back as JSON text, so
