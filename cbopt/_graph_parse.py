@@ -96,3 +96,82 @@ def edge_labels(edge: object) -> tuple[Label, Label]:
         raise GraphError(f"bad edge {edge!r}: expected a (pursuer, target) pair") from None
     where = f" in edge {edge!r}"
     return checked_label(pursuer, where), checked_label(target, where)
+
+
+EMPTY_GRAPH = "empty pursuit graph: give arcs like '1>2,2>1'"
+
+
+def checked_arrays(labels: Sequence[object], targets: Sequence[object]) -> tuple[tuple, tuple]:
+    """Checked ``(labels, targets)`` of a `cbopt.graph.PursuitGraph` (targets as int)."""
+    labels = tuple(checked_label(label) for label in labels)
+    targets = tuple(targets)
+    n = len(labels)
+    if n == 0:
+        raise GraphError(EMPTY_GRAPH)
+    if len(targets) != n:
+        raise GraphError(f"{n} labels but {len(targets)} targets: give one target each")
+    seen: dict[Label, int] = {}
+    for i, label in enumerate(labels):
+        if label in seen:
+            raise GraphError(f"agent {label} appears twice (indices {seen[label]} and {i})")
+        seen[label] = i
+    checked = []
+    for i, t in enumerate(targets):
+        if isinstance(t, bool) or not isinstance(t, Integral) or not 0 <= t < n:
+            raise GraphError(f"agent {labels[i]} has target {t!r}: expected an index in 0..{n - 1}")
+        if t == i:
+            raise GraphError(f"agent {labels[i]} pursues itself")
+        checked.append(int(t))
+    return labels, tuple(checked)
+
+
+def arrays_of_arcs(pairs: Sequence[tuple[Label, Label]]) -> tuple[tuple, tuple]:
+    """``(labels, targets)`` of checked ``(pursuer, target)`` label pairs, validated."""
+    if not pairs:
+        raise GraphError(EMPTY_GRAPH)
+    index: dict[Label, int] = {}
+    target_labels: list[Label] = []
+    for pursuer, target in pairs:
+        if pursuer == target:
+            raise GraphError(f"agent {pursuer} pursues itself")
+        if pursuer in index:
+            first = target_labels[index[pursuer]]
+            if first == target:
+                raise GraphError(f"arc {pursuer}>{target} given twice")
+            raise GraphError(f"agent {pursuer} has two targets ({first} and {target})")
+        index[pursuer] = len(target_labels)
+        target_labels.append(target)
+    for missing in target_labels:
+        if missing not in index:
+            chasers = [p for p, t in zip(index, target_labels, strict=True) if t == missing]
+            raise GraphError(
+                f"agent {missing} has no target (it is pursued by {format_labels(chasers)})"
+            )
+    return tuple(index), tuple(index[t] for t in target_labels)
+
+
+def arrays_without(
+    labels: tuple, targets: tuple, chasers: Sequence[int], r: int, retarget: str
+) -> tuple[tuple, tuple]:
+    """``(labels, targets)`` without agent index `r` (`cbopt.graph.PursuitGraph.remove_agent`).
+
+    `chasers` are the indices of the agents pursuing `r`.
+    """
+    if retarget not in ("reject", "target"):
+        raise GraphError(f"retarget must be 'reject' or 'target', got {retarget!r}")
+    name, new_target = labels[r], targets[r]
+    if chasers and retarget == "reject":
+        names = format_labels([labels[p] for p in chasers])
+        verb = "agent {} pursues" if len(chasers) == 1 else "agents {} pursue"
+        raise GraphError(
+            f"cannot remove agent {name}: {verb.format(names)} it; "
+            "remove them first or pass retarget='target'"
+        )
+    if new_target in chasers:
+        partner = labels[new_target]
+        raise GraphError(
+            f"cannot remove agent {name}: agent {partner} would pursue itself "
+            f"({name} and {partner} form a 2-cycle)"
+        )
+    kept = (new_target if t == r else t for j, t in enumerate(targets) if j != r)
+    return labels[:r] + labels[r + 1 :], tuple(t - (t > r) for t in kept)

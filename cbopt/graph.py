@@ -29,21 +29,24 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from numbers import Integral
 
 import numpy as np
 
 from ._decompose import Component as Component
 from ._decompose import Decomposition, decompose, pursuer_lists
-from ._graph_parse import Label as Label
 from ._graph_parse import (
+    EMPTY_GRAPH,
+    arrays_of_arcs,
+    arrays_without,
     as_label,
+    checked_arrays,
     checked_count,
     checked_label,
     edge_labels,
     format_labels,
     parse_arc,
 )
+from ._graph_parse import Label as Label
 from ._graph_parse import parse_label as parse_label
 from .errors import GraphError
 
@@ -57,8 +60,6 @@ __all__ = [
     "parse_label",
     "random_graph",
 ]
-
-_EMPTY = "empty pursuit graph: give arcs like '1>2,2>1'"
 
 
 @dataclass(frozen=True)
@@ -94,29 +95,9 @@ class PursuitGraph:
     targets: tuple[int, ...]
 
     def __post_init__(self) -> None:
-        labels = tuple(checked_label(label) for label in self.labels)
-        targets = tuple(self.targets)
-        n = len(labels)
-        if n == 0:
-            raise GraphError(_EMPTY)
-        if len(targets) != n:
-            raise GraphError(f"{n} labels but {len(targets)} targets: give one target each")
-        seen: dict[Label, int] = {}
-        for i, label in enumerate(labels):
-            if label in seen:
-                raise GraphError(f"agent {label} appears twice (indices {seen[label]} and {i})")
-            seen[label] = i
-        checked = []
-        for i, t in enumerate(targets):
-            if isinstance(t, bool) or not isinstance(t, Integral) or not 0 <= t < n:
-                raise GraphError(
-                    f"agent {labels[i]} has target {t!r}: expected an index in 0..{n - 1}"
-                )
-            if t == i:
-                raise GraphError(f"agent {labels[i]} pursues itself")
-            checked.append(int(t))
+        labels, targets = checked_arrays(self.labels, self.targets)
         object.__setattr__(self, "labels", labels)
-        object.__setattr__(self, "targets", tuple(checked))
+        object.__setattr__(self, "targets", targets)
 
     @classmethod
     def from_string(cls, spec: str) -> PursuitGraph:
@@ -150,7 +131,7 @@ class PursuitGraph:
         if not isinstance(spec, str):
             raise GraphError(f"a pursuit graph string is needed, got {type(spec).__name__}")
         if not spec.strip():
-            raise GraphError(_EMPTY)
+            raise GraphError(EMPTY_GRAPH)
         return cls._from_pairs([parse_arc(token) for token in spec.split(",")])
 
     @classmethod
@@ -183,27 +164,7 @@ class PursuitGraph:
     @classmethod
     def _from_pairs(cls, pairs: Sequence[tuple[Label, Label]]) -> PursuitGraph:
         """Validate checked ``(pursuer, target)`` label pairs and build the graph."""
-        if not pairs:
-            raise GraphError(_EMPTY)
-        index: dict[Label, int] = {}
-        target_labels: list[Label] = []
-        for pursuer, target in pairs:
-            if pursuer == target:
-                raise GraphError(f"agent {pursuer} pursues itself")
-            if pursuer in index:
-                first = target_labels[index[pursuer]]
-                if first == target:
-                    raise GraphError(f"arc {pursuer}>{target} given twice")
-                raise GraphError(f"agent {pursuer} has two targets ({first} and {target})")
-            index[pursuer] = len(target_labels)
-            target_labels.append(target)
-        for missing in target_labels:
-            if missing not in index:
-                chasers = [p for p, t in zip(index, target_labels, strict=True) if t == missing]
-                raise GraphError(
-                    f"agent {missing} has no target (it is pursued by {format_labels(chasers)})"
-                )
-        return cls(tuple(index), tuple(index[t] for t in target_labels))
+        return cls(*arrays_of_arcs(pairs))
 
     @property
     def n(self) -> int:
@@ -407,27 +368,9 @@ class PursuitGraph:
         >>> str(g.remove_agent(1, retarget="target"))
         '2>3,3>2,4>2'
         """
-        if retarget not in ("reject", "target"):
-            raise GraphError(f"retarget must be 'reject' or 'target', got {retarget!r}")
         r = self.index(label)
-        name, new_target = self.labels[r], self.targets[r]
-        chasers = self._pursuers[r]
-        if chasers and retarget == "reject":
-            names = format_labels([self.labels[p] for p in chasers])
-            verb = "agent {} pursues" if len(chasers) == 1 else "agents {} pursue"
-            raise GraphError(
-                f"cannot remove agent {name}: {verb.format(names)} it; "
-                "remove them first or pass retarget='target'"
-            )
-        if new_target in chasers:
-            partner = self.labels[new_target]
-            raise GraphError(
-                f"cannot remove agent {name}: agent {partner} would pursue itself "
-                f"({name} and {partner} form a 2-cycle)"
-            )
-        targets = (new_target if t == r else t for j, t in enumerate(self.targets) if j != r)
         return PursuitGraph(
-            self.labels[:r] + self.labels[r + 1 :], tuple(t - (t > r) for t in targets)
+            *arrays_without(self.labels, self.targets, self._pursuers[r], r, retarget)
         )
 
     def subgraph(self, component: int) -> PursuitGraph:

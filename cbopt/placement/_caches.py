@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from ._common import single_solver
+from ._joint import multi_solver_for
 from .fixed import separable_solver_for
-from .many import multi_solver_for
 
 
 def clear_solver_caches() -> None:

@@ -3,7 +3,9 @@
 A module is public when no part of its dotted name starts with an underscore. Each
 gets ``api/generated/<module>.rst``: its docstring, an autosummary table, and the
 functions and classes it defines, including those a package defines in private
-submodules (``cbopt.periodic._orbits.Orbit`` is documented in `cbopt.periodic`).
+submodules (``cbopt.periodic._orbits.Orbit`` is documented in `cbopt.periodic`) and
+those a private top-level module defines for the module whose ``__all__`` lists them
+(``cbopt._equilibrium_types.Equilibrium`` is documented in `cbopt.equilibria`).
 Names a module re-exports from another public module are listed with a link to
 their home. Files are rewritten only when their text changes, so incremental builds
 stay incremental.
@@ -39,6 +41,10 @@ def _home(obj: object) -> str | None:
     return ".".join(parts)
 
 
+def _published(module) -> tuple[str, ...]:
+    return tuple(getattr(module, "__all__", ()))
+
+
 def members(name: str) -> tuple[list[tuple[str, str]], list[str]]:
     """(kind, name) of the objects documented on `name`'s page; what a package re-exports.
 
@@ -51,6 +57,8 @@ def members(name: str) -> tuple[list[tuple[str, str]], list[str]]:
         if attr.startswith("_") or not (inspect.isclass(obj) or inspect.isfunction(obj)):
             continue
         home = _home(obj)
+        if home == "cbopt" != name and attr in _published(module) and attr not in cbopt.__all__:
+            home = name  # defined in a private top-level module (cbopt._x), published here
         if home == name:
             if inspect.isclass(obj) and issubclass(obj, BaseException):
                 own.append(("exception", attr))
