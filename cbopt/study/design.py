@@ -14,7 +14,7 @@ import math
 from collections.abc import Mapping
 from pathlib import Path
 
-from .registry import Metric, Param, make_task
+from .registry import Metric, Param, Task
 from .report import ReportContext
 from .tasks import system_from_params
 
@@ -199,7 +199,7 @@ def steering_figures(context: ReportContext) -> list[str]:
 
 
 TASKS = (
-    make_task(
+    Task(
         "coverage",
         coverage_task,
         1,
@@ -207,7 +207,7 @@ TASKS = (
         doc="coverage placement",
         metrics=COVERAGE_METRICS,
     ),
-    make_task(
+    Task(
         "transient",
         transient_task,
         2,
@@ -215,7 +215,7 @@ TASKS = (
         doc="transient-aware placement",
         metrics=TRANSIENT_METRICS,
     ),
-    make_task(
+    Task(
         "feedback",
         feedback_task,
         2,

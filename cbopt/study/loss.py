@@ -17,7 +17,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .registry import Metric, Param, make_task
+from .registry import Metric, Param, Task
 from .tasks import SIMULATE_PARAMS, initial_state, sim_options, system_from_params, timepts
 
 __all__ = [
@@ -119,6 +119,6 @@ def loss_task(params: Mapping[str, object]) -> dict:
 
 
 TASKS = (
-    make_task("loss", loss_task, 1, LOSS_PARAMS, doc="agent-loss robustness", metrics=LOSS_METRICS),
+    Task("loss", loss_task, 1, LOSS_PARAMS, doc="agent-loss robustness", metrics=LOSS_METRICS),
 )
 """The module's built-in study tasks (see `cbopt.study.registry.builtin_tasks`)."""

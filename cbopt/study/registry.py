@@ -50,7 +50,6 @@ __all__ = [
     "Task",
     "builtin_tasks",
     "get_task",
-    "make_task",
     "metrics_selected",
     "register_task",
     "task_names",
@@ -153,11 +152,38 @@ META_PARAMS: dict[str, Param] = {
 
 @dataclass(frozen=True)
 class Task:
-    """A registered task: name, function, version and parameters.
+    """A study task: name, function, version and parameters.
 
     `params` are the task's own parameters; tasks with ``system=True`` also
     take ``graph``, ``alpha`` and ``mu`` (see `SYSTEM_PARAMS`). `metrics`
-    describes the result keys (None: not described, so not checked).
+    describes the result keys (None: not described, so not checked). Built with
+    mappings (``params={"seed": Param("int", 0)}``), it stores them as tuples of
+    pairs and `version` as text, so a task is hashable and compares by value.
+
+    Attributes
+    ----------
+    name : str
+        The name study files use (``task = "name"``), an identifier.
+    fn : callable
+        ``fn(params) -> dict``, a module-level function (it is pickled by
+        reference into worker processes).
+    version : str
+        Part of every case id (an int is turned into text); bump it when the
+        results of `fn` change.
+    params : tuple of (str, Param)
+        The task's own parameters.
+    system : bool
+        Whether the task also takes ``graph``, ``alpha`` and ``mu``.
+    doc : str
+        One line for listings.
+    metrics : tuple of (str, Metric), optional
+        The result keys `fn` produces (names may hold ``<placeholders>``); when
+        given, a study naming any other metric is refused at planning.
+
+    Examples
+    --------
+    >>> Task("count_agents", lambda params: {}, 1, {"k": Param("int", 0)}).version
+    '1'
     """
 
     name: str
@@ -168,6 +194,14 @@ class Task:
     doc: str = field(default="", compare=False)
     metrics: tuple[tuple[str, Metric], ...] | None = field(default=None, compare=False)
 
+    def __post_init__(self) -> None:
+        if not (isinstance(self.name, str) and self.name.isidentifier()):
+            raise StudyError(f"task name must be an identifier, got {self.name!r}")
+        object.__setattr__(self, "version", str(self.version))
+        object.__setattr__(self, "params", tuple(dict(self.params).items()))
+        if self.metrics is not None:
+            object.__setattr__(self, "metrics", tuple(dict(self.metrics).items()))
+
     def all_params(self) -> dict[str, Param]:
         """Every parameter a study may set for this task, in canonical order."""
         base = dict(SYSTEM_PARAMS) if self.system else {}
@@ -176,48 +210,6 @@ class Task:
 
 ENTRY_POINT_GROUP = "cbopt.tasks"
 """Entry point group through which installed packages provide study tasks."""
-
-
-def make_task(
-    name: str,
-    fn: Callable[[Mapping[str, object]], dict],
-    version: str | int,
-    params: Mapping[str, Param] | None = None,
-    *,
-    system: bool = True,
-    doc: str = "",
-    metrics: Mapping[str, Metric] | None = None,
-) -> Task:
-    """The study task `name`: `fn` with its version and parameters (nothing registered).
-
-    Parameters
-    ----------
-    name : str
-        The name study files use (``task = "name"``).
-    fn : callable
-        ``fn(params) -> dict``, a module-level function (it is pickled by
-        reference into worker processes).
-    version : str or int
-        Part of every case id; bump it when the results of `fn` change.
-    params : mapping of str to Param, optional
-        The task's own parameters.
-    system : bool
-        Whether the task also takes ``graph``, ``alpha`` and ``mu``.
-    doc : str
-        One line for listings.
-    metrics : mapping of str to Metric, optional
-        The result keys `fn` produces (names may hold ``<placeholders>``); when
-        given, a study naming any other metric is refused at planning.
-
-    Examples
-    --------
-    >>> make_task("count_agents", lambda params: {}, 1).version
-    '1'
-    """
-    if not (isinstance(name, str) and name.isidentifier()):
-        raise StudyError(f"task name must be an identifier, got {name!r}")
-    described = None if metrics is None else tuple(metrics.items())
-    return Task(name, fn, str(version), tuple((params or {}).items()), system, doc, described)
 
 
 def register_task(
@@ -232,7 +224,7 @@ def register_task(
 ) -> Task:
     """Register `fn` as the study task `name` and return its `Task`.
 
-    The arguments are those of `make_task`. Registering the same definition again
+    The arguments are the fields of `Task`. Registering the same definition again
     returns the registered `Task`; another task of a registered name is refused.
 
     Examples
@@ -242,7 +234,7 @@ def register_task(
     >>> register_task("count_agents", count_agents, 1).version
     '1'
     """
-    task = make_task(name, fn, version, params, system=system, doc=doc, metrics=metrics)
+    task = Task(name, fn, version, params or {}, system=system, doc=doc, metrics=metrics)
     old = _tasks().get(name)
     if old is not None and _same(old, task):
         return old

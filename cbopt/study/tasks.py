@@ -16,7 +16,7 @@ import numpy as np
 from ..graph import PursuitGraph
 from ..simulate import RTOL_RANGE
 from ..system import CBSystem
-from .registry import Metric, Param, make_task
+from .registry import Metric, Param, Task
 
 __all__ = [
     "EQUILIBRIA_METRICS",
@@ -299,7 +299,7 @@ def stability_task(params: Mapping[str, object]) -> dict:
 
 
 TASKS = (
-    make_task(
+    Task(
         "simulate",
         simulate_task,
         1,
@@ -307,7 +307,7 @@ TASKS = (
         doc="simulate and classify",
         metrics=SIMULATE_METRICS,
     ),
-    make_task(
+    Task(
         "equilibria",
         equilibria_task,
         1,
@@ -315,7 +315,7 @@ TASKS = (
         doc="equilibria of every component",
         metrics=EQUILIBRIA_METRICS,
     ),
-    make_task(
+    Task(
         "stability",
         stability_task,
         1,
