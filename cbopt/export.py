@@ -42,6 +42,18 @@ from ._law import CASADI
 from .errors import ParameterError
 from .system import CBSystem
 
+__all__ = [
+    "CFLAGS",
+    "ERROR_CODES",
+    "FILES",
+    "LANGUAGES",
+    "ExportedController",
+    "agent_law",
+    "c_double",
+    "export_controller",
+    "work_sizes",
+]
+
 LANGUAGES = ("c",)
 """Target languages `export_controller` writes."""
 FILES = ("cb_controller.h", "cb_controller.c", "README.md", "example.c")

@@ -53,6 +53,20 @@ from .graph import Label, PursuitGraph
 from .models import GraphStructure, model_for_structure
 from .system import CBSystem
 
+__all__ = [
+    "CHUNK",
+    "MAX_POINTS",
+    "MAX_RECTILINEAR_POINTS",
+    "VERDICTS",
+    "MapAxis",
+    "ParamMap",
+    "param_map",
+    "parameter_grid",
+    "parse_axis",
+    "point_kernel",
+    "prop41_boundary",
+]
+
 VERDICTS = ("stable", "unstable", "marginal", "absent")
 """Verdict names by code: ``ParamMap.verdict == k`` means ``VERDICTS[k]``."""
 MAX_POINTS = 1_000_000

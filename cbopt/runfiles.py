@@ -34,6 +34,20 @@ from .angles import wrap
 from .errors import GraphError, OutputError, ParameterError
 from .graph import Label, PursuitGraph
 
+__all__ = [
+    "COLUMNS",
+    "INITIAL_SUFFIXES",
+    "SAVE_SUFFIXES",
+    "RunTable",
+    "event_line",
+    "event_records",
+    "long_columns",
+    "parquet_available",
+    "read_initial_state",
+    "run_table",
+    "save_run",
+]
+
 INITIAL_SUFFIXES = (".csv", ".json", ".npy")
 SAVE_SUFFIXES = (".npz", ".csv", ".parquet")
 COLUMNS = ("t", "agent", "x", "y", "phi", "heading", "kappa", "theta", "rho")

@@ -20,6 +20,8 @@ from statistics import NormalDist
 
 from .errors import ParameterError
 
+__all__ = ["CONFIDENCE", "Fraction", "fraction", "wilson_interval"]
+
 CONFIDENCE = 0.95
 
 

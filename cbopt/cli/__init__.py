@@ -22,6 +22,13 @@ from . import analysis, bench, linear, maps, place, robust, simulate, study
 from . import export as export_cli
 from .common import EXIT_BAD_INPUT, Parser, short_message
 
+__all__ = [
+    "EXIT_INTERNAL",
+    "EXIT_INTERRUPTED",
+    "build_parser",
+    "main",
+]
+
 EXIT_INTERNAL = 1
 EXIT_INTERRUPTED = 130
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a command killed by it

@@ -6,6 +6,8 @@ import argparse
 
 from .common import add_system_args, output_folder, path_arg, print_json, system_from_args
 
+__all__ = ["add_parser"]
+
 
 def add_parser(sub) -> None:
     from ..export import CFLAGS, LANGUAGES

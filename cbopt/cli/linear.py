@@ -22,6 +22,15 @@ from .common import (
     system_from_args,
 )
 
+__all__ = [
+    "EQUILIBRIUM_HELP",
+    "add_linearize_parser",
+    "add_lqr_parser",
+    "chosen_equilibrium",
+    "equilibrium_kind",
+    "linear_summary",
+]
+
 EQUILIBRIUM_HELP = "circling (default), pure_shape:K (K = 0..m-1) or rectilinear"
 
 

@@ -19,6 +19,8 @@ from .common import (
     system_from_args,
 )
 
+__all__ = ["MAX_MAP_AGENTS", "add_map_parser"]
+
 MAX_MAP_AGENTS = 200
 """Largest graph ``map`` takes (its kernel holds every agent's exact Jacobian)."""
 

@@ -12,6 +12,15 @@ from ..graph import Label, parse_label
 from .common import add_system_args, check_angle, count, header, print_json, system_from_args
 from .place_robust import add_robust_args, run_robust, wants_robust
 
+__all__ = [
+    "ADD_HELP",
+    "COVERAGE_SECONDS",
+    "MAX_COVERAGE",
+    "MAX_MARGIN",
+    "add_parser",
+    "parse_add",
+]
+
 MAX_COVERAGE = 10_000
 """Most agents ``--coverage`` places (dense NLP: ~70 s at 10,000, quadratic growth)."""
 MAX_MARGIN = 1e6

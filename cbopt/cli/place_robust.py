@@ -9,6 +9,8 @@ from ..angles import parse_angle
 from ..errors import CBoptError
 from .common import count, header, number, print_json
 
+__all__ = ["add_robust_args", "run_robust", "wants_robust"]
+
 
 def add_robust_args(p: argparse.ArgumentParser) -> None:
     """The robust-placement flags of ``cbopt place``."""

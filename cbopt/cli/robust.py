@@ -8,6 +8,8 @@ from pathlib import Path
 from ..errors import CBoptError
 from .common import add_system_args, count, number, print_json, system_from_args
 
+__all__ = ["add_parser"]
+
 
 def _levels(text: str) -> list[float]:
     try:

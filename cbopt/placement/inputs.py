@@ -15,17 +15,23 @@ import numpy as np
 from ..errors import CBoptError, GraphError, ParameterError
 from ..graph import Label, PursuitGraph
 from ..system import CBSystem
-from .common import TWO_PI, _Circle
+from ._common import TWO_PI, Circle
+
+__all__ = [
+    "fixed_parents",
+    "new_graph",
+    "parse_requests",
+]
 
 
 def parse_requests(
-    circ: _Circle, system: CBSystem, requests: Mapping | Sequence
+    circ: Circle, system: CBSystem, requests: Mapping | Sequence
 ) -> tuple[list, np.ndarray]:
     """New labels and target lags behind the reference agent (radians, in [0, 2 pi)).
 
     Parameters
     ----------
-    circ : _Circle
+    circ : Circle
         The collective's circling equilibrium.
     system : CBSystem
     requests : mapping or sequence

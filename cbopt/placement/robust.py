@@ -34,23 +34,44 @@ solve; the reference arc length ``rho_ref`` (the unit of tau) defaults to 1.
 from __future__ import annotations
 
 import math
-import threading
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from functools import lru_cache
 
 import casadi as ca
 import numpy as np
 
 from .._results import brief, plain, read_only
+from .._threads import per_thread_cache
+from ..angles import format_angle as fa
 from ..errors import ParameterError
 from ..graph import Label
 from ..system import CBSystem
-from .common import _CA, _OK, EDGE, TWO_PI, _circle, _half_range, _ipopt, _m, _rh_rows, fa
-from .common import branch_values as branch_values
+from ._common import (
+    CA_OPS,
+    EDGE,
+    SOLVED,
+    TWO_PI,
+    circle_of,
+    fmt_margin,
+    half_range,
+    ipopt_options,
+    rh_rows,
+)
+from ._common import branch_values as branch_values
 from .results import Placement
 from .single import place_agent
+
+__all__ = [
+    "ROBUST_SAMPLES",
+    "RobustCandidate",
+    "RobustPlacement",
+    "branch_values",
+    "place_robust",
+    "robust_solver",
+    "steady_turn_rate",
+    "worst_margin",
+]
 
 ROBUST_SAMPLES = 9
 """Default number of alpha errors sampled over [-D, D] (ends included)."""
@@ -174,7 +195,7 @@ def steady_turn_rate(system: CBSystem, rho_ref: float = 1.0) -> float:
     """
     if not (math.isfinite(rho_ref) and rho_ref > 0):
         raise ParameterError(f"rho_ref must be a positive length, got {rho_ref}")
-    return 2.0 * abs(math.sin(_circle(system).alpha_ref)) / float(rho_ref)
+    return 2.0 * abs(math.sin(circle_of(system).alpha_ref)) / float(rho_ref)
 
 
 def worst_margin(
@@ -194,20 +215,16 @@ def worst_margin(
     return float(margins[k]), float(grid[k])
 
 
-def _solver(samples: int) -> ca.Function:
-    return _solver_for(samples, threading.get_ident())
-
-
-@lru_cache(maxsize=8)
-def _solver_for(samples: int, thread: int) -> ca.Function:
+@per_thread_cache(maxsize=8)
+def robust_solver(samples: int) -> ca.Function:
     """Epigraph NLP in (alpha, t); p = [alpha_ref, D]; rows per sample: RH of A + t I."""
     x, p = ca.SX.sym("x", 2), ca.SX.sym("p", 2)
     alpha, t = x[0], x[1]
     rows = []
     for s in np.linspace(-1.0, 1.0, samples):
-        rows.extend(_rh_rows(_CA, alpha + float(s) * p[1], p[0], 0.0, t))
+        rows.extend(rh_rows(CA_OPS, alpha + float(s) * p[1], p[0], 0.0, t))
     nlp = {"x": x, "p": p, "f": -t, "g": ca.vertcat(*rows)}
-    return ca.nlpsol("place_robust", "ipopt", nlp, _ipopt(1e-10))
+    return ca.nlpsol("place_robust", "ipopt", nlp, ipopt_options(1e-10))
 
 
 def _solve(window, alpha_ref, alpha_error, samples):
@@ -216,7 +233,7 @@ def _solve(window, alpha_ref, alpha_error, samples):
     a0 = float(np.clip(exact, lo, hi))
     t0 = worst_margin(a0, alpha_error, alpha_ref, samples)[0] - 1e-3
     big = math.inf
-    res = _solver(samples)(
+    res = robust_solver(samples)(
         x0=[a0, t0],
         p=[alpha_ref, alpha_error],
         lbx=[lo, -big],
@@ -224,14 +241,14 @@ def _solve(window, alpha_ref, alpha_error, samples):
         lbg=[-big, 0.0] * samples,
         ubg=[0.0, big] * samples,
     )
-    st = _solver(samples).stats()
+    st = robust_solver(samples).stats()
     alpha = float(np.clip(float(res["x"][0]), lo, hi))
     return alpha, st["return_status"], int(st["iter_count"])
 
 
 def _windows(circ, target, parents, alpha_error, lag_tolerance):
     """Per parent: (lo, hi, exact) of admissible alpha, or None; and the largest D."""
-    lo, hi = _half_range(circ.sense)
+    lo, hi = half_range(circ.sense)
     out, largest = {}, 0.0
     for par in parents:
         r = float(np.mod(target - circ.lag_ref[par], TWO_PI))
@@ -319,7 +336,7 @@ def place_robust(
     nominal = place_agent(
         system, label, target_lag, behind=behind, parents=parents, min_margin=min_margin
     )
-    circ = _circle(system)
+    circ = circle_of(system)
     req = _Request(
         nominal.label,
         float(target_lag),
@@ -349,7 +366,7 @@ def place_robust(
         worst = worst_margin(alpha, d, circ.alpha_ref, samples)[0]
         nom = float(branch_values(alpha, circ.alpha_ref)["margin"][0])
         tried.append(RobustCandidate(par, alpha, nom, worst, status))
-        if status in _OK and (best is None or worst > best.worst_margin):
+        if status in SOLVED and (best is None or worst > best.worst_margin):
             best = tried[-1]
     if best is None:
         raise ParameterError(f"the robust NLP failed for every parent ({tried[-1].status})")
@@ -394,7 +411,7 @@ def _inside(alpha: float, d: float, alpha_ref: float) -> bool:
 
 def _result(system, req: _Request, nominal, chosen, tried, rate, stats, start):
     """The robust result of the `chosen` candidate (`nominal`: `place_agent`'s answer)."""
-    ar = _circle(system).alpha_ref
+    ar = circle_of(system).alpha_ref
     placed = place_agent(
         system,
         req.label,
@@ -409,12 +426,12 @@ def _result(system, req: _Request, nominal, chosen, tried, rate, stats, start):
     robust = req.min_margin is None or worst >= req.min_margin - 1e-8
     text = (
         f"agent {req.label} pursues {chosen.parent} with alpha {fa(chosen.alpha)}: worst-case "
-        f"margin {_m(worst)} over alpha +- {fa(req.alpha_error)} (nominal "
-        f"{_m(chosen.nominal_margin)}), lag {fa(np.mod(req.target_lag, TWO_PI))} behind "
+        f"margin {fmt_margin(worst)} over alpha +- {fa(req.alpha_error)} (nominal "
+        f"{fmt_margin(chosen.nominal_margin)}), lag {fa(np.mod(req.target_lag, TWO_PI))} behind "
         f"{req.behind} within {fa(placed.error)}"
     )
     if not robust:
-        text = f"worst-case margin {_m(worst)} < {req.min_margin:g} binds: " + text
+        text = f"worst-case margin {fmt_margin(worst)} < {req.min_margin:g} binds: " + text
         exact = [(c.parent, c.exact_alpha) for c in nominal.candidates if c.exact_alpha]
         text += _largest_error(exact, ar, req.min_margin, req.samples)
     nominal_worst = (

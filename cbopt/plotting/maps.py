@@ -22,7 +22,19 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from ..stats import wilson_interval
-from ._style import _save_figure
+from ._style import save_figure
+
+__all__ = [
+    "CATEGORY_COLORS",
+    "Boundary",
+    "category_colors",
+    "plot_category_map",
+    "save_category_map",
+    "save_histogram",
+    "save_line",
+    "save_loss_matrix",
+    "save_stability_map",
+]
 
 CATEGORY_COLORS = {
     "rectilinear": "#1f77b4",
@@ -51,7 +63,7 @@ def _figure(size=(6.0, 4.6), ncols: int = 1) -> tuple[Figure, list[Axes]]:
 def _save(fig: Figure, path) -> pathlib.Path:
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    return _save_figure(fig, path)
+    return save_figure(fig, path)
 
 
 def category_colors(categories: Sequence[str]) -> dict[str, str]:

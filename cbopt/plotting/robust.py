@@ -11,7 +11,9 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ._style import _save_figure
+from ._style import save_figure
+
+__all__ = ["robust_figures"]
 
 
 def robust_figures(levels: list[dict], folder: pathlib.Path, name: str) -> list[pathlib.Path]:
@@ -30,7 +32,7 @@ def robust_figures(levels: list[dict], folder: pathlib.Path, name: str) -> list[
     )
     ax.set_title(f"{name}: outcomes vs noise")
     ax.legend(loc="center right", fontsize=8)
-    paths = [_save_figure(fig, folder / f"{name}_fractions.png")]
+    paths = [save_figure(fig, folder / f"{name}_fractions.png")]
     fig = Figure(figsize=(5.0, 3.4))
     FigureCanvasAgg(fig)
     ax = fig.add_axes((0.13, 0.15, 0.82, 0.75))
@@ -39,5 +41,5 @@ def robust_figures(levels: list[dict], folder: pathlib.Path, name: str) -> list[
     ax.set_xticks(np.arange(len(levels)), [f"{v:.3g}" for v in noise])
     ax.set(xlabel="bearing noise σ (rad)", ylabel="worst lag error per run (rad)")
     ax.set_title(f"{name}: lag error distribution")
-    paths.append(_save_figure(fig, folder / f"{name}_lag_errors.png"))
+    paths.append(save_figure(fig, folder / f"{name}_lag_errors.png"))
     return paths

@@ -24,6 +24,15 @@ from .. import _law as law
 from .._law import CASADI, RobotLaw
 from ..models import GraphStructure
 
+__all__ = [
+    "Options",
+    "RobotFunctions",
+    "param_size",
+    "robot_functions",
+    "robot_integrator",
+    "robot_jacobian",
+]
+
 
 class Options(NamedTuple):
     """Which non-ideal effects a Function has (values are inputs)."""

@@ -39,6 +39,8 @@ from .._law import SATURATIONS
 from ..errors import CBoptError
 from ..system import CBSystem
 
+__all__ = ["PerAgent", "RobotModel", "RobotModelError"]
+
 PerAgent = float | tuple[float, ...]
 
 

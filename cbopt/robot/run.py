@@ -42,6 +42,8 @@ from ..trajectory import Collision, Trajectory
 from .functions import Options, param_size, robot_functions, robot_integrator
 from .model import RobotModel
 
+__all__ = ["MAX_STEPS", "simulate_robot"]
+
 MAX_STEPS = 100_000
 """Most collision-safe steps within one segment before the run is reported failed."""
 _NODES = np.array([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0])

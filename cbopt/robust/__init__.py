@@ -6,3 +6,5 @@ lag sensitivities, the stable alpha interval by continuation);
 `cbopt.robust.study` the ``cbopt robust`` question through the study runner and
 the ``robustness`` report generator.
 """
+
+__all__ = []

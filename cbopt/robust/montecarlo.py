@@ -29,8 +29,21 @@ import numpy as np
 
 from ..errors import CBoptError
 from ..robot import RobotModel
-from ..study.registry import Metric, Param, register_task
+from ..stats import wilson_interval
+from ..study.registry import Metric, Param, Task
 from ..study.tasks import equilibrium_name, system_from_params
+
+__all__ = [
+    "ROBUST_METRICS",
+    "ROBUST_PARAMS",
+    "TASKS",
+    "fraction",
+    "named_equilibrium",
+    "robot_for",
+    "robust_task",
+    "station_errors",
+    "summarise",
+]
 
 ROBUST_PARAMS: dict[str, Param] = {
     "equilibrium": Param("str", "circling", doc="the equilibrium: circling, pure_shape_k<k>"),
@@ -155,32 +168,24 @@ def robust_task(params: Mapping[str, object]) -> dict:
     }
 
 
-register_task(
-    "robust",
-    robust_task,
-    1,
-    ROBUST_PARAMS,
-    doc="one Monte-Carlo run of a station on non-ideal agents",
-    metrics=ROBUST_METRICS,
+TASKS = (
+    Task(
+        "robust",
+        robust_task,
+        1,
+        ROBUST_PARAMS,
+        doc="one Monte-Carlo run of a station on non-ideal agents",
+        metrics=ROBUST_METRICS,
+    ),
 )
+"""The module's built-in study tasks (see `cbopt.study.registry.builtin_tasks`)."""
 
 
 # ------------------------------------------------------------------ summary
-def _wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
-    """95 % Wilson score interval of k successes in n trials (private; see cbopt.stats)."""
-    if n == 0:
-        return 0.0, 1.0
-    p = k / n
-    den = 1.0 + z * z / n
-    mid = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return max(0.0, min(p, mid - half)), min(1.0, max(p, mid + half))
-
-
 def fraction(flags: Sequence[bool]) -> dict:
     """``{"fraction", "low", "high", "runs"}`` of a list of outcomes (Wilson 95 %)."""
     k, n = int(sum(bool(f) for f in flags)), len(flags)
-    low, high = _wilson(k, n)
+    low, high = wilson_interval(k, n) if n else (0.0, 1.0)
     return {"fraction": k / n if n else None, "low": low, "high": high, "runs": n}
 
 

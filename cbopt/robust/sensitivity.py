@@ -43,6 +43,8 @@ from ..models import GraphStructure, model_for_structure
 from ..stability import stability
 from ..system import CBSystem
 
+__all__ = ["REACH", "STEP", "Sensitivity", "sensitivity", "stable_alpha_interval"]
+
 STEP = 0.02
 """Continuation step in alpha (rad)."""
 REACH = 1.5

@@ -19,10 +19,12 @@ from pathlib import Path
 import numpy as np
 
 from ..robot import RobotModel, RobotModelError
-from ..study.report import ReportContext, register_report_generator
+from ..study.report import ReportContext
 from ..study.tasks import system_from_params
 from .montecarlo import named_equilibrium, summarise
 from .sensitivity import REACH, sensitivity, stable_alpha_interval
+
+__all__ = ["by_level", "robust_study", "robustness_report", "small_signal", "study_text"]
 
 
 def small_signal(
@@ -222,6 +224,3 @@ def _signal_lines(signal: dict, labels: Sequence[str]) -> list[str]:
         )
     return [*out, "", "Gain errors move no reduced eigenvalue or lag (mu is absent from the "
             "reduced model); they scale the transverse rates -mu_i.", ""]  # fmt: skip
-
-
-register_report_generator("robustness", robustness_report)

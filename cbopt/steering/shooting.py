@@ -11,15 +11,24 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._results import read_only
+from .._shape_numeric import shape_numeric
 from ..errors import ParameterError
 from ..graph import Label
-from ..models import GraphStructure, shape_numeric
+from ..models import GraphStructure
 from ..simulate import IntegratorMethod, Trajectory, simulate
 from ..system import CBSystem
 from ._nlp import IPOPT_DEFAULTS, steering_nlp
 from .results import SteeringResult as SteeringResult
 from .results import clearance, simulated_samples
 from .stations import BranchStation, branch_station, station_error, station_lags
+
+__all__ = [
+    "NLP_METHOD",
+    "VERIFY_TIGHTER",
+    "ShootingOptions",
+    "SteeringResult",
+    "steer_to_station",
+]
 
 NLP_METHOD = IntegratorMethod(
     "cvodes", rtol=1e-8, atol=1e-10, max_num_steps=100_000, steps_per_interval=4, multistep="adams"

@@ -16,6 +16,8 @@ from .export import Record
 from .records import select
 from .spec import PartSpec
 
+__all__ = ["MAX_CATEGORIES", "outcome_counts", "outcome_fractions"]
+
 MAX_CATEGORIES = 12
 """Metrics with more values than this are not counted (they are not categories)."""
 

@@ -17,8 +17,15 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .registry import Metric, Param, register_task
+from .registry import Metric, Param, Task
 from .tasks import SIMULATE_PARAMS, initial_state, sim_options, system_from_params, timepts
+
+__all__ = [
+    "LOSS_METRICS",
+    "LOSS_PARAMS",
+    "TASKS",
+    "loss_task",
+]
 
 LOSS_PARAMS: dict[str, Param] = {
     **SIMULATE_PARAMS,
@@ -111,4 +118,7 @@ def loss_task(params: Mapping[str, object]) -> dict:
     }
 
 
-register_task("loss", loss_task, 1, LOSS_PARAMS, doc="agent-loss robustness", metrics=LOSS_METRICS)
+TASKS = (
+    Task("loss", loss_task, 1, LOSS_PARAMS, doc="agent-loss robustness", metrics=LOSS_METRICS),
+)
+"""The module's built-in study tasks (see `cbopt.study.registry.builtin_tasks`)."""

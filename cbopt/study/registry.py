@@ -6,8 +6,10 @@ parameters, ``var.<name>``, ``tag``) returning a JSON-ready dictionary. Its
 *version* enters every case id, so bumping it re-runs the cases of a changed
 task instead of mixing old and new results.
 
-The built-in tasks (``simulate``, ``equilibria``, ``stability``, ``loss``) are
-registered on first lookup; `register_task` adds more, from Python. Another
+The built-in tasks (``simulate``, ``equilibria``, ``stability``, ``loss``,
+``coverage``, ``transient``, ``feedback``) form a table built on first lookup
+(`builtin_tasks`; importing their modules registers nothing); `register_task`
+adds more, from Python. Another
 package provides tasks through entry points in the group ``cbopt.tasks``
 (`ENTRY_POINT_GROUP`), each named after its task and pointing at the `Task`
 that `register_task` returned, e.g. in its ``pyproject.toml``::
@@ -17,21 +19,42 @@ that `register_task` returned, e.g. in its ``pyproject.toml``::
 
 An entry point is loaded (its module imported) only when a study names a task
 that is not registered yet, never because of anything else in a study file.
-The registry is the runner's one module-level table; workers never consult
-it: the `Task` object itself is shipped with each chunk, its function pickled
-by reference.
+The tasks registered from Python or loaded from entry points live in one table
+object (`cbopt.study._named.NamedTable`, created on first use); workers never
+consult it: the `Task` object itself is shipped with each chunk, its function
+pickled by reference.
 """
 
 from __future__ import annotations
 
-import importlib
+import functools
 import importlib.metadata
 import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
+from ._named import NamedTable
 from .errors import StudyError
 from .values import SCALAR_KINDS, VECTOR_KINDS
+
+__all__ = [
+    "ENTRY_POINT_GROUP",
+    "META_PARAMS",
+    "METRIC_KINDS",
+    "PLACEHOLDERS",
+    "SCALAR_METRIC_KINDS",
+    "SYSTEM_PARAMS",
+    "Metric",
+    "Param",
+    "Task",
+    "builtin_tasks",
+    "get_task",
+    "metrics_selected",
+    "register_task",
+    "task_names",
+    "usable_metrics",
+]
 
 
 @dataclass(frozen=True)
@@ -129,11 +152,38 @@ META_PARAMS: dict[str, Param] = {
 
 @dataclass(frozen=True)
 class Task:
-    """A registered task: name, function, version and parameters.
+    """A study task: name, function, version and parameters.
 
     `params` are the task's own parameters; tasks with ``system=True`` also
     take ``graph``, ``alpha`` and ``mu`` (see `SYSTEM_PARAMS`). `metrics`
-    describes the result keys (None: not described, so not checked).
+    describes the result keys (None: not described, so not checked). Built with
+    mappings (``params={"seed": Param("int", 0)}``), it stores them as tuples of
+    pairs and `version` as text, so a task is hashable and compares by value.
+
+    Attributes
+    ----------
+    name : str
+        The name study files use (``task = "name"``), an identifier.
+    fn : callable
+        ``fn(params) -> dict``, a module-level function (it is pickled by
+        reference into worker processes).
+    version : str
+        Part of every case id (an int is turned into text); bump it when the
+        results of `fn` change.
+    params : tuple of (str, Param)
+        The task's own parameters.
+    system : bool
+        Whether the task also takes ``graph``, ``alpha`` and ``mu``.
+    doc : str
+        One line for listings.
+    metrics : tuple of (str, Metric), optional
+        The result keys `fn` produces (names may hold ``<placeholders>``); when
+        given, a study naming any other metric is refused at planning.
+
+    Examples
+    --------
+    >>> Task("count_agents", lambda params: {}, 1, {"k": Param("int", 0)}).version
+    '1'
     """
 
     name: str
@@ -144,13 +194,20 @@ class Task:
     doc: str = field(default="", compare=False)
     metrics: tuple[tuple[str, Metric], ...] | None = field(default=None, compare=False)
 
+    def __post_init__(self) -> None:
+        if not (isinstance(self.name, str) and self.name.isidentifier()):
+            raise StudyError(f"task name must be an identifier, got {self.name!r}")
+        object.__setattr__(self, "version", str(self.version))
+        object.__setattr__(self, "params", tuple(dict(self.params).items()))
+        if self.metrics is not None:
+            object.__setattr__(self, "metrics", tuple(dict(self.metrics).items()))
+
     def all_params(self) -> dict[str, Param]:
         """Every parameter a study may set for this task, in canonical order."""
         base = dict(SYSTEM_PARAMS) if self.system else {}
         return base | dict(self.params) | META_PARAMS
 
 
-_REGISTRY: dict[str, Task] = {}
 ENTRY_POINT_GROUP = "cbopt.tasks"
 """Entry point group through which installed packages provide study tasks."""
 
@@ -167,24 +224,8 @@ def register_task(
 ) -> Task:
     """Register `fn` as the study task `name` and return its `Task`.
 
-    Parameters
-    ----------
-    name : str
-        The name study files use (``task = "name"``).
-    fn : callable
-        ``fn(params) -> dict``, a module-level function (it is pickled by
-        reference into worker processes).
-    version : str or int
-        Part of every case id; bump it when the results of `fn` change.
-    params : mapping of str to Param, optional
-        The task's own parameters.
-    system : bool
-        Whether the task also takes ``graph``, ``alpha`` and ``mu``.
-    doc : str
-        One line for listings.
-    metrics : mapping of str to Metric, optional
-        The result keys `fn` produces (names may hold ``<placeholders>``); when
-        given, a study naming any other metric is refused at planning.
+    The arguments are the fields of `Task`. Registering the same definition again
+    returns the registered `Task`; another task of a registered name is refused.
 
     Examples
     --------
@@ -193,29 +234,35 @@ def register_task(
     >>> register_task("count_agents", count_agents, 1).version
     '1'
     """
-    if not (isinstance(name, str) and name.isidentifier()):
-        raise StudyError(f"task name must be an identifier, got {name!r}")
-    described = None if metrics is None else tuple(metrics.items())
-    task = Task(name, fn, str(version), tuple((params or {}).items()), system, doc, described)
-    old = _REGISTRY.get(name)
+    task = Task(name, fn, version, params or {}, system=system, doc=doc, metrics=metrics)
+    old = _tasks().get(name)
     if old is not None and _same(old, task):
         return old
     if old is not None:
         raise StudyError(f"task {name!r} is already registered (by {old.fn.__module__})")
-    _REGISTRY[name] = task
+    _tasks().add(name, task)
     return task
+
+
+@functools.cache
+def _tasks() -> NamedTable[Task]:
+    """The one table of tasks: built-in ones, then those registered or loaded."""
+    return NamedTable(builtin_tasks)
+
+
+@functools.cache
+def builtin_tasks() -> Mapping[str, Task]:
+    """The built-in tasks by name (read-only; their modules are imported on first call)."""
+    from ..robust import montecarlo
+    from . import design, loss, tasks
+
+    every = (*tasks.TASKS, *loss.TASKS, *design.TASKS, *montecarlo.TASKS)
+    return MappingProxyType({t.name: t for t in every})
 
 
 def _same(a: Task, b: Task) -> bool:
     key = (a.fn.__module__, a.fn.__qualname__, a.version, a.params, a.system)
     return key == (b.fn.__module__, b.fn.__qualname__, b.version, b.params, b.system)
-
-
-def _builtins() -> None:
-    importlib.import_module(f"{__package__}.tasks")
-    importlib.import_module(f"{__package__}.loss")
-    importlib.import_module(f"{__package__}.design")
-    importlib.import_module("cbopt.robust.study")
 
 
 def get_task(name: str) -> Task:
@@ -227,13 +274,13 @@ def get_task(name: str) -> Task:
         Listing the known tasks if there is none of that name, or saying which
         entry point failed to load.
     """
-    _builtins()
-    if name not in _REGISTRY:
+    if _tasks().get(name) is None:
         _from_entry_point(name)
-    if name not in _REGISTRY:
+    task = _tasks().get(name)
+    if task is None:
         known = ", ".join(dict.fromkeys([*task_names(), *_entry_point_names()]))
         raise StudyError(f"unknown task {name!r}; known tasks: {known}")
-    return _REGISTRY[name]
+    return task
 
 
 def _entry_points(name: str | None = None) -> list[importlib.metadata.EntryPoint]:
@@ -266,7 +313,7 @@ def _from_entry_point(name: str) -> None:
         raise StudyError(
             f"{where} must name the Task {name!r} that register_task returned, got {got}"
         )
-    if name not in _REGISTRY:
+    if _tasks().get(name) is None:
         register_task(
             name, task.fn, task.version, dict(task.params), system=task.system, doc=task.doc
         )
@@ -274,8 +321,7 @@ def _from_entry_point(name: str) -> None:
 
 def task_names() -> tuple[str, ...]:
     """Names of the registered tasks."""
-    _builtins()
-    return tuple(_REGISTRY)
+    return _tasks().names()
 
 
 # -------------------------------------------------------------- metric names
