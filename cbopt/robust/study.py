@@ -86,7 +86,7 @@ def small_signal(
 
 def _steady_turn_rate(eq) -> np.ndarray:
     """Each agent's turn rate on the station at reference length 1 (rad per time)."""
-    from ..models import controls_numeric
+    from .._shape_numeric import controls_numeric
 
     s = eq.system
     return controls_numeric(s.alpha, eq.theta, eq.rho_tilde, s.alpha, s.mu)
