@@ -8,6 +8,7 @@ the outcome each panel illustrates (docs: theory, 'Equilibria').
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,6 +75,23 @@ class DemoResult:
     seed: int
     trajectory: Trajectory
     outcome: Outcome
+
+    @property
+    def success(self) -> bool:
+        """Whether the run shows the scenario's expected behaviour."""
+        return self.outcome.kind == self.scenario.expected
+
+    @property
+    def message(self) -> str:
+        """The classifier's message, prefixed by the mismatch when there is one."""
+        if self.success:
+            return self.outcome.message
+        return f"expected {self.scenario.expected}, got {self.outcome.kind}: {self.outcome.message}"
+
+    @property
+    def stats(self) -> Mapping:
+        """The numbers behind the verdict (read-only)."""
+        return self.outcome.stats
 
     def as_dict(self) -> dict:
         """JSON-ready summary."""

@@ -39,7 +39,9 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import casadi as ca
 import numpy as np
@@ -108,8 +110,9 @@ class StabilityMap:
     verdict : ndarray of int8
         Codes into `VERDICTS`: ``stable`` if ``max_real < -tol``, ``unstable``
         if ``max_real > tol``, else ``marginal``; ``absent`` without equilibrium.
-    counts : dict
-        Verdict name -> number of points (every name of `VERDICTS` present).
+    counts : Mapping
+        Verdict name -> number of points (every name of `VERDICTS` present;
+        read-only).
     tol : float
         Verdict tolerance on the largest real part.
     compiled : bool
@@ -124,7 +127,7 @@ class StabilityMap:
     real: np.ndarray
     imag: np.ndarray
     verdict: np.ndarray
-    counts: dict
+    counts: Mapping[str, int]
     tol: float
     compiled: bool
     threads: int
@@ -132,6 +135,7 @@ class StabilityMap:
     def __post_init__(self) -> None:
         for name in ("alpha_sum", "alpha_branch", "real", "imag", "verdict"):
             getattr(self, name).flags.writeable = False
+        object.__setattr__(self, "counts", MappingProxyType(dict(self.counts)))
 
     @property
     def shape(self) -> tuple[int, ...]:

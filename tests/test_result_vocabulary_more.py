@@ -1,0 +1,36 @@
+"""The demo result and the Prop 4.1 map speak the result vocabulary."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cbopt.demo import FIG2, DemoResult, Scenario
+from cbopt.stability_map import stability_map
+
+
+def test_stability_map_counts_are_read_only_and_sum_to_the_grid():
+    smap = stability_map(np.linspace(0.2, 3.0, 7)[None, :], np.linspace(-3.0, 3.0, 9)[:, None])
+    assert sum(smap.counts.values()) == 7 * 9
+    with pytest.raises(TypeError):
+        smap.counts["stable"] = 0
+
+
+class _Outcome:
+    def __init__(self, kind):
+        self.kind, self.message, self.stats = kind, f"looks {kind}", {"x": 1.0}
+
+
+@pytest.mark.parametrize("kind", ["circling", "rectilinear"])
+def test_demo_result_succeeds_only_on_the_expected_outcome(kind):
+    scenario = next(s for s in FIG2 if s.expected == "circling")
+    result = DemoResult(scenario, 0, None, _Outcome(kind))
+    assert result.success == (kind == "circling")
+    assert result.stats == {"x": 1.0}
+    if result.success:
+        assert result.message == "looks circling"
+    else:
+        assert result.message.startswith("expected circling, got rectilinear")
+    assert isinstance(scenario, Scenario) and math.isfinite(scenario.alpha[0])
