@@ -186,3 +186,31 @@ def check_method(
             "heading settles on its bearing in about 1/mu time units, so mu = 1e3 is already "
             "instant) or shorten the run"
         )
+
+
+def method_from(method: str | IntegratorMethod, **settings) -> IntegratorMethod:
+    """The `IntegratorMethod` of `simulate`'s `method` and keyword settings.
+
+    `settings` left at None take the method's own (or `IntegratorMethod`'s
+    defaults for a method name); a setting given besides a method object is
+    refused, so nothing is silently overridden.
+
+    Examples
+    --------
+    >>> how = method_from("rk", steps_per_interval=8, rtol=None)
+    >>> how.name, how.steps_per_interval, how.rtol
+    ('rk', 8, 1e-08)
+    """
+    given = {k: v for k, v in settings.items() if v is not None}
+    if isinstance(method, IntegratorMethod):
+        if given:
+            raise SimulationError(
+                f"give {', '.join(sorted(given))} in the IntegratorMethod, not besides it"
+            )
+        return method
+    if not isinstance(method, str):
+        raise SimulationError(
+            f"method must be an IntegratorMethod or one of {', '.join(METHODS)}, "
+            f"got {type(method).__name__}"
+        )
+    return IntegratorMethod(method, **given)

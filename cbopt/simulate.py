@@ -28,13 +28,13 @@ returned.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from collections.abc import Sequence
 
-import casadi as ca
 import numpy as np
 
+from ._integrators import call_integrator as call_integrator
+from ._integrators import integrator_for as integrator_for
 from ._method import BDF_MIN_AGENTS as BDF_MIN_AGENTS
 from ._method import METHODS as METHODS
 from ._method import MULTISTEP as MULTISTEP
@@ -43,28 +43,25 @@ from ._method import RTOL_RANGE as RTOL_RANGE
 from ._method import STIFF_LIMIT as STIFF_LIMIT
 from ._method import IntegratorMethod as IntegratorMethod
 from ._method import check_method as check_method
+from ._method import method_from as method_from
 from ._method import multistep_for as multistep_for
-from .errors import SimulationError
-from .models import (
-    CBModel,
-    GraphStructure,
-    model_for_structure,
-    shape_numeric,
-)
+from ._run_result import check_inputs, make_trajectory
+from .engines import resolve
+from .models import GraphStructure, shape_numeric
 from .rhs import fast_dynamics, hoisted_parameters, min_arc_squared
 from .sampling import (
     CHEAP_SUB,
     CHEAP_VALUES,
     OUTPUT_BUDGET,
     arc_lengths,
-    arc_lengths_squared,
     refine_grid,
     safe_steps,
     subdivision,
     vouched,
 )
 from .system import CBSystem
-from .trajectory import Collision, Trajectory
+from .trajectory import Collision as Collision
+from .trajectory import Trajectory as Trajectory
 
 __all__ = [
     "BDF_MIN_AGENTS",
@@ -96,77 +93,6 @@ approach, or genuinely stiff) is redone by the careful path with the full
 ``max_num_steps``."""
 
 
-# ----------------------------------------------------------------- integrators
-@functools.lru_cache(maxsize=128)
-def integrator_for(
-    structure: GraphStructure, kind: str, method: IntegratorMethod, grid: tuple[float, ...]
-) -> ca.Function:
-    """Cached integrator over normalised time s in [0, 1]: dx/ds = T f(x, p).
-
-    ``kind`` is ``"full"`` (state x[3n], p = [alpha; mu]), ``"fast"`` (the same
-    model through `cbopt.rhs.fast_dynamics`, compiled for large n, with p = [cos
-    alpha; sin alpha; mu]) or ``"similarity"`` (state ``[vec(w); lambda]`` with w
-    column major and ``lambda = ln rho_ref`` per component, p = alpha; rescaled
-    time tau). The last entry of the integrator's ``p`` input is the duration
-    T, so one object serves every duration with the same normalised output `grid`.
-    """
-    model: CBModel = model_for_structure(structure)
-    n = structure.n
-    method = method.for_agents(n)
-    if kind == "fast":
-        f, how = fast_dynamics(structure)
-        sym = ca.SX if how == "sx" else ca.MX
-        x, p = sym.sym("x", 3 * n), sym.sym("p", 3 * n + 1)
-        return ca.integrator(
-            "cb_fast",
-            method.name,
-            {"x": x, "p": p, "ode": p[3 * n] * f(x, p[: 3 * n])},
-            0.0,
-            list(grid),
-            method.options(len(grid)),
-        )
-    f = model.dynamics if kind == "full" else model.similarity_dynamics
-    sym = ca.SX if f.is_a("SXFunction") else ca.MX
-    if kind == "full":
-        x, p = sym.sym("x", 3 * n), sym.sym("p", 2 * n + 1)
-        rhs = f(x, p[: 2 * n])
-    else:
-        nf, nc = structure.free.size, structure.n_components
-        x, p = sym.sym("w", 2 * nf + nc), sym.sym("p", n + 1)
-        w_dot, lam_dot, _ = f(ca.reshape(x[: 2 * nf], 2, nf), p[:n])
-        rhs = ca.vertcat(ca.reshape(w_dot, 2 * nf, 1), lam_dot)
-    ode = p[p.numel() - 1] * rhs
-    return ca.integrator(
-        f"cb_{kind}",
-        method.name,
-        {"x": x, "p": p, "ode": ode},
-        0.0,
-        list(grid),
-        method.options(len(grid)),
-    )
-
-
-def call_integrator(
-    f: ca.Function, x0: np.ndarray, p: np.ndarray, k: int, out: np.ndarray | None = None
-) -> np.ndarray:
-    """Evaluate an integrator into numpy memory: states at its k output times, (k, nx).
-
-    Uses `casadi.Function.buffer` (zero-copy), which is ~25x faster than
-    converting a large DM output; raises RuntimeError when the integrator fails.
-    `out`, if given, is a C-contiguous (k, nx) array to write into.
-    """
-    x0 = np.ascontiguousarray(x0, dtype=float)
-    p = np.ascontiguousarray(p, dtype=float)
-    if out is None:
-        out = np.empty((k, x0.size))
-    buf, trigger = f.buffer()
-    buf.set_arg(0, memoryview(x0))
-    buf.set_arg(2, memoryview(p))
-    buf.set_res(0, memoryview(out))
-    trigger()
-    return out
-
-
 # ------------------------------------------------------------------ simulate
 def simulate(
     system: CBSystem,
@@ -180,6 +106,7 @@ def simulate(
     max_num_steps: int | None = None,
     steps_per_interval: int | None = None,
     multistep: str | None = None,
+    engine: str = "cvodes",
 ) -> Trajectory:
     """Simulate the full CB pursuit model (paper eqs. 1, 6).
 
@@ -214,6 +141,15 @@ def simulate(
         is 30x more accurate, while on large formations its step is held back
         by the stability of its corrector (1971 vs 697 evaluations on a
         1000-agent polygon, at errors 4e-9 vs 3e-8).
+    engine : {"cvodes", "heyoka", "auto"}
+        Which library integrates (`cbopt.engines`): CVODES with the collision
+        screening and refinement described above, or heyoka's Taylor method
+        (optional extra) with exact collision events, at tolerance ``1e-4
+        rtol`` (`cbopt.engines.heyoka.heyoka_tol`; ``atol`` and `multistep`
+        are CVODES's only) and a step limit of `max_num_steps` per output
+        interval. ``"auto"``: heyoka when it is installed, the method is
+        CVODES and the system is small, CVODES otherwise. ``stats["engine"]``
+        says which ran.
 
     Returns
     -------
@@ -223,7 +159,8 @@ def simulate(
     ------
     SimulationError
         On malformed inputs or options (also settings given both in an
-        `IntegratorMethod` and as keywords), before anything is integrated.
+        `IntegratorMethod` and as keywords), before anything is integrated;
+        for ``engine="heyoka"`` without heyoka installed.
 
     Examples
     --------
@@ -237,7 +174,7 @@ def simulate(
     >>> simulate(s, random_state(s.graph, seed=0), [0.0, 1.0], method=how).success
     True
     """
-    t, x0 = _check_inputs(system, initial_state, timepts, collision_distance)
+    t, x0 = check_inputs(system, initial_state, timepts, collision_distance)
     how = method_from(
         method,
         rtol=rtol,
@@ -254,64 +191,14 @@ def simulate(
         max_num_steps=int(how.max_num_steps),
         steps_per_interval=int(how.steps_per_interval),
     ).for_agents(system.n)
+    if resolve(engine, system.n, how.name) == "heyoka":
+        from .engines.heyoka import simulate_heyoka
+
+        return simulate_heyoka(system, x0, t, how, float(collision_distance))
     runner = _Runner(system, how, collision_distance)
     xs, t_out, collided, failure = runner.run(x0, t)
-    return _make_trajectory(system, t_out, xs, collided, failure, runner, how)
-
-
-def method_from(method: str | IntegratorMethod, **settings) -> IntegratorMethod:
-    """The `IntegratorMethod` of `simulate`'s `method` and keyword settings.
-
-    `settings` left at None take the method's own (or `IntegratorMethod`'s
-    defaults for a method name); a setting given besides a method object is
-    refused, so nothing is silently overridden.
-
-    Examples
-    --------
-    >>> how = method_from("rk", steps_per_interval=8, rtol=None)
-    >>> how.name, how.steps_per_interval, how.rtol
-    ('rk', 8, 1e-08)
-    """
-    given = {k: v for k, v in settings.items() if v is not None}
-    if isinstance(method, IntegratorMethod):
-        if given:
-            raise SimulationError(
-                f"give {', '.join(sorted(given))} in the IntegratorMethod, not besides it"
-            )
-        return method
-    if not isinstance(method, str):
-        raise SimulationError(
-            f"method must be an IntegratorMethod or one of {', '.join(METHODS)}, "
-            f"got {type(method).__name__}"
-        )
-    return IntegratorMethod(method, **given)
-
-
-def _check_inputs(system, initial_state, timepts, collision_distance):
-    n = system.n
-    x0 = np.asarray(initial_state, dtype=float)
-    if x0.shape == (n, 3):
-        x0 = x0.reshape(-1)
-    if x0.shape != (3 * n,):
-        raise SimulationError(
-            f"initial_state must have shape ({3 * n},) or ({n}, 3), got {np.shape(initial_state)}"
-        )
-    if not np.all(np.isfinite(x0)):
-        raise SimulationError("initial_state contains non-finite values")
-    t = np.asarray(timepts, dtype=float).reshape(-1)
-    if t.size < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
-        raise SimulationError("timepts must be at least 2 finite, strictly increasing times")
-    if not (math.isfinite(collision_distance) and collision_distance > 0):
-        raise SimulationError("collision_distance must be finite and > 0")
-    rho = arc_lengths(x0.reshape(n, 3), np.asarray(system.graph.targets))
-    i = int(np.argmin(rho))
-    if rho[i] <= collision_distance:
-        g = system.graph
-        raise SimulationError(
-            f"agents {g.label(i)} and {g.label(g.targets[i])} start {rho[i]:.3g} apart, "
-            f"within the collision distance {collision_distance:g}"
-        )
-    return t, x0
+    stats = _cvodes_stats(runner, how)
+    return make_trajectory(system, t_out, xs, collided, failure, runner.d_c, stats)
 
 
 class _Runner:
@@ -557,25 +444,8 @@ class _Runner:
         return x_lo, t + lo, self._rho_min(x_lo)[1], None
 
 
-def _make_trajectory(system, t_out, xs, arc, failure, runner: _Runner, how: IntegratorMethod):
-    n = system.n
-    g = system.graph
-    time = np.asarray(t_out, dtype=float)
-    states = np.asarray(xs, dtype=float).reshape(len(time), n, 3)
-    collision = None
-    if arc is not None:
-        status = "collision"
-        rho_end = float(np.sqrt(arc_lengths_squared(states[-1].reshape(1, -1), g.targets)[0, arc]))
-        collision = Collision(float(time[-1]), (g.label(arc), g.label(g.targets[arc])), rho_end)
-        message = (
-            f"collision at t = {time[-1]:.6g}: agent {collision.agents[0]} reached agent "
-            f"{collision.agents[1]} (distance {runner.d_c:g})"
-        )
-    elif failure:
-        status, message = "failed", failure
-    else:
-        status, message = "success", f"integrated to t = {time[-1]:.6g}"
-    stats = {
+def _cvodes_stats(runner: _Runner, how: IntegratorMethod) -> dict:
+    return {
         "collision_distance": runner.d_c,
         "method": how.name,
         "rtol": how.rtol,
@@ -585,13 +455,5 @@ def _make_trajectory(system, t_out, xs, arc, failure, runner: _Runner, how: Inte
         "second_order_intervals": runner.second_order,
         "multistep": how.multistep,
         "rhs": fast_dynamics(runner.structure)[1],
+        "engine": "cvodes",
     }
-    return Trajectory(
-        system=system,
-        time=time,
-        states=states,
-        status=status,
-        message=message,
-        collision=collision,
-        stats=stats,
-    )
