@@ -40,6 +40,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .engines import resolve
 from .errors import SimulationError
 from .graph import PursuitGraph
 from .models import GraphStructure
@@ -74,6 +75,7 @@ class _Settings:
     collision_distance: float
     chunk: int
     max_stack: int
+    engine: str = "cvodes"  # resolved: "cvodes" or "heyoka"
 
 
 @dataclass(frozen=True)
@@ -151,6 +153,7 @@ def simulate_batch(
     executor=None,
     max_stack: int = 250,
     chunk: int = 100,
+    engine: str = "cvodes",
 ) -> BatchResult:
     """Simulate many cases of one system (paper eqs. 1, 6) as stacked systems.
 
@@ -198,6 +201,12 @@ def simulate_batch(
     chunk : int
         Output intervals per stacked integrator call; after each, cases that
         came close to a collision leave the stack (see `_run_stack`).
+    engine : {"cvodes", "heyoka", "auto"}
+        As in `cbopt.simulate.simulate`. heyoka does not stack: it runs SIMD
+        batches of cases (`cbopt.engines.heyoka.run_batch`) with exact
+        collision events, and `runs` then holds a `Trajectory` from the first
+        time of every case that collided or failed (`max_stack` and `chunk`
+        are CVODES's).
 
     Returns
     -------
@@ -229,7 +238,8 @@ def simulate_batch(
         raise SimulationError(f"simulate_batch stacks cases for CVODES only, got {how.name!r}")
     _check_cases(system.graph, x0, mu_c, collision_distance)
     how.check(mu_c.reshape(-1), t)
-    settings = _Settings(how.for_agents(n), float(collision_distance), chunk, max_stack)
+    used = resolve(engine, n, how.name)
+    settings = _Settings(how.for_agents(n), float(collision_distance), chunk, max_stack, used)
     groups = np.array_split(np.arange(cases), min(cases, workers))
     jobs = [_Job(system, alpha_c[g], mu_c[g], x0[g], t, settings) for g in groups]
     if executor is None and len(jobs) == 1:
@@ -257,6 +267,7 @@ def simulate_batch(
         "atol": how.atol,
         "multistep": settings.method.multistep,
         "collision_distance": collision_distance,
+        "engine": used,
     }
     status = tuple(s for p in parts for s in p.status)
     end_time = np.concatenate([p.end_time for p in parts])
@@ -344,6 +355,13 @@ def _run_group(job: _Job, out=None) -> _GroupResult:
 def _simulate_group(job: _Job, rows) -> _Accumulator:
     cases, n, s = job.x0.shape[0], job.system.n, job.settings
     acc = _Accumulator(cases, len(job.t), n, job.t, rows)
+    if s.engine == "heyoka":
+        from .engines.heyoka import simulate_group
+
+        acc.status, acc.end_time, acc.runs, _ = simulate_group(
+            job.system, job.alpha, job.mu, job.x0, job.t, s.method, s.collision_distance, acc.states
+        )
+        return acc
     cap = max(1, min(s.max_stack, OUTPUT_BUDGET // ((MAX_SUB * s.chunk + 1) * 3 * n)))
     for idx in np.array_split(np.arange(cases), math.ceil(cases / cap)):
         stack = _Job(job.system, job.alpha[idx], job.mu[idx], job.x0[idx], job.t, s)

@@ -289,6 +289,7 @@ class BatchRun(NamedTuple):
     end_time: np.ndarray
     arc: np.ndarray
     failed_batches: int
+    messages: dict
 
 
 def run_batch(
@@ -319,7 +320,7 @@ def run_batch(
     grid = np.ascontiguousarray(np.repeat(np.asarray(t, dtype=float), b).reshape(k, b))
     pars = parameters(alpha, mu, d_c)
     time_limit = cache().hy.taylor_outcome.time_limit
-    failed = 0
+    failed, messages = 0, {}
     for start in range(0, cases, b):
         idx = np.minimum(np.arange(start, start + b), cases - 1)
         cnt = min(b, cases - start)
@@ -339,7 +340,7 @@ def run_batch(
             continue
         failed += 1
         for c in range(start, start + cnt):
-            _single_into(
+            messages[c] = _single_into(
                 structure,
                 alpha[c],
                 mu[c],
@@ -354,11 +355,14 @@ def run_batch(
                 d_c=d_c,
                 max_steps=max_steps,
             )
-    return BatchRun(states, status, end, arc, failed)
+    return BatchRun(states, status, end, arc, failed, messages)
 
 
-def _single_into(structure, alpha, mu, x0, t, c, states, status, end, arc, **kw) -> None:
-    """`run_single` of case c, written into the batch's arrays (later rows repeat the end)."""
+def _single_into(structure, alpha, mu, x0, t, c, states, status, end, arc, **kw) -> str | None:
+    """`run_single` of case c, written into the batch's arrays (later rows repeat the end).
+
+    Returns the failure message, if any.
+    """
     r = run_single(structure, alpha, mu, x0, t, **kw)
     k = len(r.time) - (r.arc is not None)  # grid rows reached
     states[c, :k] = r.states[:k]
@@ -368,6 +372,7 @@ def _single_into(structure, alpha, mu, x0, t, c, states, status, end, arc, **kw)
         status[c], arc[c] = "collision", r.arc
     elif r.failure:
         status[c] = "failed"
+    return r.failure
 
 
 def simulate_heyoka(system, x0: np.ndarray, t: np.ndarray, how, d_c: float):
@@ -396,3 +401,45 @@ def simulate_heyoka(system, x0: np.ndarray, t: np.ndarray, how, d_c: float):
         "steps": r.steps,
     }
     return make_trajectory(system, r.time, r.states, r.arc, r.failure, d_c, stats)
+
+
+def simulate_group(system, alpha, mu, x0, t, how, d_c: float, out: np.ndarray):
+    """Cases of one `cbopt.batch.simulate_batch` group with this engine.
+
+    Writes the states into `out` (C, K, n, 3) and returns ``(status, end_time,
+    runs, failed_batches)``; `runs` holds a `Trajectory` from ``t[0]`` of every
+    case that collided or failed (its collision details or failure message).
+    """
+    from .._run_result import make_trajectory
+    from ..system import CBSystem
+
+    cases, k = x0.shape[0], len(t)
+    tol = heyoka_tol(how.rtol)
+    flat = out.reshape(cases, k, -1)
+    r = run_batch(
+        GraphStructure.of(system.graph),
+        alpha,
+        mu,
+        x0,
+        t,
+        tol=tol,
+        d_c=d_c,
+        max_steps=int(how.max_num_steps) * (k - 1),
+        out=flat,
+    )
+    stats = {"collision_distance": d_c, "method": how.name, "engine": "heyoka", "tol": tol}
+    runs = {}
+    for c in np.nonzero(np.asarray(r.status) != "success")[0]:
+        c = int(c)
+        end = float(r.end_time[c])
+        if r.status[c] == "collision":
+            m = int(np.searchsorted(t, end, side="left"))
+            time, states = np.append(t[:m], end), np.vstack([flat[c, :m], flat[c, -1:]])
+            arc, failure = int(r.arc[c]), None
+        else:
+            m = max(1, int(np.searchsorted(t, end, side="right")))
+            time, states, arc = t[:m], flat[c, :m], None
+            failure = r.messages.get(c) or f"heyoka failed near t = {end:.6g}"
+        case = CBSystem(system.graph, tuple(map(float, alpha[c])), tuple(map(float, mu[c])))
+        runs[c] = make_trajectory(case, time, states, arc, failure, d_c, stats)
+    return r.status, r.end_time, runs, r.failed_batches
