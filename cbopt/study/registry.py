@@ -27,7 +27,7 @@ from __future__ import annotations
 import importlib
 import importlib.metadata
 import re
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 from .errors import StudyError
@@ -143,6 +143,9 @@ class Task:
     system: bool = True
     doc: str = field(default="", compare=False)
     metrics: tuple[tuple[str, Metric], ...] | None = field(default=None, compare=False)
+    batch: Callable[[Sequence[Mapping[str, object]], str], list] | None = field(
+        default=None, compare=False
+    )
 
     def all_params(self) -> dict[str, Param]:
         """Every parameter a study may set for this task, in canonical order."""
@@ -164,6 +167,7 @@ def register_task(
     system: bool = True,
     doc: str = "",
     metrics: Mapping[str, Metric] | None = None,
+    batch: Callable[[Sequence[Mapping[str, object]], str], list] | None = None,
 ) -> Task:
     """Register `fn` as the study task `name` and return its `Task`.
 
@@ -185,6 +189,12 @@ def register_task(
     metrics : mapping of str to Metric, optional
         The result keys `fn` produces (names may hold ``<placeholders>``); when
         given, a study naming any other metric is refused at planning.
+    batch : callable, optional
+        ``batch(params_list, engine) -> list`` running many cases at once (a
+        module-level function), with one entry per case: what `fn` would
+        return, or the exception it would raise. Results must equal `fn`'s up
+        to the integrator's tolerance; the worker uses it for a whole chunk
+        (`cbopt.study.worker.run_chunk`).
 
     Examples
     --------
@@ -196,7 +206,9 @@ def register_task(
     if not (isinstance(name, str) and name.isidentifier()):
         raise StudyError(f"task name must be an identifier, got {name!r}")
     described = None if metrics is None else tuple(metrics.items())
-    task = Task(name, fn, str(version), tuple((params or {}).items()), system, doc, described)
+    task = Task(
+        name, fn, str(version), tuple((params or {}).items()), system, doc, described, batch
+    )
     old = _REGISTRY.get(name)
     if old is not None and _same(old, task):
         return old

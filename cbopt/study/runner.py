@@ -1,7 +1,8 @@
 """Run a study: plan, skip what is stored, run the rest in chunks, record each case.
 
 The parent process is the only writer of the store: workers send back chunks
-of finished cases and each case is committed in its own transaction. Each
+of finished cases and each chunk is committed in one transaction (a task with
+a batch function, such as ``simulate``, runs a chunk as one batch). Each
 chunk is claimed in the store just before it is submitted, and only a couple
 of chunks per worker are in flight, so several runs of one study at once
 (`cbopt.study.claims`) split the cases and none is computed twice; a run with
@@ -23,6 +24,7 @@ from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from ..engines import resolve
 from . import manifest
 from .claims import Heartbeat
 from .errors import StudyError
@@ -126,6 +128,7 @@ def run_study(
     retry_failed: bool = False,
     chunk_size: int | None = None,
     progress: bool = True,
+    engine: str = "auto",
 ) -> RunSummary:
     """Run every case of `spec` that is not stored yet.
 
@@ -149,6 +152,9 @@ def run_study(
         Cases per worker task (default: the study's ``chunk_size`` or automatic).
     progress : bool
         Show a tqdm progress bar (rate, ETA) on stderr.
+    engine : {"auto", "cvodes", "heyoka"}
+        Simulation engine of tasks that run a chunk at once (`cbopt.engines`;
+        ``simulate``: one batched simulation per graph); not part of a case's id.
 
     Returns
     -------
@@ -161,6 +167,7 @@ def run_study(
     0
     """
     start = time.perf_counter()
+    resolve(engine, 1)  # an unknown engine, or heyoka asked for and missing: refused up front
     plan = plan_study(spec)
     unique = plan.unique()
     folder = study_folder(spec, results)
@@ -184,7 +191,8 @@ def run_study(
             bar = _progress_bar(spec, len(wanted), progress)
             try:
                 with Heartbeat(store.path, store.owner):
-                    _run_all(spec, _Work(plan, unique, wanted, size), ex, store, bar, tally)
+                    work = _Work(plan, unique, wanted, size, engine)
+                    _run_all(spec, work, ex, store, bar, tally)
             finally:
                 bar.close()
                 elapsed = time.perf_counter() - start
@@ -273,6 +281,7 @@ class _Work:
     unique: dict[str, Case]
     wanted: dict[str, int | None]
     size: int
+    engine: str = "auto"
 
     def jobs(self, ids) -> list:
         """Chunks (task, [(id, params)]) of the cases `ids`, part by part."""
@@ -333,7 +342,7 @@ def _drive(work: _Work, ex: Workers, store: Store, bar, tally: _Tally, flight: _
             mine = set(claimed)
             if mine:
                 chunk = [(cid, p) for cid, p in cases if cid in mine]
-                flight.futures.add(ex.executor.submit(run_chunk, task, chunk))
+                flight.futures.add(ex.executor.submit(run_chunk, task, chunk, work.engine))
         if flight.futures:
             for future in flight.finished():
                 _record(future.result(), work.unique, store, bar, tally)
@@ -356,11 +365,9 @@ def _by_others(n: int, bar, tally: _Tally) -> None:
 
 
 def _record(chunk, unique: dict[str, Case], store: Store, bar, tally: _Tally) -> None:
-    for r in chunk:
-        case = unique[r.id]
-        store.record(r, case.task, dumps(case.params))
-        tally.ran += 1
-        tally.ran_failed += r.status == "failed"
+    store.record_many((r, unique[r.id].task, dumps(unique[r.id].params)) for r in chunk)
+    tally.ran += len(chunk)
+    tally.ran_failed += sum(r.status == "failed" for r in chunk)
     bar.update(len(chunk))
     if tally.ran_failed:
         bar.set_postfix(failed=tally.ran_failed, refresh=False)

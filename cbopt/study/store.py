@@ -390,6 +390,21 @@ class Store:
                     "DELETE FROM claims WHERE id = ? AND owner = ?", (r.id, self.owner.token)
                 )
 
+    def record_many(self, results: Iterable[tuple[CaseResult, str, str]]) -> None:
+        """Store finished cases ``(result, task, params_json)`` in one transaction.
+
+        As `record` for each, all or none: a run killed while it writes loses
+        the whole batch (its cases are run again), never half of it.
+        """
+        with self._write() as conn:
+            for r, task, params_json in results:
+                values = (r.id, task, params_json, r.status, r.result, r.error, r.traceback)
+                conn.execute(_UPSERT, (*values, r.elapsed, r.worker, r.finished_at))
+                if self.owner is not None:
+                    conn.execute(
+                        "DELETE FROM claims WHERE id = ? AND owner = ?", (r.id, self.owner.token)
+                    )
+
     def rows(self, ids: Iterable[str] | None = None) -> Iterator[StoredCase]:
         """Stored rows (all, or those of `ids` that exist)."""
         if self._conn is None:

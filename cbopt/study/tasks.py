@@ -201,11 +201,17 @@ def simulate_task(params: Mapping[str, object]) -> dict:
     ``status``, ``message``, ``t_end``, ``collision`` (None or time/agents/distance)
     and the final arc lengths ``rho_min`` / ``rho_max``.
     """
-    from ..classify import classify
     from ..simulate import simulate
 
     system = system_from_params(params)
     traj = simulate(system, initial_state(system, params), timepts(params), **sim_options(params))
+    return simulate_result(traj, params)
+
+
+def simulate_result(traj, params: Mapping[str, object]) -> dict:
+    """The result of `simulate_task` for a case's run `traj` (classified if the case asks)."""
+    from ..classify import classify
+
     outcome = classify(traj) if params["classify"] else None
     return {
         "outcome": outcome.kind if outcome else None,
@@ -280,6 +286,13 @@ def stability_task(params: Mapping[str, object]) -> dict:
     return {"stable": stable, "n_exist": exist, **out}
 
 
+def _simulate_many(cases, engine: str) -> list:
+    """`simulate_task` of many cases at once (`cbopt.study.batched.simulate_many`)."""
+    from .batched import simulate_many
+
+    return simulate_many(cases, engine)
+
+
 register_task(
     "simulate",
     simulate_task,
@@ -287,6 +300,7 @@ register_task(
     SIMULATE_PARAMS,
     doc="simulate and classify",
     metrics=SIMULATE_METRICS,
+    batch=_simulate_many,
 )
 register_task(
     "equilibria",

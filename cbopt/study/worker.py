@@ -39,19 +39,55 @@ def run_case(task: Task, cid: str, params: Mapping[str, object]) -> CaseResult:
     try:
         text, status, error, tb = dumps(task.fn(params)), "done", None, None
     except Exception as exc:
-        lines = str(exc).strip().splitlines() or [""]
         text, status = None, "failed"
-        error = f"{type(exc).__name__}: {lines[0]}".rstrip(": ")
-        tb = traceback.format_exc()
+        error, tb = _error_line(exc), traceback.format_exc()
     finished = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
     elapsed = time.perf_counter() - start
     return CaseResult(cid, status, text, error, tb, elapsed, worker_name(), finished)
 
 
-def run_chunk(task: Task, cases: Sequence[tuple[str, dict]]) -> list[CaseResult]:
-    """Run a chunk of ``(id, params)`` cases in order (one chunk per process at a time)."""
+def run_chunk(
+    task: Task, cases: Sequence[tuple[str, dict]], engine: str = "auto"
+) -> list[CaseResult]:
+    """Run a chunk of ``(id, params)`` cases (one chunk per process at a time).
+
+    A task with a ``batch`` function runs the whole chunk through it (with the
+    simulation `engine`, see `cbopt.engines`); each case's elapsed time is then
+    its share of the chunk's. Otherwise, and if the batch function itself fails,
+    the cases run one by one.
+    """
     with _CASADI_LOCK:
+        if task.batch is not None:
+            batched = _run_batched(task, cases, engine)
+            if batched is not None:
+                return batched
         return [run_case(task, cid, params) for cid, params in cases]
+
+
+def _run_batched(task: Task, cases, engine: str) -> list[CaseResult] | None:
+    start = time.perf_counter()
+    try:
+        outs = task.batch([params for _, params in cases], engine)
+    except Exception:
+        return None
+    share = (time.perf_counter() - start) / len(cases)
+    finished = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
+    results = []
+    for (cid, _), out in zip(cases, outs, strict=True):
+        try:
+            if isinstance(out, Exception):
+                raise out
+            text, status, error, tb = dumps(out), "done", None, None
+        except Exception as exc:
+            text, status = None, "failed"
+            error, tb = _error_line(exc), "".join(traceback.format_exception(exc))
+        results.append(CaseResult(cid, status, text, error, tb, share, worker_name(), finished))
+    return results
+
+
+def _error_line(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines() or [""]
+    return f"{type(exc).__name__}: {lines[0]}".rstrip(": ")
 
 
 def init_worker() -> None:
