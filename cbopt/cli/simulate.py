@@ -56,6 +56,13 @@ def add_parser(sub) -> None:
         help="generic random start, or random positions on the CB manifold",
     )
     p.add_argument("--method", choices=("cvodes", "rk"), default="cvodes")
+    p.add_argument(
+        "--engine",
+        choices=("auto", "cvodes", "heyoka"),
+        default="auto",
+        help="integrating library: heyoka when installed for small systems (auto, default), "
+        "CVODES, or heyoka",
+    )
     p.add_argument("--rtol", type=number(), default=1e-8, help="relative tolerance (default 1e-8)")
     p.add_argument(
         "--atol", type=number(), default=1e-10, help="absolute tolerance (default 1e-10)"
@@ -93,6 +100,7 @@ def _timepts(t_final: float, samples: int | None, agents: int) -> np.ndarray:
 
 def _check_request(args: argparse.Namespace, system, events) -> tuple[np.ndarray, dict]:
     """Everything `simulate` will be asked, checked before any work: (timepts, options)."""
+    from ..engines import resolve
     from ..schedule import Join
     from ..simulate import check_method
 
@@ -105,7 +113,9 @@ def _check_request(args: argparse.Namespace, system, events) -> tuple[np.ndarray
         "rtol": args.rtol,
         "atol": args.atol,
         "collision_distance": args.collision_distance,
+        "engine": args.engine,
     }
+    resolve(args.engine, system.n, args.method)  # heyoka asked for but missing: refused now
     mu = [*system.mu, *(e.mu for e in joins)]
     check_method(mu, timepts, method=args.method, rtol=args.rtol, atol=args.atol)
     return timepts, options

@@ -56,6 +56,12 @@ def add_parser(sub) -> None:
     )
     run.add_argument("--workers", type=count(1), help="worker processes (default: all cores)")
     run.add_argument("--retry-failed", action="store_true", help="rerun cases that failed")
+    run.add_argument(
+        "--engine",
+        choices=("auto", "cvodes", "heyoka"),
+        default="auto",
+        help="simulation engine: heyoka batches when installed (auto, default), CVODES, heyoka",
+    )
     run.set_defaults(run=_run)
 
     status = commands.add_parser("status", help="done / failed / pending cases per part")
@@ -143,6 +149,7 @@ def _run(args: argparse.Namespace) -> int:
         scheduler=args.scheduler,
         retry_failed=args.retry_failed,
         progress=not args.json and sys.stderr.isatty(),
+        engine=args.engine,
     )
     out = summary.as_dict()
     if not summary.interrupted:
