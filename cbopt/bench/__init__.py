@@ -23,7 +23,7 @@ from collections.abc import Mapping
 import casadi as ca
 import numpy as np
 
-from . import batch, latency, placement, simulation, stability
+from . import batch, engines, latency, placement, simulation, stability
 from .core import (
     BenchmarkError,
     BenchResult,
@@ -64,7 +64,14 @@ __all__ = [
     "time_alternating",
 ]
 
-SUITES = (simulation.suite, stability.suite, batch.suite, placement.suite, latency.suite)
+SUITES = (
+    simulation.suite,
+    stability.suite,
+    batch.suite,
+    engines.suite,
+    placement.suite,
+    latency.suite,
+)
 """Benchmark sections run in order by `run_benchmarks`: ``(quick, targets, progress) -> rows``."""
 
 
@@ -88,6 +95,7 @@ TARGETS = {
     "simulate_fig2b": 10.0,
     **stability.TARGETS,
     **batch.TARGETS,
+    **engines.TARGETS,
 }
 """Minimum ratios (baseline / cbopt) from the performance issue; others are reported only."""
 

@@ -36,6 +36,7 @@ def bench_throughput(
     t_final: float = 50.0,
     samples: int = 501,
     progress: bool = False,
+    engine: str = "auto",
 ) -> float:
     """Run an `n_cases` four-agent simulation study; return cases per second.
 
@@ -52,6 +53,8 @@ def bench_throughput(
         Output samples per case.
     progress : bool
         Show the progress bar.
+    engine : {"auto", "cvodes", "heyoka"}
+        Simulation engine (`cbopt.engines`).
 
     Examples
     --------
@@ -73,6 +76,7 @@ def bench_throughput(
             executor=executor,
             workers=workers,
             progress=progress,
+            engine=engine,
         )
         elapsed = time.perf_counter() - start
     if summary.ran != n_cases:
