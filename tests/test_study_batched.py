@@ -1,0 +1,96 @@
+"""Batched studies: chunks simulated as one batch store what the per-case path stores."""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import textwrap
+
+import pytest
+
+import cbopt.study.batched as batched
+from cbopt.study import load_study, plan_study, run_study, store_path
+from cbopt.study.executors import InlineExecutor
+
+pytest.importorskip("heyoka")
+
+STUDY = """
+name = "batched"
+task = "simulate"
+
+[fixed]
+graph = "1>2,2>3,3>1,4>1"
+alpha = ["pi/3", "pi/4", "5*pi/12", "pi/6"]
+t_final = 20
+samples = 201
+
+[sweep.grid]
+seed = "range(12, 20)"
+"""
+
+
+@pytest.fixture
+def spec(tmp_path):
+    path = tmp_path / "study.toml"
+    path.write_text(textwrap.dedent(STUDY))
+    return load_study(path)
+
+
+def _rows(spec, results) -> dict[str, tuple]:
+    con = sqlite3.connect(store_path(spec, results))
+    rows = con.execute("SELECT id, status, result, attempts FROM cases").fetchall()
+    con.close()
+    return {cid: (status, json.loads(result), attempts) for cid, status, result, attempts in rows}
+
+
+def _run(spec, results, engine, **kw):
+    return run_study(
+        spec,
+        results=results,
+        executor=InlineExecutor(),
+        workers=1,
+        chunk_size=3,
+        progress=False,
+        engine=engine,
+        **kw,
+    )
+
+
+def test_batched_study_stores_the_per_case_outcomes(spec, tmp_path):
+    """heyoka batches of 3 against CVODES case by case: same outcomes, collisions, ends."""
+    per_case = _run(spec, tmp_path / "per_case", "cvodes")
+    batch = _run(spec, tmp_path / "batched", "heyoka")
+    assert per_case.done == batch.done == len(plan_study(spec).unique()) == 8
+    a, b = _rows(spec, tmp_path / "per_case"), _rows(spec, tmp_path / "batched")
+    assert a.keys() == b.keys()
+    kinds = set()
+    for cid in a:
+        ra, rb = a[cid][1], b[cid][1]
+        assert (ra["outcome"], ra["status"]) == (rb["outcome"], rb["status"]), cid
+        kinds.add(ra["outcome"])
+        if ra["collision"]:
+            assert ra["collision"]["agents"] == rb["collision"]["agents"]
+            assert ra["collision"]["time"] == pytest.approx(rb["collision"]["time"], abs=1e-5)
+        assert ra["t_end"] == pytest.approx(rb["t_end"], abs=1e-5)
+    assert {"collision", "circling"} <= kinds  # both branches of the batch are exercised
+
+
+def test_interrupted_batch_resumes_without_duplicates(spec, tmp_path, monkeypatch):
+    """Ctrl-C while the third batch runs: two whole batches are kept, the rest is run once."""
+    calls = []
+    real = batched.simulate_many
+
+    def interrupting(cases, engine):
+        calls.append(len(cases))
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(cases, engine)
+
+    monkeypatch.setattr(batched, "simulate_many", interrupting)
+    first = _run(spec, tmp_path, "heyoka")
+    assert first.interrupted and first.done == 6 and first.pending == 2
+    monkeypatch.setattr(batched, "simulate_many", real)
+    second = _run(spec, tmp_path, "heyoka")
+    assert (second.ran, second.skipped, second.done, second.pending) == (2, 6, 8, 0)
+    rows = _rows(spec, tmp_path)
+    assert len(rows) == 8 and all(attempts == 1 for _, _, attempts in rows.values())
