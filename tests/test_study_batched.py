@@ -6,6 +6,7 @@ import json
 import sqlite3
 import textwrap
 
+import numpy as np
 import pytest
 
 import cbopt.study.batched as batched
@@ -94,3 +95,35 @@ def test_interrupted_batch_resumes_without_duplicates(spec, tmp_path, monkeypatc
     assert (second.ran, second.skipped, second.done, second.pending) == (2, 6, 8, 0)
     rows = _rows(spec, tmp_path)
     assert len(rows) == 8 and all(attempts == 1 for _, _, attempts in rows.values())
+
+
+def test_classify_many_gives_each_run_its_classify_outcome():
+    """Stacked continuations: the kinds and numbers of `classify`, run by run.
+
+    Fig 2b (circling) and Fig 2d (periodic) runs, a collision and a run that is
+    not on the CB manifold yet (decided before any continuation).
+    """
+    from cbopt import cb_system, classify, manifold_state, random_state, simulate
+    from cbopt._classify_batch import classify_many
+
+    from _helpers import FIG2, FIG2_GRAPH
+
+    t = np.linspace(0.0, 30.0, 301)
+    runs = []
+    for fig, seeds in (("b", (0, 1, 2)), ("d", (0, 1))):
+        system = cb_system(FIG2_GRAPH, FIG2[fig])
+        runs += [simulate(system, manifold_state(system, seed=s), t) for s in seeds]
+    b = cb_system(FIG2_GRAPH, FIG2["b"])
+    runs.append(simulate(b, random_state(b.graph, seed=14), t))  # collides
+    runs.append(simulate(b, random_state(b.graph, seed=3), t[:21]))  # not on the manifold
+    many = classify_many(runs)
+    one = [classify(r) for r in runs]
+    assert [o.kind for o in many] == [o.kind for o in one]
+    assert {"circling", "periodic", "collision", "undetermined"} <= {o.kind for o in one}
+    for a, b_ in zip(many, one, strict=True):
+        assert a.numbers.keys() == b_.numbers.keys()
+        for key, value in a.numbers.items():
+            if isinstance(value, float):
+                assert value == pytest.approx(b_.numbers[key], rel=1e-6, abs=1e-7), key
+            else:
+                assert value == b_.numbers[key], key

@@ -4,8 +4,9 @@
 method and collision distance, simulates each group with one
 `cbopt.batch.simulate_batch` call (per-case bearing angles, gains and starts)
 on the heyoka engine when it runs them (`cbopt.engines.resolve`), and
-classifies each case's run as `cbopt.study.tasks.simulate_task` does, so a
-case's result is the per-case task's up to the integrator's tolerance.
+classifies the runs together (`cbopt._classify_batch.classify_many`: the
+outcome `cbopt.classify.classify` gives each), so a case's result is the
+per-case task's up to the integrators' tolerances.
 Groups the batch engine does not run (CVODES: stacking random starts is
 slower than running them one by one) and groups whose batch call refuses an
 input run case by case; each case's own error is then its result.
@@ -17,6 +18,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from .._classify_batch import classify_many
 from ..batch import simulate_batch
 from ..engines import resolve
 from ..system import CBSystem
@@ -97,9 +99,12 @@ def _batched(cases: Sequence[Mapping[str, object]], engine: str) -> list:
         engine="heyoka",
         **options,
     )
+    trajs = [case_trajectory(res, c, s) for c, s in enumerate(systems)]
+    wanted = [c for c, p in enumerate(cases) if p["classify"]]
+    outcomes = dict(zip(wanted, classify_many([trajs[c] for c in wanted]), strict=True))
     return [
-        simulate_result(case_trajectory(res, c, s), p)
-        for c, (s, p) in enumerate(zip(systems, cases, strict=True))
+        simulate_result(tr, p, outcomes.get(c))
+        for c, (tr, p) in enumerate(zip(trajs, cases, strict=True))
     ]
 
 

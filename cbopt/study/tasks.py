@@ -208,11 +208,17 @@ def simulate_task(params: Mapping[str, object]) -> dict:
     return simulate_result(traj, params)
 
 
-def simulate_result(traj, params: Mapping[str, object]) -> dict:
-    """The result of `simulate_task` for a case's run `traj` (classified if the case asks)."""
+def simulate_result(traj, params: Mapping[str, object], outcome=None) -> dict:
+    """The result of `simulate_task` for a case's run `traj` (classified if the case asks).
+
+    `outcome`: the run's `cbopt.classify.classify` outcome, if already known.
+    """
     from ..classify import classify
 
-    outcome = classify(traj) if params["classify"] else None
+    if not params["classify"]:
+        outcome = None
+    elif outcome is None:
+        outcome = classify(traj)
     return {
         "outcome": outcome.kind if outcome else None,
         "outcome_message": outcome.message if outcome else "",

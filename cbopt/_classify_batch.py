@@ -1,0 +1,187 @@
+"""`classify` of many runs of one graph at once (private module).
+
+`classify_many` gives each run the outcome `cbopt.classify.classify` gives
+it, with the expensive part done for all runs together: the first
+continuation in rescaled time (the similarity-coordinate model of
+`cbopt.classify`) of every run that reaches the CB manifold is one stacked
+CVODES integration (C disjoint copies of the graph, each its own component),
+at the continuation's tolerances divided by sqrt(C) so that no run is
+integrated less accurately than alone, and the shape features of every run are
+computed in one vectorised pass. Stacks have a fixed size (padded with copies of
+a live run), so one compiled integrator serves every call.
+
+Whatever the stacked pass cannot settle exactly as `classify` would, it hands
+to `classify` itself, case by case: runs that end before the continuation
+(collisions, runs off the manifold), runs whose continuation comes near a
+collision or fails, runs that need a longer horizon, and all runs of a
+stacked call that fails.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from ._integrators import call_integrator, integrator_for
+from ._shape_numeric import similarity_features, similarity_lengths
+from .batch import stacked_graph
+from .classify import (
+    CONTINUATION_METHOD,
+    Outcome,
+    _before_continuation,
+    _Continuation,
+    _decide,
+    _Run,
+    classify,
+)
+from .models import GraphStructure
+from .trajectory import Trajectory
+
+STACK = 32
+"""Runs per stacked continuation."""
+CHUNKS = 40
+"""Pieces of the first horizon, each checked for collisions ahead (as `classify`)."""
+
+
+def classify_many(
+    trajs: Sequence[Trajectory],
+    *,
+    tau_horizon: float = 200.0,
+    tau_cap: float = 20_000.0,
+    manifold_tol: float = 1e-4,
+    shape_tol: float = 1e-6,
+    rate_tol: float = 1e-6,
+    periodic_tol: float = 2e-3,
+) -> list[Outcome]:
+    """`cbopt.classify.classify` of every run (its defaults), runs of one graph stacked.
+
+    Returns
+    -------
+    list of Outcome
+        One per run, in order: its kind and numbers are `classify`'s up to the
+        continuation's integration tolerance.
+    """
+    tols = {"shape_tol": shape_tol, "rate_tol": rate_tol, "periodic_tol": periodic_tol}
+    out: list[Outcome | None] = [None] * len(trajs)
+    groups: dict[tuple, list[tuple[int, dict]]] = {}
+    for i, traj in enumerate(trajs):
+        numbers, early = _before_continuation(traj, manifold_tol)
+        if early is not None:
+            out[i] = early
+        else:
+            key = (traj.graph, traj.stats.get("collision_distance", 1e-3))
+            groups.setdefault(key, []).append((i, numbers))
+    horizon = min(tau_horizon, tau_cap)
+    for members in groups.values():
+        for start in range(0, len(members), STACK):
+            part = members[start : start + STACK]
+            runs = _stacked_first_horizon([trajs[i] for i, _ in part], horizon)
+            for (i, numbers), run in zip(part, runs, strict=True):
+                if run is not None:
+                    numbers.update(tau_horizon_cap_hit=False, tau_horizon=horizon)
+                    out[i] = _decide(run, numbers, **tols)
+    return [
+        o
+        if o is not None
+        else classify(
+            trajs[i], tau_horizon=tau_horizon, tau_cap=tau_cap, manifold_tol=manifold_tol, **tols
+        )
+        for i, o in enumerate(out)
+    ]
+
+
+def _stacked_first_horizon(trajs: Sequence[Trajectory], horizon: float) -> list[_Run | None]:
+    """The first continuation of each run (`_Run`), None where `classify` must decide."""
+    conts = [_Continuation(t, CONTINUATION_METHOD) for t in trajs]
+    first = conts[0]
+    structure, nf, n = first.structure, first.nf, first.system.n
+    cases = len(conts)
+    stacked = GraphStructure.of(stacked_graph(first.system.graph, STACK))
+    offsets = (np.arange(STACK)[:, None] * n + np.asarray(structure.references)).reshape(-1)
+    if stacked.references != tuple(offsets.tolist()):  # copies not laid out as one run
+        return [None] * cases
+    k = max(1, first.samples // CHUNKS)
+    grid = tuple(np.linspace(0.0, 1.0, k + 1)[1:].tolist())
+    scale = math.sqrt(STACK)
+    how = dataclasses.replace(
+        CONTINUATION_METHOD,
+        rtol=CONTINUATION_METHOD.rtol / scale,
+        atol=CONTINUATION_METHOD.atol / scale,
+    )
+    f = integrator_for(stacked, "similarity", how, grid)
+    pad = np.minimum(np.arange(STACK), cases - 1)  # slots past the runs copy the last one
+    w = np.stack([c.start[: 2 * nf] for c in conts])[pad]
+    lam = np.stack([c.start[2 * nf :] for c in conts])[pad]
+    p = np.append(np.stack([c.alpha for c in conts])[pad].reshape(-1), horizon / CHUNKS)
+    live = np.ones(cases, bool)
+    ws, lams = [w[:cases, None]], [lam[:cases, None]]
+    for _ in range(CHUNKS):
+        try:
+            seg = call_integrator(f, np.concatenate([w.reshape(-1), lam.reshape(-1)]), p, k)
+        except RuntimeError:
+            return [None] * cases
+        seg_w = seg[:, : 2 * nf * STACK].reshape(k, STACK, 2 * nf)
+        seg_l = seg[:, 2 * nf * STACK :].reshape(k, STACK, -1)
+        live &= _clear(seg_w[:, :cases], seg_l[:, :cases], structure, first.log_dc)
+        ws.append(seg_w[:, :cases].swapaxes(0, 1))
+        lams.append(seg_l[:, :cases].swapaxes(0, 1))
+        w, lam = seg_w[-1], seg_l[-1]
+    tau = np.linspace(0.0, horizon, k * CHUNKS + 1)
+    runs = _summaries(conts, tau, np.concatenate(ws, axis=1), np.concatenate(lams, axis=1))
+    return [r if ok else None for r, ok in zip(runs, live, strict=True)]
+
+
+def _clear(w, lam, structure: GraphStructure, log_dc: float) -> np.ndarray:
+    """Per run (axis 1), whether a chunk stays clear of `classify`'s collision tests."""
+    k, cases, _ = w.shape
+    rt = similarity_lengths(w.reshape(k * cases, -1), structure).reshape(k, cases, -1)
+    comp = np.asarray(structure.component)
+    log_rho = np.log(np.maximum(rt, 1e-300)) + lam[:, :, comp]
+    finite = np.all(np.isfinite(w), axis=(0, 2)) & np.all(np.isfinite(lam), axis=(0, 2))
+    low = (log_rho.min(axis=(0, 2)) <= log_dc) | (rt.min(axis=(0, 2)) < 1e-5)
+    return finite & ~low
+
+
+def _summaries(conts, tau: np.ndarray, w: np.ndarray, lam: np.ndarray) -> list[_Run]:
+    """`_Continuation._summarise` of every run, the shape features in one pass.
+
+    The decision (`cbopt.classify`) reads the features of the last half only
+    (the drift over the last quarter, the return map over the last half), so
+    only those are computed; earlier rows are NaN (a decision that read them
+    would find no verdict and leave the run to `classify`).
+    """
+    first = conts[0]
+    cases, k, _ = w.shape
+    structure, nf = first.structure, first.nf
+    h = k // 2
+    alpha = np.stack([c.alpha for c in conts])  # (cases, n)
+    flat = w[:, h:].reshape(cases * (k - h), -1)
+    cos_t, sin_t, rt, heading = similarity_features(
+        flat, structure, np.repeat(alpha, k - h, axis=0)
+    )
+    features = np.empty((cases, k, 3 * first.system.n))
+    features[:, :h] = np.nan
+    features[:, h:] = np.concatenate([cos_t, sin_t, rt], axis=1).reshape(cases, k - h, -1)
+    last_heading = heading.reshape(cases, k - h, -1)[:, -1]
+    refs = list(structure.references)
+    comp = np.asarray(structure.component)
+    runs = []
+    for c, cont in enumerate(conts):
+        end = w[c, -1].reshape(2, nf, order="F")
+        _, lam_dot, om = cont.model.similarity_dynamics(end, cont.alpha)
+        lam_arr, om_arr = np.asarray(lam_dot).ravel(), np.asarray(om).ravel()
+        v = last_heading[c]
+        runs.append(
+            _Run(
+                tau,
+                np.concatenate([w[c, -1:], lam[c, -1:]], axis=1),  # the decision reads no more
+                features[c],
+                float(np.max(np.abs(lam_arr)) * np.sign(lam_arr[0])),
+                float(om_arr[0]),
+                float(np.max(np.abs(v - v[refs][comp]))),
+            )
+        )
+    return runs
