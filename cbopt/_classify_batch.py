@@ -20,13 +20,17 @@ stacked call that fails.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Sequence
 
+import casadi as ca
 import numpy as np
 
+from . import _law as law
 from ._integrators import call_integrator, integrator_for
-from ._shape_numeric import similarity_features, similarity_lengths
+from ._law import CASADI
+from ._shape_numeric import similarity_features
 from .batch import stacked_graph
 from .classify import (
     CONTINUATION_METHOD,
@@ -37,6 +41,7 @@ from .classify import (
     _Run,
     classify,
 )
+from .compiled import compiled
 from .models import GraphStructure
 from .trajectory import Trajectory
 
@@ -44,6 +49,62 @@ STACK = 32
 """Runs per stacked continuation."""
 CHUNKS = 40
 """Pieces of the first horizon, each checked for collisions ahead (as `classify`)."""
+BLOCK = 2048
+"""Rows per call of the compiled feature kernel."""
+
+
+@functools.lru_cache(maxsize=16)
+def feature_kernel(structure: GraphStructure) -> ca.Function | None:
+    """Compiled ``(W[2 nf, BLOCK], alpha[n]) -> [cos theta; sin theta; rho_tilde]`` per column.
+
+    A column is one similarity state's free coordinates (the layout of
+    `cbopt._shape_numeric.similarity_features`, whose values it computes from
+    the same law, `cbopt._law.similarity_shape`); alpha is shared by the block.
+    None without a compiler.
+    """
+    n, nf = structure.n, structure.free.size
+    w, alpha = ca.SX.sym("w", 2 * nf), ca.SX.sym("alpha", n)
+    wx, wy = ca.SX.zeros(n), ca.SX.zeros(n)
+    for r in structure.references:
+        wx[structure.targets[r]] = 1.0
+    for j, i in enumerate(structure.free):
+        wx[int(i)], wy[int(i)] = w[2 * j], w[2 * j + 1]
+    sin_t, cos_t, r, _, _ = law.similarity_shape(
+        CASADI, wx, wy, ca.cos(alpha), ca.sin(alpha), structure.targets
+    )
+    row = ca.Function("cb_sim_features", [w, alpha], [ca.vertcat(cos_t, sin_t, r)])
+    return compiled(row.map(BLOCK, [False, True], [False]), derivatives=False)
+
+
+def _features(w: np.ndarray, alpha: np.ndarray, structure: GraphStructure):
+    """Shape features of runs ``w`` (cases, K, 2 nf) with ``alpha`` (cases, n).
+
+    Returns ``[cos theta, sin theta, rho_tilde]`` (cases, K, 3n), the features
+    `cbopt.classify` decides on, and the unit velocities at the last sample
+    (cases, n, complex). The compiled `feature_kernel` runs blocks of rows (a
+    run's last block overlaps the one before); numpy without a compiler.
+    """
+    cases, k, m = w.shape
+    n = structure.n
+    w = np.ascontiguousarray(w, dtype=float)
+    alpha = np.ascontiguousarray(alpha, dtype=float)
+    last = similarity_features(w[:, -1], structure, alpha)[3]
+    f = feature_kernel(structure) if k >= BLOCK else None
+    if f is None:
+        cos_t, sin_t, rt, _ = similarity_features(
+            w.reshape(cases * k, m), structure, np.repeat(alpha, k, axis=0)
+        )
+        return np.concatenate([cos_t, sin_t, rt], axis=1).reshape(cases, k, 3 * n), last
+    out = np.empty((cases, k, 3 * n))
+    buf, trigger = f.buffer()
+    starts = [*range(0, k - BLOCK, BLOCK), k - BLOCK]
+    for c in range(cases):
+        buf.set_arg(1, memoryview(alpha[c]))
+        for s in starts:
+            buf.set_arg(0, memoryview(w[c, s : s + BLOCK]))
+            buf.set_res(0, memoryview(out[c, s : s + BLOCK]))
+            trigger()
+    return out, last
 
 
 def classify_many(
@@ -116,7 +177,6 @@ def _stacked_first_horizon(trajs: Sequence[Trajectory], horizon: float) -> list[
     w = np.stack([c.start[: 2 * nf] for c in conts])[pad]
     lam = np.stack([c.start[2 * nf :] for c in conts])[pad]
     p = np.append(np.stack([c.alpha for c in conts])[pad].reshape(-1), horizon / CHUNKS)
-    live = np.ones(cases, bool)
     ws, lams = [w[:cases, None]], [lam[:cases, None]]
     for _ in range(CHUNKS):
         try:
@@ -125,47 +185,38 @@ def _stacked_first_horizon(trajs: Sequence[Trajectory], horizon: float) -> list[
             return [None] * cases
         seg_w = seg[:, : 2 * nf * STACK].reshape(k, STACK, 2 * nf)
         seg_l = seg[:, 2 * nf * STACK :].reshape(k, STACK, -1)
-        live &= _clear(seg_w[:, :cases], seg_l[:, :cases], structure, first.log_dc)
         ws.append(seg_w[:, :cases].swapaxes(0, 1))
         lams.append(seg_l[:, :cases].swapaxes(0, 1))
         w, lam = seg_w[-1], seg_l[-1]
     tau = np.linspace(0.0, horizon, k * CHUNKS + 1)
-    runs = _summaries(conts, tau, np.concatenate(ws, axis=1), np.concatenate(lams, axis=1))
+    w_all, lam_all = np.concatenate(ws, axis=1), np.concatenate(lams, axis=1)
+    alpha = np.stack([c.alpha for c in conts])
+    features, heading = _features(w_all, alpha, structure)
+    live = _clear(features[:, :, 2 * n :], lam_all, structure, first.log_dc)
+    runs = _summaries(conts, tau, w_all, lam_all, features, heading)
     return [r if ok else None for r, ok in zip(runs, live, strict=True)]
 
 
-def _clear(w, lam, structure: GraphStructure, log_dc: float) -> np.ndarray:
-    """Per run (axis 1), whether a chunk stays clear of `classify`'s collision tests."""
-    k, cases, _ = w.shape
-    rt = similarity_lengths(w.reshape(k * cases, -1), structure).reshape(k, cases, -1)
+def _clear(rt: np.ndarray, lam: np.ndarray, structure: GraphStructure, log_dc: float):
+    """Per run, whether its continuation passed `classify`'s collision tests.
+
+    ``rt`` (cases, K, n) the scale-free arc lengths, ``lam`` (cases, K, C) the
+    log reference lengths: no real arc at the collision distance, none below
+    1e-5 of its reference, nothing non-finite (classify stops at the chunk
+    where one of these first happens and decides otherwise).
+    """
     comp = np.asarray(structure.component)
-    log_rho = np.log(np.maximum(rt, 1e-300)) + lam[:, :, comp]
-    finite = np.all(np.isfinite(w), axis=(0, 2)) & np.all(np.isfinite(lam), axis=(0, 2))
-    low = (log_rho.min(axis=(0, 2)) <= log_dc) | (rt.min(axis=(0, 2)) < 1e-5)
+    # ln(rho_tilde) + lambda <= ln d_c, without a logarithm per arc
+    limit = np.exp(np.minimum(log_dc - lam, 700.0))[:, :, comp]
+    finite = np.isfinite(rt).all(axis=(1, 2)) & np.isfinite(lam).all(axis=(1, 2))
+    low = (rt <= limit).any(axis=(1, 2)) | (rt.min(axis=(1, 2)) < 1e-5)
     return finite & ~low
 
 
-def _summaries(conts, tau: np.ndarray, w: np.ndarray, lam: np.ndarray) -> list[_Run]:
-    """`_Continuation._summarise` of every run, the shape features in one pass.
-
-    The decision (`cbopt.classify`) reads the features of the last half only
-    (the drift over the last quarter, the return map over the last half), so
-    only those are computed; earlier rows are NaN (a decision that read them
-    would find no verdict and leave the run to `classify`).
-    """
+def _summaries(conts, tau, w, lam, features, last_heading) -> list[_Run]:
+    """`_Continuation._summarise` of every run, from its shape features (cases, K, 3n)."""
     first = conts[0]
-    cases, k, _ = w.shape
     structure, nf = first.structure, first.nf
-    h = k // 2
-    alpha = np.stack([c.alpha for c in conts])  # (cases, n)
-    flat = w[:, h:].reshape(cases * (k - h), -1)
-    cos_t, sin_t, rt, heading = similarity_features(
-        flat, structure, np.repeat(alpha, k - h, axis=0)
-    )
-    features = np.empty((cases, k, 3 * first.system.n))
-    features[:, :h] = np.nan
-    features[:, h:] = np.concatenate([cos_t, sin_t, rt], axis=1).reshape(cases, k - h, -1)
-    last_heading = heading.reshape(cases, k - h, -1)[:, -1]
     refs = list(structure.references)
     comp = np.asarray(structure.component)
     runs = []
