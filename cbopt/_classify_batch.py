@@ -50,20 +50,27 @@ STACK = 32
 CHUNKS = 40
 """Pieces of the first horizon, each checked for collisions ahead (as `classify`)."""
 BLOCK = 2048
-"""Rows per call of the compiled feature kernel."""
+"""Samples per call of the compiled feature kernels."""
 
 
 @functools.lru_cache(maxsize=16)
-def feature_kernel(structure: GraphStructure) -> ca.Function | None:
-    """Compiled ``(W[2 nf, BLOCK], alpha[n]) -> [cos theta; sin theta; rho_tilde]`` per column.
+def feature_kernels(structure: GraphStructure) -> tuple[ca.Function, ca.Function] | None:
+    """Compiled per-sample shape features and collision tests, BLOCK samples per call.
 
-    A column is one similarity state's free coordinates (the layout of
-    `cbopt._shape_numeric.similarity_features`, whose values it computes from
-    the same law, `cbopt._law.similarity_shape`); alpha is shared by the block.
-    None without a compiler.
+    Inputs: ``W[2 nf, BLOCK]`` (one similarity state's free coordinates per
+    column, the layout of `cbopt._shape_numeric.similarity_features`),
+    ``Lam[C, BLOCK]`` (log reference lengths), and shared by the block
+    ``alpha[n]`` and ``ln d_c``. The first kernel returns per column
+    ``[cos theta; sin theta; rho_tilde; tests]``, the second only the tests
+    ``[min_i (ln rho_tilde_i + lambda_c(i)) - ln d_c; min_i rho_tilde_i;
+    sum of every rho_tilde and lambda]`` (the sum is NaN or infinite where a
+    value is: C's ``fmin`` skips NaN). The values are those of
+    `cbopt._law.similarity_shape`, the one statement of the law. None without
+    a compiler.
     """
-    n, nf = structure.n, structure.free.size
-    w, alpha = ca.SX.sym("w", 2 * nf), ca.SX.sym("alpha", n)
+    n, nf, nc = structure.n, structure.free.size, structure.n_components
+    w, lam = ca.SX.sym("w", 2 * nf), ca.SX.sym("lam", nc)
+    alpha, log_dc = ca.SX.sym("alpha", n), ca.SX.sym("log_dc")
     wx, wy = ca.SX.zeros(n), ca.SX.zeros(n)
     for r in structure.references:
         wx[structure.targets[r]] = 1.0
@@ -72,39 +79,69 @@ def feature_kernel(structure: GraphStructure) -> ca.Function | None:
     sin_t, cos_t, r, _, _ = law.similarity_shape(
         CASADI, wx, wy, ca.cos(alpha), ca.sin(alpha), structure.targets
     )
-    row = ca.Function("cb_sim_features", [w, alpha], [ca.vertcat(cos_t, sin_t, r)])
-    return compiled(row.map(BLOCK, [False, True], [False]), derivatives=False)
+    lam_arc = CASADI.take(lam, structure.component)
+    tests = ca.vertcat(ca.mmin(ca.log(r) + lam_arc) - log_dc, ca.mmin(r), ca.sum1(r) + ca.sum1(lam))
+    args, shared = [w, lam, alpha, log_dc], [False, False, True, True]
+    full = ca.Function("cb_sim_features", args, [ca.vertcat(cos_t, sin_t, r, tests)])
+    only = ca.Function("cb_sim_tests", args, [tests])
+    kernels = tuple(
+        compiled(f.map(BLOCK, shared, [False]), derivatives=False) for f in (full, only)
+    )
+    return None if None in kernels else kernels
 
 
-def _features(w: np.ndarray, alpha: np.ndarray, structure: GraphStructure):
-    """Shape features of runs ``w`` (cases, K, 2 nf) with ``alpha`` (cases, n).
+def _run_kernel(f: ca.Function, w, lam, alpha, log_dc: float, out) -> None:
+    """`f` of every run's samples (cases, K', ...) into ``out`` (cases, K', outputs).
+
+    Blocks of `BLOCK` samples; a run's last block overlaps the one before.
+    """
+    cases, k, _ = w.shape
+    buf, trigger = f.buffer()
+    ld = np.array([log_dc])
+    buf.set_arg(3, memoryview(ld))
+    starts = [*range(0, k - BLOCK, BLOCK), k - BLOCK]
+    for c in range(cases):
+        buf.set_arg(2, memoryview(alpha[c]))
+        for s in starts:
+            buf.set_arg(0, memoryview(w[c, s : s + BLOCK]))
+            buf.set_arg(1, memoryview(lam[c, s : s + BLOCK]))
+            buf.set_res(0, memoryview(out[c, s : s + BLOCK]))
+            trigger()
+
+
+def _features(w, lam, alpha, structure: GraphStructure, log_dc: float):
+    """Shape features and collision tests of runs ``w`` (cases, K, 2 nf), ``lam`` (cases, K, C).
 
     Returns ``[cos theta, sin theta, rho_tilde]`` (cases, K, 3n), the features
-    `cbopt.classify` decides on, and the unit velocities at the last sample
-    (cases, n, complex). The compiled `feature_kernel` runs blocks of rows (a
-    run's last block overlaps the one before); numpy without a compiler.
+    `cbopt.classify` decides on (the decision reads the last half only; earlier
+    samples are NaN: a decision that read them would find no verdict and
+    leave the run to `classify`), whether each run passed the collision tests
+    of `classify` (`_clear`), and the unit velocities at the last sample
+    (cases, n, complex). Compiled `feature_kernels`, numpy without a compiler.
     """
     cases, k, m = w.shape
-    n = structure.n
-    w = np.ascontiguousarray(w, dtype=float)
+    n, h = structure.n, k // 2
+    w, lam = np.ascontiguousarray(w, dtype=float), np.ascontiguousarray(lam, dtype=float)
     alpha = np.ascontiguousarray(alpha, dtype=float)
     last = similarity_features(w[:, -1], structure, alpha)[3]
-    f = feature_kernel(structure) if k >= BLOCK else None
-    if f is None:
+    kernels = feature_kernels(structure) if k - h >= BLOCK else None
+    if kernels is None:
         cos_t, sin_t, rt, _ = similarity_features(
             w.reshape(cases * k, m), structure, np.repeat(alpha, k, axis=0)
         )
-        return np.concatenate([cos_t, sin_t, rt], axis=1).reshape(cases, k, 3 * n), last
-    out = np.empty((cases, k, 3 * n))
-    buf, trigger = f.buffer()
-    starts = [*range(0, k - BLOCK, BLOCK), k - BLOCK]
-    for c in range(cases):
-        buf.set_arg(1, memoryview(alpha[c]))
-        for s in starts:
-            buf.set_arg(0, memoryview(w[c, s : s + BLOCK]))
-            buf.set_res(0, memoryview(out[c, s : s + BLOCK]))
-            trigger()
-    return out, last
+        feats = np.concatenate([cos_t, sin_t, rt], axis=1).reshape(cases, k, 3 * n)
+        return feats, _clear(feats[:, :, 2 * n :], lam, structure, log_dc), last
+    full, only = kernels
+    out = np.empty((cases, k, 3 * n + 3))
+    out[:, :h, : 3 * n] = np.nan
+    tests = np.empty((cases, h, 3))
+    _run_kernel(only, w[:, :h], lam[:, :h], alpha, log_dc, tests)
+    _run_kernel(full, w[:, h:], lam[:, h:], alpha, log_dc, out[:, h:])
+    out[:, :h, 3 * n :] = tests
+    t = out[:, :, 3 * n :]
+    ok = np.isfinite(t[:, :, 2]).all(axis=1) & (t[:, :, 0].min(axis=1) > 0)
+    ok &= t[:, :, 1].min(axis=1) >= 1e-5
+    return out[:, :, : 3 * n], ok, last
 
 
 def classify_many(
@@ -191,8 +228,7 @@ def _stacked_first_horizon(trajs: Sequence[Trajectory], horizon: float) -> list[
     tau = np.linspace(0.0, horizon, k * CHUNKS + 1)
     w_all, lam_all = np.concatenate(ws, axis=1), np.concatenate(lams, axis=1)
     alpha = np.stack([c.alpha for c in conts])
-    features, heading = _features(w_all, alpha, structure)
-    live = _clear(features[:, :, 2 * n :], lam_all, structure, first.log_dc)
+    features, live, heading = _features(w_all, lam_all, alpha, structure, first.log_dc)
     runs = _summaries(conts, tau, w_all, lam_all, features, heading)
     return [r if ok else None for r, ok in zip(runs, live, strict=True)]
 

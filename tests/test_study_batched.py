@@ -97,14 +97,20 @@ def test_interrupted_batch_resumes_without_duplicates(spec, tmp_path, monkeypatc
     assert len(rows) == 8 and all(attempts == 1 for _, _, attempts in rows.values())
 
 
-def test_classify_many_gives_each_run_its_classify_outcome():
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
+def test_classify_many_gives_each_run_its_classify_outcome(compiled, monkeypatch):
     """Stacked continuations: the kinds and numbers of `classify`, run by run.
 
     Fig 2b (circling) and Fig 2d (periodic) runs, a collision and a run that is
-    not on the CB manifold yet (decided before any continuation).
+    not on the CB manifold yet (decided before any continuation); with the
+    compiled feature kernels and with numpy (no compiler).
     """
+    import cbopt._classify_batch as stacked
     from cbopt import cb_system, classify, manifold_state, random_state, simulate
     from cbopt._classify_batch import classify_many
+
+    if not compiled:
+        monkeypatch.setattr(stacked, "feature_kernels", lambda structure: None)
 
     from _helpers import FIG2, FIG2_GRAPH
 
