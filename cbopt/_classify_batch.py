@@ -214,19 +214,21 @@ def _stacked_first_horizon(trajs: Sequence[Trajectory], horizon: float) -> list[
     w = np.stack([c.start[: 2 * nf] for c in conts])[pad]
     lam = np.stack([c.start[2 * nf :] for c in conts])[pad]
     p = np.append(np.stack([c.alpha for c in conts])[pad].reshape(-1), horizon / CHUNKS)
-    ws, lams = [w[:cases, None]], [lam[:cases, None]]
-    for _ in range(CHUNKS):
+    tau = np.linspace(0.0, horizon, k * CHUNKS + 1)
+    w_all = np.empty((cases, len(tau), 2 * nf))
+    lam_all = np.empty((cases, len(tau), lam.shape[1]))
+    w_all[:, 0], lam_all[:, 0] = w[:cases], lam[:cases]
+    for j in range(CHUNKS):
         try:
             seg = call_integrator(f, np.concatenate([w.reshape(-1), lam.reshape(-1)]), p, k)
         except RuntimeError:
             return [None] * cases
         seg_w = seg[:, : 2 * nf * STACK].reshape(k, STACK, 2 * nf)
         seg_l = seg[:, 2 * nf * STACK :].reshape(k, STACK, -1)
-        ws.append(seg_w[:, :cases].swapaxes(0, 1))
-        lams.append(seg_l[:, :cases].swapaxes(0, 1))
+        rows = slice(1 + j * k, 1 + (j + 1) * k)
+        w_all[:, rows] = seg_w[:, :cases].swapaxes(0, 1)
+        lam_all[:, rows] = seg_l[:, :cases].swapaxes(0, 1)
         w, lam = seg_w[-1], seg_l[-1]
-    tau = np.linspace(0.0, horizon, k * CHUNKS + 1)
-    w_all, lam_all = np.concatenate(ws, axis=1), np.concatenate(lams, axis=1)
     alpha = np.stack([c.alpha for c in conts])
     features, live, heading = _features(w_all, lam_all, alpha, structure, first.log_dc)
     runs = _summaries(conts, tau, w_all, lam_all, features, heading)
