@@ -1,27 +1,24 @@
 """`classify` of many runs of one graph at once (private module).
 
 `classify_many` gives each run the outcome `cbopt.classify.classify` gives
-it, with the expensive part done for all runs together: the first
-continuation in rescaled time (the similarity-coordinate model of
-`cbopt.classify`) of every run that reaches the CB manifold is one stacked
-CVODES integration (C disjoint copies of the graph, each its own component),
-at the continuation's tolerances divided by sqrt(C) so that no run is
-integrated less accurately than alone, and the shape features of every run are
-computed in one vectorised pass. Stacks have a fixed size (padded with copies of
-a live run), so one compiled integrator serves every call.
+it, with the expensive part done for many runs per call: the first
+continuation in rescaled time of every run that reaches the CB manifold runs
+`classify`'s own CVODES integrator mapped over `STACK` runs (each run is still
+its own solve, so its result does not depend on the runs it is evaluated
+with), and the shape features and collision tests of the continuation's
+20,000-odd samples come from compiled kernels of the one statement of the law
+instead of numpy temporaries.
 
-Whatever the stacked pass cannot settle exactly as `classify` would, it hands
-to `classify` itself, case by case: runs that end before the continuation
+Whatever this pass cannot settle exactly as `classify` would, it hands to
+`classify` itself, case by case: runs that end before the continuation
 (collisions, runs off the manifold), runs whose continuation comes near a
-collision or fails, runs that need a longer horizon, and all runs of a
-stacked call that fails.
+collision or fails, runs that need a longer horizon, and all runs of a call
+that fails.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import functools
-import math
 from collections.abc import Sequence
 
 import casadi as ca
@@ -31,7 +28,6 @@ from . import _law as law
 from ._integrators import call_integrator, integrator_for
 from ._law import CASADI
 from ._shape_numeric import similarity_features
-from .batch import stacked_graph
 from .classify import (
     CONTINUATION_METHOD,
     Outcome,
@@ -57,10 +53,11 @@ BLOCK = 2048
 def feature_kernels(structure: GraphStructure) -> tuple[ca.Function, ca.Function] | None:
     """Compiled per-sample shape features and collision tests, BLOCK samples per call.
 
-    Inputs: ``W[2 nf, BLOCK]`` (one similarity state's free coordinates per
-    column, the layout of `cbopt._shape_numeric.similarity_features`),
-    ``Lam[C, BLOCK]`` (log reference lengths), and shared by the block
-    ``alpha[n]`` and ``ln d_c``. The first kernel returns per column
+    Inputs: ``Y[2 nf + C, BLOCK]`` (one continuation state ``[vec(w); lambda]``
+    per column: the free similarity coordinates in the layout of
+    `cbopt._shape_numeric.similarity_features`, then the log reference
+    lengths), and shared by the block ``alpha[n]`` and ``ln d_c``. The first
+    kernel returns per column
     ``[cos theta; sin theta; rho_tilde; tests]``, the second only the tests
     ``[min_i (ln rho_tilde_i + lambda_c(i)) - ln d_c; min_i rho_tilde_i;
     sum of every rho_tilde and lambda]`` (the sum is NaN or infinite where a
@@ -69,7 +66,8 @@ def feature_kernels(structure: GraphStructure) -> tuple[ca.Function, ca.Function
     a compiler.
     """
     n, nf, nc = structure.n, structure.free.size, structure.n_components
-    w, lam = ca.SX.sym("w", 2 * nf), ca.SX.sym("lam", nc)
+    y = ca.SX.sym("y", 2 * nf + nc)
+    w, lam = y[: 2 * nf], y[2 * nf :]
     alpha, log_dc = ca.SX.sym("alpha", n), ca.SX.sym("log_dc")
     wx, wy = ca.SX.zeros(n), ca.SX.zeros(n)
     for r in structure.references:
@@ -81,7 +79,7 @@ def feature_kernels(structure: GraphStructure) -> tuple[ca.Function, ca.Function
     )
     lam_arc = CASADI.take(lam, structure.component)
     tests = ca.vertcat(ca.mmin(ca.log(r) + lam_arc) - log_dc, ca.mmin(r), ca.sum1(r) + ca.sum1(lam))
-    args, shared = [w, lam, alpha, log_dc], [False, False, True, True]
+    args, shared = [y, alpha, log_dc], [False, True, True]
     full = ca.Function("cb_sim_features", args, [ca.vertcat(cos_t, sin_t, r, tests)])
     only = ca.Function("cb_sim_tests", args, [tests])
     kernels = tuple(
@@ -90,27 +88,26 @@ def feature_kernels(structure: GraphStructure) -> tuple[ca.Function, ca.Function
     return None if None in kernels else kernels
 
 
-def _run_kernel(f: ca.Function, w, lam, alpha, log_dc: float, out) -> None:
-    """`f` of every run's samples (cases, K', ...) into ``out`` (cases, K', outputs).
+def _run_kernel(f: ca.Function, y, alpha, log_dc: float, out) -> None:
+    """`f` of every run's samples ``y`` (cases, K', 2 nf + C) into ``out`` (cases, K', outputs).
 
     Blocks of `BLOCK` samples; a run's last block overlaps the one before.
     """
-    cases, k, _ = w.shape
+    cases, k, _ = y.shape
     buf, trigger = f.buffer()
     ld = np.array([log_dc])
-    buf.set_arg(3, memoryview(ld))
+    buf.set_arg(2, memoryview(ld))
     starts = [*range(0, k - BLOCK, BLOCK), k - BLOCK]
     for c in range(cases):
-        buf.set_arg(2, memoryview(alpha[c]))
+        buf.set_arg(1, memoryview(alpha[c]))
         for s in starts:
-            buf.set_arg(0, memoryview(w[c, s : s + BLOCK]))
-            buf.set_arg(1, memoryview(lam[c, s : s + BLOCK]))
+            buf.set_arg(0, memoryview(y[c, s : s + BLOCK]))
             buf.set_res(0, memoryview(out[c, s : s + BLOCK]))
             trigger()
 
 
-def _features(w, lam, alpha, structure: GraphStructure, log_dc: float):
-    """Shape features and collision tests of runs ``w`` (cases, K, 2 nf), ``lam`` (cases, K, C).
+def _features(y, alpha, structure: GraphStructure, log_dc: float):
+    """Shape features and collision tests of continuations ``y`` (cases, K, 2 nf + C).
 
     Returns ``[cos theta, sin theta, rho_tilde]`` (cases, K, 3n), the features
     `cbopt.classify` decides on (the decision reads the last half only; earlier
@@ -119,15 +116,15 @@ def _features(w, lam, alpha, structure: GraphStructure, log_dc: float):
     of `classify` (`_clear`), and the unit velocities at the last sample
     (cases, n, complex). Compiled `feature_kernels`, numpy without a compiler.
     """
-    cases, k, m = w.shape
-    n, h = structure.n, k // 2
-    w, lam = np.ascontiguousarray(w, dtype=float), np.ascontiguousarray(lam, dtype=float)
+    cases, k, _ = y.shape
+    n, nf, h = structure.n, structure.free.size, k // 2
     alpha = np.ascontiguousarray(alpha, dtype=float)
+    w, lam = y[:, :, : 2 * nf], y[:, :, 2 * nf :]
     last = similarity_features(w[:, -1], structure, alpha)[3]
     kernels = feature_kernels(structure) if k - h >= BLOCK else None
     if kernels is None:
         cos_t, sin_t, rt, _ = similarity_features(
-            w.reshape(cases * k, m), structure, np.repeat(alpha, k, axis=0)
+            w.reshape(cases * k, 2 * nf), structure, np.repeat(alpha, k, axis=0)
         )
         feats = np.concatenate([cos_t, sin_t, rt], axis=1).reshape(cases, k, 3 * n)
         return feats, _clear(feats[:, :, 2 * n :], lam, structure, log_dc), last
@@ -135,8 +132,9 @@ def _features(w, lam, alpha, structure: GraphStructure, log_dc: float):
     out = np.empty((cases, k, 3 * n + 3))
     out[:, :h, : 3 * n] = np.nan
     tests = np.empty((cases, h, 3))
-    _run_kernel(only, w[:, :h], lam[:, :h], alpha, log_dc, tests)
-    _run_kernel(full, w[:, h:], lam[:, h:], alpha, log_dc, out[:, h:])
+    y = np.ascontiguousarray(y, dtype=float)
+    _run_kernel(only, y[:, :h], alpha, log_dc, tests)
+    _run_kernel(full, y[:, h:], alpha, log_dc, out[:, h:])
     out[:, :h, 3 * n :] = tests
     t = out[:, :, 3 * n :]
     ok = np.isfinite(t[:, :, 2]).all(axis=1) & (t[:, :, 0].min(axis=1) > 0)
@@ -195,43 +193,28 @@ def _stacked_first_horizon(trajs: Sequence[Trajectory], horizon: float) -> list[
     """The first continuation of each run (`_Run`), None where `classify` must decide."""
     conts = [_Continuation(t, CONTINUATION_METHOD) for t in trajs]
     first = conts[0]
-    structure, nf, n = first.structure, first.nf, first.system.n
-    cases = len(conts)
-    stacked = GraphStructure.of(stacked_graph(first.system.graph, STACK))
-    offsets = (np.arange(STACK)[:, None] * n + np.asarray(structure.references)).reshape(-1)
-    if stacked.references != tuple(offsets.tolist()):  # copies not laid out as one run
-        return [None] * cases
+    structure, cases = first.structure, len(conts)
     k = max(1, first.samples // CHUNKS)
     grid = tuple(np.linspace(0.0, 1.0, k + 1)[1:].tolist())
-    scale = math.sqrt(STACK)
-    how = dataclasses.replace(
-        CONTINUATION_METHOD,
-        rtol=CONTINUATION_METHOD.rtol / scale,
-        atol=CONTINUATION_METHOD.atol / scale,
-    )
-    f = integrator_for(stacked, "similarity", how, grid)
+    # classify's own integrator, mapped: every run is its own CVODES solve, so a
+    # run's continuation does not depend on the runs it is evaluated with
+    f = integrator_for(structure, "similarity", CONTINUATION_METHOD, grid).map(STACK)
     pad = np.minimum(np.arange(STACK), cases - 1)  # slots past the runs copy the last one
-    w = np.stack([c.start[: 2 * nf] for c in conts])[pad]
-    lam = np.stack([c.start[2 * nf :] for c in conts])[pad]
-    p = np.append(np.stack([c.alpha for c in conts])[pad].reshape(-1), horizon / CHUNKS)
+    y = np.ascontiguousarray(np.stack([c.start for c in conts])[pad])
+    p = np.stack([np.append(c.alpha, horizon / CHUNKS) for c in conts])[pad]
     tau = np.linspace(0.0, horizon, k * CHUNKS + 1)
-    w_all = np.empty((cases, len(tau), 2 * nf))
-    lam_all = np.empty((cases, len(tau), lam.shape[1]))
-    w_all[:, 0], lam_all[:, 0] = w[:cases], lam[:cases]
+    y_all = np.empty((cases, len(tau), y.shape[1]))
+    y_all[:, 0] = y[:cases]
     for j in range(CHUNKS):
         try:
-            seg = call_integrator(f, np.concatenate([w.reshape(-1), lam.reshape(-1)]), p, k)
+            seg = call_integrator(f, y, p, k, out=np.empty((STACK, k, y.shape[1])))
         except RuntimeError:
             return [None] * cases
-        seg_w = seg[:, : 2 * nf * STACK].reshape(k, STACK, 2 * nf)
-        seg_l = seg[:, 2 * nf * STACK :].reshape(k, STACK, -1)
-        rows = slice(1 + j * k, 1 + (j + 1) * k)
-        w_all[:, rows] = seg_w[:, :cases].swapaxes(0, 1)
-        lam_all[:, rows] = seg_l[:, :cases].swapaxes(0, 1)
-        w, lam = seg_w[-1], seg_l[-1]
+        y_all[:, 1 + j * k : 1 + (j + 1) * k] = seg[:cases]
+        y = np.ascontiguousarray(seg[:, -1])
     alpha = np.stack([c.alpha for c in conts])
-    features, live, heading = _features(w_all, lam_all, alpha, structure, first.log_dc)
-    runs = _summaries(conts, tau, w_all, lam_all, features, heading)
+    features, live, heading = _features(y_all, alpha, structure, first.log_dc)
+    runs = _summaries(conts, tau, y_all, features, heading)
     return [r if ok else None for r, ok in zip(runs, live, strict=True)]
 
 
@@ -251,7 +234,7 @@ def _clear(rt: np.ndarray, lam: np.ndarray, structure: GraphStructure, log_dc: f
     return finite & ~low
 
 
-def _summaries(conts, tau, w, lam, features, last_heading) -> list[_Run]:
+def _summaries(conts, tau, y, features, last_heading) -> list[_Run]:
     """`_Continuation._summarise` of every run, from its shape features (cases, K, 3n)."""
     first = conts[0]
     structure, nf = first.structure, first.nf
@@ -259,14 +242,14 @@ def _summaries(conts, tau, w, lam, features, last_heading) -> list[_Run]:
     comp = np.asarray(structure.component)
     runs = []
     for c, cont in enumerate(conts):
-        end = w[c, -1].reshape(2, nf, order="F")
+        end = y[c, -1, : 2 * nf].reshape(2, nf, order="F")
         _, lam_dot, om = cont.model.similarity_dynamics(end, cont.alpha)
         lam_arr, om_arr = np.asarray(lam_dot).ravel(), np.asarray(om).ravel()
         v = last_heading[c]
         runs.append(
             _Run(
                 tau,
-                np.concatenate([w[c, -1:], lam[c, -1:]], axis=1),  # the decision reads no more
+                y[c, -1:],  # the decision reads no more
                 features[c],
                 float(np.max(np.abs(lam_arr)) * np.sign(lam_arr[0])),
                 float(om_arr[0]),
