@@ -80,16 +80,17 @@ def feature_kernels(structure: GraphStructure) -> tuple[ca.Function, ca.Function
     lam_arc = CASADI.take(lam, structure.component)
     tests = ca.vertcat(ca.mmin(ca.log(r) + lam_arc) - log_dc, ca.mmin(r), ca.sum1(r) + ca.sum1(lam))
     args, shared = [y, alpha, log_dc], [False, True, True]
-    full = ca.Function("cb_sim_features", args, [ca.vertcat(cos_t, sin_t, r, tests)])
+    full = ca.Function("cb_sim_features", args, [tests, ca.vertcat(cos_t, sin_t, r)])
     only = ca.Function("cb_sim_tests", args, [tests])
-    kernels = tuple(
-        compiled(f.map(BLOCK, shared, [False]), derivatives=False) for f in (full, only)
+    kernels = (
+        compiled(full.map(BLOCK, shared, [False, False]), derivatives=False),
+        compiled(only.map(BLOCK, shared, [False]), derivatives=False),
     )
     return None if None in kernels else kernels
 
 
-def _run_kernel(f: ca.Function, y, alpha, log_dc: float, out) -> None:
-    """`f` of every run's samples ``y`` (cases, K', 2 nf + C) into ``out`` (cases, K', outputs).
+def _run_kernel(f: ca.Function, y, alpha, log_dc: float, *outs) -> None:
+    """`f` of every run's samples ``y`` (cases, K', 2 nf + C) into ``outs`` (cases, K', ...).
 
     Blocks of `BLOCK` samples; a run's last block overlaps the one before.
     """
@@ -102,7 +103,8 @@ def _run_kernel(f: ca.Function, y, alpha, log_dc: float, out) -> None:
         buf.set_arg(1, memoryview(alpha[c]))
         for s in starts:
             buf.set_arg(0, memoryview(y[c, s : s + BLOCK]))
-            buf.set_res(0, memoryview(out[c, s : s + BLOCK]))
+            for i, out in enumerate(outs):
+                buf.set_res(i, memoryview(out[c, s : s + BLOCK]))
             trigger()
 
 
@@ -129,17 +131,15 @@ def _features(y, alpha, structure: GraphStructure, log_dc: float):
         feats = np.concatenate([cos_t, sin_t, rt], axis=1).reshape(cases, k, 3 * n)
         return feats, _clear(feats[:, :, 2 * n :], lam, structure, log_dc), last
     full, only = kernels
-    out = np.empty((cases, k, 3 * n + 3))
-    out[:, :h, : 3 * n] = np.nan
-    tests = np.empty((cases, h, 3))
+    feats = np.empty((cases, k, 3 * n))
+    feats[:, :h] = np.nan
+    tests = np.empty((cases, k, 3))
     y = np.ascontiguousarray(y, dtype=float)
-    _run_kernel(only, y[:, :h], alpha, log_dc, tests)
-    _run_kernel(full, y[:, h:], alpha, log_dc, out[:, h:])
-    out[:, :h, 3 * n :] = tests
-    t = out[:, :, 3 * n :]
-    ok = np.isfinite(t[:, :, 2]).all(axis=1) & (t[:, :, 0].min(axis=1) > 0)
-    ok &= t[:, :, 1].min(axis=1) >= 1e-5
-    return out[:, :, : 3 * n], ok, last
+    _run_kernel(only, y[:, :h], alpha, log_dc, tests[:, :h])
+    _run_kernel(full, y[:, h:], alpha, log_dc, tests[:, h:], feats[:, h:])
+    ok = np.isfinite(tests[:, :, 2]).all(axis=1) & (tests[:, :, 0].min(axis=1) > 0)
+    ok &= tests[:, :, 1].min(axis=1) >= 1e-5
+    return feats, ok, last
 
 
 def classify_many(
@@ -151,8 +151,15 @@ def classify_many(
     shape_tol: float = 1e-6,
     rate_tol: float = 1e-6,
     periodic_tol: float = 2e-3,
+    engine: str = "cvodes",
 ) -> list[Outcome]:
     """`cbopt.classify.classify` of every run (its defaults), runs of one graph stacked.
+
+    ``engine="heyoka"`` (installed) integrates the continuations with heyoka's
+    SIMD batches at ``1e-4`` times the continuation's tolerance
+    (`cbopt.engines.heyoka.continue_batch`) instead of CVODES: the numbers
+    then differ from `classify`'s at that tolerance, and again no run's result
+    depends on the runs it shares a batch with.
 
     Returns
     -------
@@ -174,7 +181,7 @@ def classify_many(
     for members in groups.values():
         for start in range(0, len(members), STACK):
             part = members[start : start + STACK]
-            runs = _stacked_first_horizon([trajs[i] for i, _ in part], horizon)
+            runs = _stacked_first_horizon([trajs[i] for i, _ in part], horizon, engine)
             for (i, numbers), run in zip(part, runs, strict=True):
                 if run is not None:
                     numbers.update(tau_horizon_cap_hit=False, tau_horizon=horizon)
@@ -189,12 +196,41 @@ def classify_many(
     ]
 
 
-def _stacked_first_horizon(trajs: Sequence[Trajectory], horizon: float) -> list[_Run | None]:
+def _stacked_first_horizon(trajs, horizon: float, engine: str) -> list[_Run | None]:
     """The first continuation of each run (`_Run`), None where `classify` must decide."""
     conts = [_Continuation(t, CONTINUATION_METHOD) for t in trajs]
     first = conts[0]
     structure, cases = first.structure, len(conts)
     k = max(1, first.samples // CHUNKS)
+    tau = np.linspace(0.0, horizon, k * CHUNKS + 1)
+    alpha = np.stack([c.alpha for c in conts])
+    if engine == "heyoka":
+        from .engines.heyoka import continue_batch, heyoka_tol
+
+        y_all, done = continue_batch(
+            structure,
+            np.stack([c.start for c in conts]),
+            alpha,
+            tau,
+            tol=heyoka_tol(CONTINUATION_METHOD.rtol),
+            max_steps=CONTINUATION_METHOD.max_num_steps * CHUNKS,
+        )
+    else:
+        y_all, done = _mapped_cvodes(conts, tau, k)
+        if y_all is None:
+            return [None] * cases
+    features, live, heading = _features(y_all, alpha, structure, first.log_dc)
+    runs = _summaries(conts, tau, y_all, features, heading)
+    return [r if ok else None for r, ok in zip(runs, live & done, strict=True)]
+
+
+def _mapped_cvodes(conts, tau: np.ndarray, k: int):
+    """Continuations (cases, K, ny) chunk by chunk as `classify` integrates them.
+
+    (None, None) if a call fails (then `classify` decides every run of the call).
+    """
+    first, cases = conts[0], len(conts)
+    structure, horizon = first.structure, float(tau[-1])
     grid = tuple(np.linspace(0.0, 1.0, k + 1)[1:].tolist())
     # classify's own integrator, mapped: every run is its own CVODES solve, so a
     # run's continuation does not depend on the runs it is evaluated with
@@ -202,20 +238,16 @@ def _stacked_first_horizon(trajs: Sequence[Trajectory], horizon: float) -> list[
     pad = np.minimum(np.arange(STACK), cases - 1)  # slots past the runs copy the last one
     y = np.ascontiguousarray(np.stack([c.start for c in conts])[pad])
     p = np.stack([np.append(c.alpha, horizon / CHUNKS) for c in conts])[pad]
-    tau = np.linspace(0.0, horizon, k * CHUNKS + 1)
     y_all = np.empty((cases, len(tau), y.shape[1]))
     y_all[:, 0] = y[:cases]
     for j in range(CHUNKS):
         try:
             seg = call_integrator(f, y, p, k, out=np.empty((STACK, k, y.shape[1])))
         except RuntimeError:
-            return [None] * cases
+            return None, None
         y_all[:, 1 + j * k : 1 + (j + 1) * k] = seg[:cases]
         y = np.ascontiguousarray(seg[:, -1])
-    alpha = np.stack([c.alpha for c in conts])
-    features, live, heading = _features(y_all, alpha, structure, first.log_dc)
-    runs = _summaries(conts, tau, y_all, features, heading)
-    return [r if ok else None for r, ok in zip(runs, live, strict=True)]
+    return y_all, np.ones(cases, bool)
 
 
 def _clear(rt: np.ndarray, lam: np.ndarray, structure: GraphStructure, log_dc: float):

@@ -206,3 +206,32 @@ def similarity_shape(ops, wx, wy, cos_alpha, sin_alpha, targets):
     vx, vy = manifold_heading(dx * inv_r, dy * inv_r, cos_alpha, sin_alpha)
     sin_t, cos_t = target_bearing(ops.take(vx, targets), ops.take(vy, targets), dx, dy, inv_r)
     return sin_t, cos_t, r, vx, vy
+
+
+def similarity_rates(ops, wx, wy, cos_alpha, sin_alpha, targets, references, component):
+    """Rates of every agent's similarity coordinates on the CB manifold, rescaled time.
+
+    From all n similarity coordinates ``(wx, wy)`` (reference agents at 0,
+    their targets at 1): ``w_i' = v_i - v_ref - w_i (v_ref_target - v_ref)``
+    (complex product), per component, with ``v`` the unit velocities of
+    `similarity_shape` (whose outputs are returned too).
+
+    Returns
+    -------
+    wdx, wdy
+        ``w'`` of every agent (zero for the fixed ones).
+    delta_x, delta_y
+        ``v_ref_target - v_ref`` per component: ``lambda' = d ln rho_ref / d tau``
+        and the reference arc's turn rate.
+    sin_t, cos_t, r, vx, vy
+        `similarity_shape`.
+    """
+    sin_t, cos_t, r, vx, vy = similarity_shape(ops, wx, wy, cos_alpha, sin_alpha, targets)
+    take = ops.take
+    rt2 = [targets[k] for k in references]
+    delta_x = take(vx, rt2) - take(vx, references)
+    delta_y = take(vy, rt2) - take(vy, references)
+    ddx, ddy = take(delta_x, component), take(delta_y, component)
+    wdx = vx - take(take(vx, references), component) - (wx * ddx - wy * ddy)
+    wdy = vy - take(take(vy, references), component) - (wx * ddy + wy * ddx)
+    return wdx, wdy, delta_x, delta_y, sin_t, cos_t, r, vx, vy

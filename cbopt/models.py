@@ -332,16 +332,10 @@ class CBModel:
         alpha = ca.MX.sym("alpha", n)
         wf = self._w_full(w)
         wx, wy = wf[0, :].T, wf[1, :].T
-        sin_t, cos_t, r, vx, vy = law.similarity_shape(
-            CASADI, wx, wy, ca.cos(alpha), ca.sin(alpha), st.targets
+        wdx, wdy, delta_x, delta_y, sin_t, cos_t, r, vx, vy = law.similarity_rates(
+            CASADI, wx, wy, ca.cos(alpha), ca.sin(alpha), st.targets, refs, comp
         )
         take = CASADI.take
-        rt2 = [st.targets[k] for k in refs]
-        delta_x = take(vx, rt2) - take(vx, refs)
-        delta_y = take(vy, rt2) - take(vy, refs)
-        ddx, ddy = take(delta_x, comp), take(delta_y, comp)
-        wdx = vx - take(take(vx, refs), comp) - (wx * ddx - wy * ddy)
-        wdy = vy - take(take(vy, refs), comp) - (wx * ddy + wy * ddx)
         free = st.free.tolist()
         wdot = ca.horzcat(take(wdx, free), take(wdy, free)).T if nf else ca.MX(2, 0)
         theta = ca.atan2(sin_t, cos_t)

@@ -97,13 +97,19 @@ def test_interrupted_batch_resumes_without_duplicates(spec, tmp_path, monkeypatc
     assert len(rows) == 8 and all(attempts == 1 for _, _, attempts in rows.values())
 
 
-@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
-def test_classify_many_gives_each_run_its_classify_outcome(compiled, monkeypatch):
+@pytest.mark.parametrize(
+    ("compiled", "engine"),
+    [(True, "cvodes"), (False, "cvodes"), (True, "heyoka")],
+    ids=["compiled", "numpy", "heyoka"],
+)
+def test_classify_many_gives_each_run_its_classify_outcome(compiled, engine, monkeypatch):
     """Stacked continuations: the kinds and numbers of `classify`, run by run.
 
     Fig 2b (circling) and Fig 2d (periodic) runs, a collision and a run that is
     not on the CB manifold yet (decided before any continuation); with the
-    compiled feature kernels and with numpy (no compiler).
+    compiled feature kernels and with numpy (no compiler), continued by
+    CVODES (classify's own integrator) or heyoka (another integrator: its
+    numbers agree to the continuation's tolerance).
     """
     import cbopt._classify_batch as stacked
     from cbopt import cb_system, classify, manifold_state, random_state, simulate
@@ -122,14 +128,16 @@ def test_classify_many_gives_each_run_its_classify_outcome(compiled, monkeypatch
     b = cb_system(FIG2_GRAPH, FIG2["b"])
     runs.append(simulate(b, random_state(b.graph, seed=14), t))  # collides
     runs.append(simulate(b, random_state(b.graph, seed=3), t[:21]))  # not on the manifold
-    many = classify_many(runs)
+    many = classify_many(runs, engine=engine)
     one = [classify(r) for r in runs]
     assert [o.kind for o in many] == [o.kind for o in one]
     assert {"circling", "periodic", "collision", "undetermined"} <= {o.kind for o in one}
     for a, b_ in zip(many, one, strict=True):
         assert a.numbers.keys() == b_.numbers.keys()
         for key, value in a.numbers.items():
-            if isinstance(value, float):
+            if key in ("shape_drift", "period_spread", "return_spread") and value < 1e-6:
+                assert b_.numbers[key] < 1e-6, key  # noise below the settling tolerance
+            elif isinstance(value, float):
                 assert value == pytest.approx(b_.numbers[key], rel=1e-6, abs=1e-7), key
             else:
                 assert value == b_.numbers[key], key

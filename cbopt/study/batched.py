@@ -4,9 +4,10 @@
 method and collision distance, simulates each group with one
 `cbopt.batch.simulate_batch` call (per-case bearing angles, gains and starts)
 on the heyoka engine when it runs them (`cbopt.engines.resolve`), and
-classifies the runs together (`cbopt._classify_batch.classify_many`: the
-outcome `cbopt.classify.classify` gives each), so a case's result is the
-per-case task's up to the integrators' tolerances.
+classifies the runs together (`cbopt._classify_batch.classify_many`, its
+continuations also on heyoka: the outcome `cbopt.classify.classify` gives
+each), so a case's result is the per-case task's up to the integrators'
+tolerances, and does not depend on the other cases of its chunk.
 Groups the batch engine does not run (CVODES: stacking random starts is
 slower than running them one by one) and groups whose batch call refuses an
 input run case by case; each case's own error is then its result.
@@ -101,7 +102,8 @@ def _batched(cases: Sequence[Mapping[str, object]], engine: str) -> list:
     )
     trajs = [case_trajectory(res, c, s) for c, s in enumerate(systems)]
     wanted = [c for c, p in enumerate(cases) if p["classify"]]
-    outcomes = dict(zip(wanted, classify_many([trajs[c] for c in wanted]), strict=True))
+    found = classify_many([trajs[c] for c in wanted], engine="heyoka")
+    outcomes = dict(zip(wanted, found, strict=True))
     return [
         simulate_result(tr, p, outcomes.get(c))
         for c, (tr, p) in enumerate(zip(trajs, cases, strict=True))
