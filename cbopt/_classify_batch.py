@@ -157,7 +157,7 @@ def classify_many(
 
     ``engine="heyoka"`` (installed) integrates the continuations with heyoka's
     SIMD batches at ``1e-4`` times the continuation's tolerance
-    (`cbopt.engines.heyoka.continue_batch`) instead of CVODES: the numbers
+    (`cbopt.engines._heyoka_shape.continue_batch`) instead of CVODES: the numbers
     then differ from `classify`'s at that tolerance, and again no run's result
     depends on the runs it shares a batch with.
 
@@ -205,7 +205,8 @@ def _stacked_first_horizon(trajs, horizon: float, engine: str) -> list[_Run | No
     tau = np.linspace(0.0, horizon, k * CHUNKS + 1)
     alpha = np.stack([c.alpha for c in conts])
     if engine == "heyoka":
-        from .engines.heyoka import continue_batch, heyoka_tol
+        from .engines._heyoka_shape import continue_batch
+        from .engines.heyoka import heyoka_tol
 
         y_all, done = continue_batch(
             structure,

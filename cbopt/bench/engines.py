@@ -100,9 +100,12 @@ def bench_study_throughput(
 
 
 def bench_simulate_engines(cases: int, repeats: int, progress: bool = False) -> BenchResult:
-    """`simulate` of `cases` random Fig 2b starts to t = 50: heyoka against CVODES."""
+    """`simulate` of `cases` random Fig 2b starts (seeds from 10) to t = 50: heyoka vs CVODES.
+
+    Seeds 14, 16 and 18 collide, so even the quick run times collisions too.
+    """
     system = cb_system(FIG2B_GRAPH, FIG2B_ALPHA)
-    x0 = [random_state(system.graph, seed=s) for s in range(cases)]
+    x0 = [random_state(system.graph, seed=s) for s in range(10, 10 + cases)]
     t = np.linspace(0.0, 50.0, 501)
 
     def run(engine):

@@ -110,74 +110,6 @@ def cb_system(hy, structure: GraphStructure, *, alive: bool = False):
     return list(zip(flat.tolist(), rhs.tolist(), strict=True)), events
 
 
-def similarity_system(hy, structure: GraphStructure):
-    """heyoka ODE of the CB-manifold shape in similarity coordinates, rescaled time tau.
-
-    State ``[vec(w); lambda]`` as in `cbopt.classify`'s continuation (``w`` the
-    free agents' similarity coordinates, column major; ``lambda = ln rho_ref``
-    per component), from `cbopt._law.similarity_rates`. Parameters
-    ``par = [cos alpha; sin alpha]``.
-    """
-    n, free = structure.n, [int(i) for i in structure.free]
-    names = [f"{c}{i}" for i in free for c in ("wx", "wy")]
-    names += [f"lam{c}" for c in range(structure.n_components)]
-    made = hy.make_vars(*names)
-    state = _objects(made if isinstance(made, list | tuple) else [made])
-    zero, one = hy.expression(0.0), hy.expression(1.0)
-    wx, wy = _objects([zero] * n), _objects([zero] * n)
-    for r in structure.references:
-        wx[structure.targets[r]] = one
-    wx[free], wy[free] = state[0 : 2 * len(free) : 2], state[1 : 2 * len(free) : 2]
-    ca_, sa = _objects(hy.par[k] for k in range(n)), _objects(hy.par[n + k] for k in range(n))
-    wdx, wdy, delta_x, *_ = law.similarity_rates(
-        HeyokaOps(hy),
-        wx,
-        wy,
-        ca_,
-        sa,
-        structure.targets,
-        structure.references,
-        structure.component,
-    )
-    rhs = np.empty(len(state), dtype=object)
-    rhs[0 : 2 * len(free) : 2], rhs[1 : 2 * len(free) : 2] = wdx[free], wdy[free]
-    rhs[2 * len(free) :] = delta_x
-    return list(zip(state.tolist(), rhs.tolist(), strict=True))
-
-
-def continue_batch(
-    structure: GraphStructure,
-    y0: np.ndarray,
-    alpha: np.ndarray,
-    tau: np.ndarray,
-    *,
-    tol: float,
-    max_steps: int,
-) -> tuple[np.ndarray, np.ndarray]:
-    """`similarity_system` of runs ``y0`` (C, ny) with ``alpha`` (C, n) on the grid `tau`.
-
-    Returns the states (C, K, ny) and per run whether heyoka reached the end
-    (a SIMD batch in which any run stopped early is not trusted at all).
-    """
-    ta = cache().continuation(structure, tol)
-    time_limit = cache().hy.taylor_outcome.time_limit
-    b, cases, k = ta.batch_size, y0.shape[0], len(tau)
-    out = np.empty((cases, k, y0.shape[1]))
-    ok = np.zeros(cases, bool)
-    grid = np.ascontiguousarray(np.repeat(np.asarray(tau, dtype=float), b).reshape(k, b))
-    pars = np.concatenate([np.cos(alpha), np.sin(alpha)], axis=1)
-    for start in range(0, cases, b):
-        idx = np.minimum(np.arange(start, start + b), cases - 1)
-        cnt = min(b, cases - start)
-        ta.set_time(np.full(b, float(tau[0])))
-        ta.state[:] = y0[idx].T
-        ta.pars[:] = pars[idx].T
-        ys = ta.propagate_grid(grid, max_steps=max_steps)[-1]
-        out[start : start + cnt] = np.moveaxis(ys[:, :, :cnt], 2, 0)
-        ok[start : start + cnt] = all(r[0] == time_limit for r in ta.propagate_res)
-    return out, ok & np.all(np.isfinite(out), axis=(1, 2))
-
-
 def parameters(alpha: np.ndarray, mu: np.ndarray, d_c: float) -> np.ndarray:
     """``[cos alpha; sin alpha; mu; d_c^2]`` per case: (n,) -> (3n + 1,), (C, n) -> (C, 3n + 1)."""
     alpha, mu = np.asarray(alpha, dtype=float), np.asarray(mu, dtype=float)
@@ -243,10 +175,12 @@ class HeyokaCache:
         return self._get(("batch", structure, tol), lambda: self._batch(structure, tol))
 
     def continuation(self, structure: GraphStructure, tol: float):
-        """A `taylor_adaptive_batch` of `similarity_system` (no events)."""
+        """A `taylor_adaptive_batch` of `similarity_system` (`cbopt.engines._heyoka_shape`)."""
         return self._get(("similarity", structure, tol), lambda: self._similar(structure, tol))
 
     def _similar(self, structure: GraphStructure, tol: float):
+        from ._heyoka_shape import similarity_system
+
         hy = self.hy
         size = int(hy.recommended_simd_size())
         sys_ = similarity_system(hy, structure)
