@@ -57,8 +57,8 @@ def feature_kernels(structure: GraphStructure) -> tuple[ca.Function, ca.Function
     per column: the free similarity coordinates in the layout of
     `cbopt._shape_numeric.similarity_features`, then the log reference
     lengths), and shared by the block ``alpha[n]`` and ``ln d_c``. The first
-    kernel returns per column
-    ``[cos theta; sin theta; rho_tilde; tests]``, the second only the tests
+    kernel returns per column the tests and ``[cos theta; sin theta;
+    rho_tilde]``, the second only the tests (from the arc lengths alone)
     ``[min_i (ln rho_tilde_i + lambda_c(i)) - ln d_c; min_i rho_tilde_i;
     sum of every rho_tilde and lambda]`` (the sum is NaN or infinite where a
     value is: C's ``fmin`` skips NaN). The values are those of
