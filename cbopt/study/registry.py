@@ -30,7 +30,7 @@ from __future__ import annotations
 import functools
 import importlib.metadata
 import re
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
@@ -193,6 +193,9 @@ class Task:
     system: bool = True
     doc: str = field(default="", compare=False)
     metrics: tuple[tuple[str, Metric], ...] | None = field(default=None, compare=False)
+    batch: Callable[[Sequence[Mapping[str, object]], str], list] | None = field(
+        default=None, compare=False
+    )
 
     def __post_init__(self) -> None:
         if not (isinstance(self.name, str) and self.name.isidentifier()):
@@ -221,10 +224,14 @@ def register_task(
     system: bool = True,
     doc: str = "",
     metrics: Mapping[str, Metric] | None = None,
+    batch: Callable[[Sequence[Mapping[str, object]], str], list] | None = None,
 ) -> Task:
     """Register `fn` as the study task `name` and return its `Task`.
 
-    The arguments are the fields of `Task`. Registering the same definition again
+    The arguments are the fields of `Task` (`batch`: ``batch(params_list, engine)
+    -> list`` running many cases at once, one entry per case: what `fn` would
+    return, or the exception it would raise; the worker uses it for a whole chunk,
+    `cbopt.study.worker.run_chunk`). Registering the same definition again
     returns the registered `Task`; another task of a registered name is refused.
 
     Examples
@@ -234,7 +241,9 @@ def register_task(
     >>> register_task("count_agents", count_agents, 1).version
     '1'
     """
-    task = Task(name, fn, version, params or {}, system=system, doc=doc, metrics=metrics)
+    task = Task(
+        name, fn, version, params or {}, system=system, doc=doc, metrics=metrics, batch=batch
+    )
     old = _tasks().get(name)
     if old is not None and _same(old, task):
         return old

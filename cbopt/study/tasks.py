@@ -219,12 +219,24 @@ def simulate_task(params: Mapping[str, object]) -> dict:
     ``status``, ``message``, ``t_end``, ``collision`` (None or time/agents/distance)
     and the final arc lengths ``rho_min`` / ``rho_max``.
     """
-    from ..classify import classify
     from ..simulate import simulate
 
     system = system_from_params(params)
     traj = simulate(system, initial_state(system, params), timepts(params), **sim_options(params))
-    outcome = classify(traj) if params["classify"] else None
+    return simulate_result(traj, params)
+
+
+def simulate_result(traj, params: Mapping[str, object], outcome=None) -> dict:
+    """The result of `simulate_task` for a case's run `traj` (classified if the case asks).
+
+    `outcome`: the run's `cbopt.classify.classify` outcome, if already known.
+    """
+    from ..classify import classify
+
+    if not params["classify"]:
+        outcome = None
+    elif outcome is None:
+        outcome = classify(traj)
     return {
         "outcome": outcome.kind if outcome else None,
         "outcome_message": outcome.message if outcome else "",
@@ -298,6 +310,13 @@ def stability_task(params: Mapping[str, object]) -> dict:
     return {"stable": stable, "n_exist": exist, **out}
 
 
+def simulate_many(cases, engine: str) -> list:
+    """`simulate_task` of many cases at once (`cbopt.study.batched.simulate_many`)."""
+    from .batched import simulate_many as run_many
+
+    return run_many(cases, engine)
+
+
 TASKS = (
     Task(
         "simulate",
@@ -306,6 +325,7 @@ TASKS = (
         SIMULATE_PARAMS,
         doc="simulate and classify",
         metrics=SIMULATE_METRICS,
+        batch=simulate_many,
     ),
     Task(
         "equilibria",
