@@ -47,6 +47,7 @@ from ._method import method_from as method_from
 from ._method import multistep_for as multistep_for
 from ._run_result import check_inputs, make_trajectory
 from .engines import resolve
+from .errors import SimulationError
 from .models import GraphStructure, shape_numeric
 from .rhs import fast_dynamics, hoisted_parameters, min_arc_squared
 from .robot import RobotModel

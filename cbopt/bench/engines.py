@@ -30,6 +30,15 @@ from ..system import cb_system
 from .core import BenchmarkError, BenchResult, log_result, summarise, time_alternating
 from .simulation import FIG2B_ALPHA, FIG2B_GRAPH
 
+__all__ = [
+    "TARGETS",
+    "bench_batch_engines",
+    "bench_simulate_engines",
+    "bench_study_throughput",
+    "per_case_path",
+    "suite",
+]
+
 TARGETS = {"study_throughput": 10.0}
 """Ratios from the performance issue."""
 

@@ -27,6 +27,15 @@ import sys
 
 from ..errors import SimulationError
 
+__all__ = [
+    "ENGINES",
+    "HEYOKA_MAX_AGENTS",
+    "INSTALL_HINT",
+    "heyoka_available",
+    "import_heyoka",
+    "resolve",
+]
+
 ENGINES = ("auto", "cvodes", "heyoka")
 HEYOKA_MAX_AGENTS = 500
 """``engine="auto"`` uses heyoka up to this many agents (per case)."""

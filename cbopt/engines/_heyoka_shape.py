@@ -12,7 +12,7 @@ import numpy as np
 
 from .. import _law as law
 from ..models import GraphStructure
-from .heyoka import HeyokaOps, _objects, cache
+from .heyoka import HeyokaOps, cache, object_array
 
 
 def similarity_system(hy, structure: GraphStructure):
@@ -27,13 +27,16 @@ def similarity_system(hy, structure: GraphStructure):
     names = [f"{c}{i}" for i in free for c in ("wx", "wy")]
     names += [f"lam{c}" for c in range(structure.n_components)]
     made = hy.make_vars(*names)
-    state = _objects(made if isinstance(made, list | tuple) else [made])
+    state = object_array(made if isinstance(made, list | tuple) else [made])
     zero, one = hy.expression(0.0), hy.expression(1.0)
-    wx, wy = _objects([zero] * n), _objects([zero] * n)
+    wx, wy = object_array([zero] * n), object_array([zero] * n)
     for r in structure.references:
         wx[structure.targets[r]] = one
     wx[free], wy[free] = state[0 : 2 * len(free) : 2], state[1 : 2 * len(free) : 2]
-    ca_, sa = _objects(hy.par[k] for k in range(n)), _objects(hy.par[n + k] for k in range(n))
+    ca_, sa = (
+        object_array(hy.par[k] for k in range(n)),
+        object_array(hy.par[n + k] for k in range(n)),
+    )
     wdx, wdy, delta_x, *_ = law.similarity_rates(
         HeyokaOps(hy),
         wx,

@@ -42,6 +42,26 @@ from .. import _law as law
 from ..models import GraphStructure
 from . import import_heyoka
 
+__all__ = [
+    "CACHE_SIZE",
+    "TOL_FACTOR",
+    "TOL_MIN",
+    "BatchIntegrator",
+    "BatchRun",
+    "HeyokaCache",
+    "HeyokaOps",
+    "SingleRun",
+    "cache",
+    "cb_system",
+    "heyoka_tol",
+    "object_array",
+    "parameters",
+    "run_batch",
+    "run_single",
+    "simulate_group",
+    "simulate_heyoka",
+]
+
 TOL_FACTOR = 1e-4
 """heyoka's tolerance is this times CVODES's ``rtol`` (see the module docstring)."""
 TOL_MIN = 1e-15
@@ -75,7 +95,7 @@ class HeyokaOps:
         return v[np.asarray(idx, dtype=np.intp)]
 
 
-def _objects(values) -> np.ndarray:
+def object_array(values) -> np.ndarray:
     values = list(values)
     out = np.empty(len(values), dtype=object)
     out[:] = list(values)
@@ -96,9 +116,9 @@ def cb_system(hy, structure: GraphStructure, *, alive: bool = False):
     n, targets = structure.n, structure.targets
     names = [f"{c}{i}" for i in range(n) for c in ("x", "y", "p")]
     made = hy.make_vars(*names)
-    flat = _objects(made if isinstance(made, list | tuple) else [made])
+    flat = object_array(made if isinstance(made, list | tuple) else [made])
     px, py, phi = flat[0::3], flat[1::3], flat[2::3]
-    q = _objects(hy.par[k] for k in range(3 * n))
+    q = object_array(hy.par[k] for k in range(3 * n))
     ops = HeyokaOps(hy)
     hx, hy_, u, _ = law.full_dynamics(ops, px, py, phi, q[:n], q[n : 2 * n], q[2 * n :], targets)
     rhs = np.empty(3 * n, dtype=object)

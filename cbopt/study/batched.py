@@ -34,6 +34,8 @@ from .tasks import (
     timepts,
 )
 
+__all__ = ["case_trajectory", "simulate_many"]
+
 
 def case_trajectory(res: BatchResult, c: int, system: CBSystem) -> Trajectory:
     """Case c of a `BatchResult` as the `Trajectory` its own run would give (from ``time[0]``).
