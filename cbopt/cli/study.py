@@ -18,6 +18,7 @@ from pathlib import Path
 
 from .._limits import short_text
 from ..study.errors import StudyError
+from ..study.registry import BUILTIN_TASK_NAMES
 from .common import count, output_folder, path_arg, print_json
 
 __all__ = [
@@ -41,9 +42,10 @@ def add_parser(sub) -> None:
     p = sub.add_parser(
         "study",
         help="batch studies from TOML files: run, status, report, export",
-        description="Batch studies: a TOML file names a task (simulate, equilibria, stability, "
-        "loss, or a registered one) and a parameter sweep. Cases have stable ids hashed from "
-        "their parameters; finished cases are stored in <results>/<name>/store.sqlite and "
+        description="Batch studies: a TOML file names a task ("
+        + ", ".join(BUILTIN_TASK_NAMES)
+        + ", or one registered by an installed package) and a parameter sweep. Cases have "
+        "stable ids hashed from their parameters; finished cases are stored in <results>/<name>/store.sqlite and "
         "skipped on rerun.",
     )
     commands = p.add_subparsers(dest="study_command", required=True, parser_class=type(p))

@@ -39,6 +39,7 @@ from .errors import StudyError
 from .values import SCALAR_KINDS, VECTOR_KINDS
 
 __all__ = [
+    "BUILTIN_TASK_NAMES",
     "ENTRY_POINT_GROUP",
     "META_PARAMS",
     "METRIC_KINDS",
@@ -257,6 +258,19 @@ def register_task(
 def _tasks() -> NamedTable[Task]:
     """The one table of tasks: built-in ones, then those registered or loaded."""
     return NamedTable(builtin_tasks)
+
+
+BUILTIN_TASK_NAMES = (
+    "simulate",
+    "equilibria",
+    "stability",
+    "loss",
+    "coverage",
+    "transient",
+    "feedback",
+    "robust",
+)
+"""Names of `builtin_tasks`, in order, without importing the task modules (for help texts)."""
 
 
 @functools.cache
