@@ -45,8 +45,8 @@ def add_parser(sub) -> None:
         description="Batch studies: a TOML file names a task ("
         + ", ".join(BUILTIN_TASK_NAMES)
         + ", or one registered by an installed package) and a parameter sweep. Cases have "
-        "stable ids hashed from their parameters; finished cases are stored in <results>/<name>/store.sqlite and "
-        "skipped on rerun.",
+        "stable ids hashed from their parameters; finished cases are stored in "
+        "<results>/<name>/store.sqlite and skipped on rerun.",
     )
     commands = p.add_subparsers(dest="study_command", required=True, parser_class=type(p))
 
