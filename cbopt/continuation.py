@@ -14,14 +14,17 @@ solution, every alpha where
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from .equilibria import Equilibrium, circling, pure_shape, rectilinear
 from .errors import ParameterError
 from .graph import Label
+from .models import model_for
 from .stability import stability
 from .system import CBSystem
 
@@ -167,6 +170,8 @@ def sweep_alpha(
     if alphas.size == 0 or not np.all(np.isfinite(alphas)):
         raise ParameterError("alphas must be one or more finite angles")
     label = system.graph.label(system.graph.index(label))
+    if kind != "rectilinear" and system.graph.tier[system.graph.index(label)] > 0:
+        return _branch_sweep(system, label, alphas, kind, k, xtol)
     results = [_evaluate(system, label, a, kind, k) for a in alphas]
     dim = max((len(r.eigenvalues_tau) for _, r in results if r is not None), default=0)
     is_branch = system.graph.tier[system.graph.index(label)] > 0
@@ -185,6 +190,64 @@ def sweep_alpha(
     return AlphaLocus(label, kind, k, alphas, exists, max_real, eig, own, tuple(events))
 
 
+def _branch_sweep(system, label, alphas, kind, k, xtol) -> AlphaLocus:
+    """`sweep_alpha` of a branch agent on a circling or pure-shape equilibrium.
+
+    The same spectra as `cbopt.stability.stability` at every point, computed at
+    once: the equilibria one by one (analytic), then every branch block's exact
+    Jacobian in one mapped call of `CBModel.pure_shape_jacobian` and their
+    eigenvalues as one stack. The cycle block is computed once: no cycle agent
+    pursues a branch agent, so a branch agent's alpha leaves it unchanged. These
+    equilibria are isolated (no neutral modes), so the largest real part is
+    taken over the whole spectrum; the events' bisections use the same spectra.
+    """
+    eqs = [equilibrium_at(system, label, a, kind, k) for a in alphas]
+    exists = np.array([e.exists for e in eqs])
+    live = [e for e in eqs if e.exists]
+    cycle = stability(live[0]).cycle_eigenvalues_tau if live else np.zeros(0, complex)
+    spectra, own = _branch_spectra(live, cycle, label)
+    max_real = np.full(len(alphas), np.nan)
+    eig = np.full((len(alphas), spectra.shape[1] if live else 0), np.nan, dtype=complex)
+    agent = np.full((len(alphas), 2), np.nan, dtype=complex)
+    if live:
+        eig[exists] = spectra
+        max_real[exists] = spectra.real.max(axis=1) if spectra.size else -np.inf
+        agent[exists] = own
+
+    def real_at(a):
+        eq = equilibrium_at(system, label, a, kind, k)
+        if not eq.exists:
+            return np.nan
+        return float(_branch_spectra([eq], cycle, label)[0].real.max(initial=-np.inf))
+
+    events = _events(system, label, alphas, exists, max_real, kind, k, xtol, real_at)
+    return AlphaLocus(label, kind, k, alphas, exists, max_real, eig, agent, tuple(events))
+
+
+def _branch_spectra(live, cycle: np.ndarray, label) -> tuple[np.ndarray, np.ndarray]:
+    """Spectra (count, d) of existing equilibria `live` and agent `label`'s sorted block."""
+    if not live:
+        return np.zeros((0, 0), complex), np.zeros((0, 2), complex)
+    graph = live[0].system.graph
+    branches = list(graph.components[0].branch_order)
+    n, count = graph.n, len(live)
+    cols = [np.concatenate([e.theta, e.rho_tilde, e.system.alpha]) for e in live]
+    stacked = np.asarray(cols, dtype=float).T  # (3n, count)
+    f = model_for(graph).pure_shape_jacobian
+    f = f if count == 1 else _mapped_jacobian(f, count)
+    jac = f(stacked[:n], stacked[n : 2 * n], stacked[2 * n :])[0]
+    jac = np.asarray(jac.full()).reshape(2 * n, count, 2 * n).transpose(1, 0, 2)
+    blocks = [np.linalg.eigvals(jac[:, [b, n + b]][:, :, [b, n + b]]) for b in branches]
+    spectra = np.concatenate([np.broadcast_to(cycle, (count, cycle.size)), *blocks], axis=1)
+    return spectra, np.sort_complex(blocks[branches.index(graph.index(label))])
+
+
+@functools.lru_cache(maxsize=32)
+def _mapped_jacobian(f: ca.Function, count: int) -> ca.Function:
+    """`f` evaluated over `count` columns at once (serial map; one per size)."""
+    return f.map(count)
+
+
 def _agent_block(report, label) -> np.ndarray:
     for lab, modes in report.agents.items():
         if str(lab) == str(label):
@@ -192,15 +255,17 @@ def _agent_block(report, label) -> np.ndarray:
     raise KeyError(label)
 
 
-def _events(system, label, alphas, exists, max_real, kind, k, xtol) -> list[Event]:
+def _events(system, label, alphas, exists, max_real, kind, k, xtol, real_at=None) -> list[Event]:
     out: list[Event] = []
 
     def exists_at(a):
-        return _evaluate(system, label, a, kind, k)[1] is not None
+        return equilibrium_at(system, label, a, kind, k).exists
 
-    def real_at(a):
+    def stability_real_at(a):
         r = _evaluate(system, label, a, kind, k)[1]
         return np.nan if r is None else r.max_real
+
+    real_at = real_at or stability_real_at
 
     for i in range(len(alphas) - 1):
         a0, a1 = alphas[i], alphas[i + 1]

@@ -1,6 +1,8 @@
 """Linear models of CB collectives at an equilibrium, as python-control systems.
 
-This is the only cbopt module that imports python-control.
+This is the only cbopt module that imports python-control, and only when a
+function needs it (the import costs about a second; poles and damping tables
+come from the eigenvalues of ``A`` directly, as python-control computes them).
 
 Coordinates (rescaled time tau)
 -------------------------------
@@ -44,16 +46,18 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import casadi as ca
-import control as ct
 import numpy as np
 
 from ._results import freeze_arrays
 from .equilibria import Equilibrium
 from .graph import Label
 from .models import GraphStructure, _maybe_expand, model_for, model_for_structure
+
+if TYPE_CHECKING:
+    import control as ct
 
 TIMES = ("tau", "t")
 
@@ -120,7 +124,7 @@ class Linearization:
         """
         scale = 1.0 / _rho_ref(time, rho_ref)
         eq = self.equilibrium
-        return ct.ss(
+        return _control().ss(
             self.a * scale,
             self.b * scale,
             self.c,
@@ -130,6 +134,13 @@ class Linearization:
             outputs=list(self.outputs),
             name=f"cb_{eq.kind}{'' if eq.k is None else eq.k}_{time}",
         )
+
+
+def _control():
+    """The python-control module, imported on first use."""
+    import control
+
+    return control
 
 
 def _rho_ref(time: str, rho_ref: float) -> float:
@@ -263,7 +274,10 @@ def linearize(eq: Equilibrium, inputs: Sequence[Label] | None = None) -> Lineari
 
 
 def poles(lin: Linearization, time: str = "tau", rho_ref: float = 1.0) -> np.ndarray:
-    """Poles of the linear model (`control.poles`), in tau or real time.
+    """Poles of the linear model, in tau or real time.
+
+    The eigenvalues of ``A`` (divided by ``rho_ref`` in real time), as
+    `control.poles` computes them for `Linearization.to_statespace`.
 
     Examples
     --------
@@ -274,14 +288,15 @@ def poles(lin: Linearization, time: str = "tau", rho_ref: float = 1.0) -> np.nda
     >>> bool(poles(linearize(circling(s))).real.max() < 0)
     True
     """
-    return np.asarray(ct.poles(lin.to_statespace(time, rho_ref)), dtype=complex)
+    scale = 1.0 / _rho_ref(time, rho_ref)
+    return np.asarray(np.linalg.eigvals(lin.a * scale), dtype=complex).reshape(-1)
 
 
 @dataclass(frozen=True)
 class DampingTable:
     """Natural frequency, damping ratio and time constant of every pole (read-only).
 
-    From `control.damp`: ``wn = |p|`` and ``zeta = -Re(p)/|p|`` (``nan`` for a pole
+    As `control.damp` defines them: ``wn = |p|`` and ``zeta = -Re(p)/|p|`` (``nan`` for a pole
     at 0); ``time_constant = -1/Re(p)`` in the table's time unit: > 0 for a
     decaying mode (its e-folding time), < 0 for a growing one, ``inf`` when
     ``Re(p) = 0``.
@@ -316,7 +331,7 @@ class DampingTable:
 
 
 def damping_table(lin: Linearization, time: str = "tau", rho_ref: float = 1.0) -> DampingTable:
-    """Natural frequency, damping ratio and time constant of every pole (`control.damp`).
+    """Natural frequency, damping ratio and time constant of every pole (of `poles`).
 
     Examples
     --------
@@ -328,10 +343,10 @@ def damping_table(lin: Linearization, time: str = "tau", rho_ref: float = 1.0) -
     >>> len(table), sorted(table.rows()[0])
     (2, ['pole', 'time_constant', 'wn', 'zeta'])
     """
+    pls = poles(lin, time, rho_ref)
+    re, wn = pls.real, np.abs(pls)
     with np.errstate(invalid="ignore", divide="ignore"):
-        wn, zeta, pls = ct.damp(lin.to_statespace(time, rho_ref), doprint=False)
-    pls = np.asarray(pls, dtype=complex)
-    re = pls.real
+        zeta = -re / wn
     with np.errstate(divide="ignore"):
         tc = np.where(re != 0.0, -1.0 / np.where(re != 0.0, re, 1.0), math.inf)
     return DampingTable(pls, np.asarray(wn, float), np.asarray(zeta, float), tc, time)
@@ -399,11 +414,11 @@ def responses(
     True
     """
     sys = lin.to_statespace(time, rho_ref)
-    step = ct.step_response(sys, timepts, squeeze=False) if lin.inputs else None
+    step = _control().step_response(sys, timepts, squeeze=False) if lin.inputs else None
     free = None
     if initial_state is not None:
         x0 = _initial_vector(lin, initial_state)
-        free = ct.initial_response(sys, timepts, x0, return_states=True, squeeze=False)
+        free = _control().initial_response(sys, timepts, x0, return_states=True, squeeze=False)
     return LinearResponses(time, step, free)
 
 
@@ -502,7 +517,7 @@ def controllability(lin: Linearization) -> Controllability:
     (2, True)
     """
     n = lin.a.shape[0]
-    rank = int(np.linalg.matrix_rank(ct.ctrb(lin.a, lin.b))) if lin.inputs else 0
+    rank = int(np.linalg.matrix_rank(_control().ctrb(lin.a, lin.b))) if lin.inputs else 0
     agents = {}
     graph = lin.equilibrium.system.graph
     for b in graph.components[0].branch_order:
@@ -514,7 +529,7 @@ def controllability(lin: Linearization) -> Controllability:
         j = lin.inputs.index(name)
         block = lin.a[i : i + 2, i : i + 2]
         col = lin.b[i : i + 2, j : j + 1]
-        wc = np.asarray(ct.ctrb(block, col))
+        wc = np.asarray(_control().ctrb(block, col))
         r = int(np.linalg.matrix_rank(wc))
         agents[lab] = AgentControllability(lab, r, r == 2, float(np.linalg.det(wc)))
     return Controllability(rank, n, rank == n, n - rank, agents)
@@ -542,5 +557,5 @@ def lqr_gain(a, b, q, r) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     >>> bool(np.all(e.real < 0))
     True
     """
-    k, s, e = ct.lqr(np.atleast_2d(a), np.atleast_2d(b), np.atleast_2d(q), np.atleast_2d(r))
+    k, s, e = _control().lqr(np.atleast_2d(a), np.atleast_2d(b), np.atleast_2d(q), np.atleast_2d(r))
     return np.asarray(k, dtype=float), np.asarray(s, dtype=float), np.asarray(e, dtype=complex)
