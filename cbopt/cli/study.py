@@ -129,7 +129,8 @@ def _check_executor(args: argparse.Namespace) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..study import plan_study, run_study, write_report
+    from ..study import plan_study, run_study
+    from ..study.report_cache import refresh_report
 
     _check_executor(args)
     spec = _load(args)
@@ -146,7 +147,8 @@ def _run(args: argparse.Namespace) -> int:
     )
     out = summary.as_dict()
     if not summary.interrupted:
-        out["report"] = str(write_report(spec, args.results))
+        path, rebuilt = refresh_report(spec, args.results)
+        out |= {"report": str(path), "report_rebuilt": rebuilt}
     if args.json:
         print_json(out)
     else:
@@ -159,8 +161,10 @@ def _run(args: argparse.Namespace) -> int:
             f"({summary.elapsed:.1f} s, {summary.rate:.1f} cases/s, {summary.executor} "
             f"x{summary.workers})"
         )
-        if "report" in out:
+        if "report" in out and out["report_rebuilt"]:
             print(f"report: {out['report']}")
+        elif "report" in out:
+            print(f"report up to date: {out['report']} (no case, study file or cbopt changed)")
     if summary.interrupted:
         print(
             f"cbopt: interrupted: {summary.done} of {summary.planned} cases done and saved "
@@ -195,11 +199,11 @@ def _status(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from ..study import write_report
+    from ..study.report_cache import refresh_report
 
     spec = _load(args)
     _stored(spec, args)
-    path = write_report(spec, args.results)
+    path, _ = refresh_report(spec, args.results, force=True)
     if args.json:
         print_json({"report": str(path)})
     else:

@@ -88,6 +88,8 @@ def plan_study(spec: StudySpec) -> Plan:
     >>> len(plan.cases)  # doctest: +SKIP
     6
     """
+    if _LAST_PLAN and _LAST_PLAN[0].spec is spec:  # one study file is planned once per process
+        return _LAST_PLAN[0]
     cases: list[Case] = []
     duplicates = []
     graphs: dict[str, PursuitGraph] = {}
@@ -107,7 +109,12 @@ def plan_study(spec: StudySpec) -> Plan:
                 seen.add(cid)
                 cases.append(Case(cid, part.name, part.task.name, params))
             duplicates.append((part.name, dropped))
-    return Plan(spec, tuple(cases), tuple(duplicates))
+    _LAST_PLAN[:] = [Plan(spec, tuple(cases), tuple(duplicates))]
+    return _LAST_PLAN[0]
+
+
+_LAST_PLAN: list[Plan] = []
+"""The latest plan (a frozen `StudySpec` always resolves to the same cases)."""
 
 
 def check_size(spec: StudySpec) -> None:

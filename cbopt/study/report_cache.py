@@ -1,0 +1,84 @@
+"""Rebuild a study's ``report.md`` only when what it is made from has changed.
+
+A report is a function of the study file (its sha256, path and tiny mode), the
+results folder, the cbopt version named in the manifest, the cbopt that writes
+it, and the rows of the store. `report_inputs` hashes all of these (the store
+row by row, in id order: status, attempts, result, error and finish time of
+every case); `refresh_report` writes the report and records that hash beside it
+in ``report.inputs.json``, and on the next call skips the work when the hash
+and ``report.md`` are both still there unchanged. The hash is taken before the
+report is written, so cases stored meanwhile make the next call rebuild it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+from . import manifest
+from .report import write_report
+from .runner import DEFAULT_RESULTS, study_folder
+from .spec import StudySpec
+from .store import Store
+
+STAMP = "report.inputs.json"
+"""File beside ``report.md`` holding the hash of the inputs it was built from."""
+
+
+def report_inputs(spec: StudySpec, results: str | Path = DEFAULT_RESULTS) -> str:
+    """Hex sha256 of everything ``report.md`` of `spec` is built from (module doc)."""
+    from .. import __version__
+
+    folder = study_folder(spec, results)
+    info = manifest.read(folder / "manifest.json")
+    head = {
+        "cbopt": __version__,
+        "manifest_cbopt": (info.get("versions") or {}).get("cbopt"),
+        "study": spec.sha256,
+        "source": str(spec.source),
+        "tiny": spec.tiny,
+        "folder": str(folder),
+    }
+    digest = hashlib.sha256(json.dumps(head, sort_keys=True).encode())
+    path = folder / "store.sqlite"
+    if path.exists():
+        with Store(path, readonly=True) as store:
+            rows = sorted(store.rows(), key=lambda r: r.id)
+        for r in rows:
+            fields = (r.id, r.status, r.attempts, r.result, r.error, r.finished_at)
+            digest.update(json.dumps(fields).encode() + b"\n")
+    return digest.hexdigest()
+
+
+def refresh_report(
+    spec: StudySpec, results: str | Path = DEFAULT_RESULTS, *, force: bool = False
+) -> tuple[Path, bool]:
+    """Write ``report.md`` unless it is up to date; returns (its path, whether it was written).
+
+    Parameters
+    ----------
+    spec : StudySpec
+    results : path-like
+        Results root (the report goes in ``<results>/<study>/``).
+    force : bool
+        Write it even when its inputs are unchanged (and record them).
+    """
+    folder = study_folder(spec, results)
+    report, stamp = folder / "report.md", folder / STAMP
+    inputs = report_inputs(spec, results)
+    if not force and report.is_file() and _recorded(stamp) == inputs:
+        return report, False
+    path = write_report(spec, results)
+    tmp = stamp.with_name(f".{STAMP}.{os.getpid()}")
+    tmp.write_text(json.dumps({"inputs": inputs}) + "\n")
+    tmp.replace(stamp)
+    return path, True
+
+
+def _recorded(stamp: Path) -> str | None:
+    try:
+        return json.loads(stamp.read_text()).get("inputs")
+    except (OSError, ValueError, AttributeError):
+        return None
