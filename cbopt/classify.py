@@ -28,6 +28,7 @@ short).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -35,12 +36,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._results import plain, read_only
-from ._shape_numeric import similarity_features, similarity_lengths
+from ._tau_run import Continuation, Run
 from .angles import wrap
 from .equilibria import equilibria
 from .initial import state_from_similarity
-from .models import GraphStructure, model_for
-from .simulate import IntegratorMethod, Trajectory, call_integrator, integrator_for, simulate
+from .models import shape_controls_numeric
+from .simulate import IntegratorMethod, Trajectory, simulate
 from .stability import stability
 
 KINDS = ("rectilinear", "circling", "pure_shape", "periodic", "collision", "undetermined")
@@ -141,10 +142,11 @@ def classify(
     >>> classify(traj).kind
     'circling'
     """
-    numbers, early = _before_continuation(traj, manifold_tol)
+    end = _final_shape(traj)
+    numbers, early = _before_continuation(traj, end, manifold_tol)
     if early is not None:
         return early
-    continuation = _Continuation(traj, method)
+    continuation = Continuation(traj, method, end)
     w = continuation.start
     horizon, done = min(tau_horizon, tau_cap), 0.0
     numbers["tau_horizon_cap_hit"] = False
@@ -160,7 +162,7 @@ def classify(
         w = run.w[-1]
         if extension == max_extensions:
             break
-        need = continuation.needed_horizon(run, shape_tol, numbers)
+        need = _needed_horizon(continuation, run, shape_tol, numbers)
         horizon = min(max(tau_horizon, need), tau_cap - done)
         if need > tau_cap - done:
             numbers["tau_horizon_cap_hit"] = True
@@ -169,7 +171,20 @@ def classify(
     return _unsettled(numbers, tau_cap)
 
 
-def _before_continuation(traj: Trajectory, manifold_tol: float) -> tuple[dict, Outcome | None]:
+def _final_shape(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+    """kappa and rho (each (n,)) of the run's last sample (not of every sample: memory)."""
+    if traj.status != "success":
+        return np.zeros(0), np.zeros(0)
+    system = traj.system
+    kappa, _, rho, _ = shape_controls_numeric(
+        traj.states[-1:], np.asarray(traj.graph.targets), system.alpha, system.mu
+    )
+    return kappa[0], rho[0]
+
+
+def _before_continuation(
+    traj: Trajectory, end: tuple[np.ndarray, np.ndarray], manifold_tol: float
+) -> tuple[dict, Outcome | None]:
     """The numbers so far, and the outcome if the run decides it without continuing."""
     if traj.status == "collision":
         c = traj.collision
@@ -178,7 +193,7 @@ def _before_continuation(traj: Trajectory, manifold_tol: float) -> tuple[dict, O
     if traj.status != "success":
         return {}, Outcome("undetermined", f"the run did not finish: {traj.message}", {})
     alpha = np.asarray(traj.system.alpha)
-    manifold_error = float(np.max(np.abs(wrap(traj.kappa[-1] - alpha))))
+    manifold_error = float(np.max(np.abs(wrap(end[0] - alpha))))
     numbers: dict = {"manifold_error": manifold_error}
     if manifold_error > manifold_tol:
         message = (
@@ -189,7 +204,7 @@ def _before_continuation(traj: Trajectory, manifold_tol: float) -> tuple[dict, O
     return numbers, None
 
 
-def _collision_ahead(continuation: _Continuation, run: _Run, numbers: dict) -> Outcome:
+def _collision_ahead(continuation: Continuation, run: Run, numbers: dict) -> Outcome:
     """The outcome of a continuation stopped by a (real or relative) collision."""
     if run.real_collision:
         numbers.update({"tau": run.tau_collision, "agents": list(run.agents)})
@@ -199,7 +214,7 @@ def _collision_ahead(continuation: _Continuation, run: _Run, numbers: dict) -> O
             f"in rescaled time (after the simulated run)",
             numbers,
         )
-    ahead = continuation.real_time_check(run)
+    ahead = _real_time_check(continuation, run)
     if ahead is not None:
         return Outcome(ahead.kind, ahead.message, {**numbers, **ahead.numbers})
     rt, log_rho = continuation.lengths(run.w[-1:])
@@ -238,193 +253,85 @@ def _unsettled(numbers: dict, tau_cap: float) -> Outcome:
     )
 
 
-@dataclass(frozen=True)
-class _Run:
-    tau: np.ndarray
-    w: np.ndarray  # (K, 2 nf)
-    features: np.ndarray  # (K, 3n)
-    lambda_dot: float
-    omega: float
-    heading_spread: float
-    collided: bool = False
-    tau_collision: float = 0.0
-    agents: tuple = ()
-    real_collision: bool = True
+def _real_time_check(continuation: Continuation, run: Run) -> Outcome | None:
+    """Hand a shape-space near-singularity back to real time.
+
+    When an arc vanishes relative to the reference (rho_tilde < 1e-5) the
+    rescaled-time flow turns stiff; in real time it is not, unless the arc
+    really closes. Simulate from the last state for 20 times the shortest
+    real arc length and report a collision if one happens.
+    """
+    y = run.w[-1]
+    _, log_rho = continuation.lengths(y[None, :])
+    closest = float(np.exp(log_rho.min()))
+    if closest > 1e3 * np.exp(continuation.log_dc):
+        return None
+    nf = continuation.nf
+    state = state_from_similarity(continuation.system, y[: 2 * nf], y[2 * nf :])
+    horizon = min(20.0 * closest, 2000.0)
+    traj = simulate(
+        continuation.system,
+        state,
+        np.linspace(0.0, horizon, 401),
+        collision_distance=float(np.exp(continuation.log_dc)),
+    )
+    if traj.status != "collision":
+        return None
+    c = traj.collision
+    return Outcome(
+        "collision",
+        f"collision ahead: agent {c.agents[0]} reaches agent {c.agents[1]} after the "
+        f"simulated run (rescaled time tau + {run.tau_collision:.3g}, then "
+        f"{c.time:.4g} more time units)",
+        {"tau": run.tau_collision, "agents": list(c.agents), "extra_time": c.time},
+    )
 
 
-class _Continuation:
-    """Rescaled-time continuation of a run in similarity coordinates."""
+CANDIDATE_AGENTS = 1000
+"""Largest formation whose equilibria are looked up to adapt the horizon (dense spectra)."""
 
-    def __init__(self, traj: Trajectory, method: IntegratorMethod) -> None:
-        self.system = traj.system
-        self.structure = GraphStructure.of(traj.graph)
-        self.model = model_for(traj.graph)
-        n = self.system.n
-        self.samples = int(min(20_000, max(2_000, 2e6 / n)))
-        self.method = method
-        self.nf = self.structure.free.size
-        w0 = np.asarray(self.model.similarity_from_full(traj.final_state))
-        refs = list(self.structure.references)
-        lam0 = np.log(traj.rho[-1, refs])
-        self.start = np.concatenate([w0.reshape(-1, order="F"), lam0])
-        self.alpha = np.asarray(self.system.alpha)
-        self.log_dc = float(np.log(traj.stats.get("collision_distance", 1e-3)))
-        self._candidates: list[_Candidate] | None = None  # computed when first needed
 
-    def needed_horizon(self, run: _Run, shape_tol: float, numbers: dict) -> float:
-        """Rescaled time the candidate equilibria need to settle (0: no candidate).
+def _needed_horizon(continuation: Continuation, run: Run, shape_tol: float, numbers: dict):
+    """Rescaled time the candidate equilibria need to settle (0: no candidate).
 
-        Per component that has not settled: the nearest linearly stable
-        equilibrium the run moved towards over `run`; the time its slowest mode
-        needs to shrink the deviation below `shape_tol` over a last quarter (module
-        docstring). Records ``candidate`` and ``slowest_rate_tau`` in `numbers`.
-        """
-        if self._candidates is None:
-            self._candidates = _stable_candidates(self.system)
-        n = self.system.n
-        need, best = 0.0, None
-        for comp in self.system.graph.components:
-            idx = np.asarray(comp.agents)
-            cols = np.concatenate([idx, n + idx, 2 * n + idx])
-            f = run.features[:, cols]
-            if np.max(np.abs(f[int(0.75 * len(f)) :] - f[-1])) < shape_tol:
-                continue  # settled
-            near = [(c.distance(f[-1]), c) for c in self._candidates if c.agents == comp.agents]
-            near = [(d, c) for d, c in near if d < c.distance(f[0])]  # moving towards it
-            if not near:
-                return 0.0
-            d, c = min(near, key=lambda x: x[0])
-            need = max(need, 4.0 / 3.0 * math.log(max(10.0 * d / shape_tol, 1.0)) / c.rate)
-            best = c if best is None or c.rate < best.rate else best
-        if best is not None:
-            numbers["candidate"] = best.name
-            numbers["slowest_rate_tau"] = best.rate
-        return need
-
-    def _integrate(self, y0: np.ndarray, horizon: float, k: int) -> np.ndarray:
-        grid = tuple(np.linspace(0.0, 1.0, k + 1)[1:].tolist())
-        f = integrator_for(self.structure, "similarity", self.method, grid)
-        out = call_integrator(f, y0, np.append(self.alpha, horizon), k)
-        return np.vstack([y0, out])
-
-    def run(self, y0: np.ndarray, horizon: float, chunks: int = 40) -> _Run:
-        """Integrate `horizon` of tau in chunks, watching for collisions ahead.
-
-        The state carries ``lambda = ln rho_ref``, so real arc lengths
-        ``rho_tilde * rho_ref`` are known: an arc reaching the run's collision
-        distance is a collision ahead. An arc that only shrinks relative to a
-        growing reference (rho_tilde -> 0 at a safe real distance) stops the
-        continuation as undetermined.
-        """
-        k = max(1, self.samples // chunks)
-        parts, y = [y0[None, :]], y0
-        for c in range(chunks):
-            try:
-                seg = self._integrate(y, horizon / chunks, k)
-                failed = not np.all(np.isfinite(seg))
-            except RuntimeError:
-                failed = True
-            if failed:  # the 1/rho_tilde singularity: judge by the last good state
-                rt, log_rho = self.lengths(y[None, :])
-                real = bool(log_rho.min() <= self.log_dc + np.log(100.0))
-                return self._collision(
-                    np.vstack(parts), horizon / chunks * c, horizon / chunks, real
-                )
-            rt, log_rho = self.lengths(seg)
-            if log_rho.min() <= self.log_dc or rt.min() < 1e-5:
-                return self._collision(
-                    seg, horizon / chunks * c, horizon / chunks, bool(log_rho.min() <= self.log_dc)
-                )
-            parts.append(seg[1:])
-            y = seg[-1]
-        tau = np.linspace(0.0, horizon, k * chunks + 1)
-        return self._summarise(tau, np.vstack(parts))
-
-    def real_time_check(self, run: _Run) -> Outcome | None:
-        """Hand a shape-space near-singularity back to real time.
-
-        When an arc vanishes relative to the reference (rho_tilde < 1e-5) the
-        rescaled-time flow turns stiff; in real time it is not, unless the arc
-        really closes. Simulate from the last state for 20 times the shortest
-        real arc length and report a collision if one happens.
-        """
-        y = run.w[-1]
-        _, log_rho = self.lengths(y[None, :])
-        closest = float(np.exp(log_rho.min()))
-        if closest > 1e3 * np.exp(self.log_dc):
-            return None
-        state = state_from_similarity(self.system, y[: 2 * self.nf], y[2 * self.nf :])
-        horizon = min(20.0 * closest, 2000.0)
-        traj = simulate(
-            self.system,
-            state,
-            np.linspace(0.0, horizon, 401),
-            collision_distance=float(np.exp(self.log_dc)),
-        )
-        if traj.status != "collision":
-            return None
-        c = traj.collision
-        return Outcome(
-            "collision",
-            f"collision ahead: agent {c.agents[0]} reaches agent {c.agents[1]} after the "
-            f"simulated run (rescaled time tau + {run.tau_collision:.3g}, then "
-            f"{c.time:.4g} more time units)",
-            {"tau": run.tau_collision, "agents": list(c.agents), "extra_time": c.time},
-        )
-
-    def lengths(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """rho_tilde and ln(real arc length) of states ``y = [vec(w); lambda]``."""
-        rt = similarity_lengths(y[:, : 2 * self.nf], self.structure)
-        comp = np.asarray(self.structure.component)
-        return rt, np.log(np.maximum(rt, 1e-300)) + y[:, 2 * self.nf :][:, comp]
-
-    def _summarise(self, tau: np.ndarray, y: np.ndarray) -> _Run:
-        w = y[:, : 2 * self.nf]
-        cos_t, sin_t, rt, heading = similarity_features(w, self.structure, self.alpha)
-        features = np.hstack([cos_t, sin_t, rt])
-        nf = self.structure.free.size
-        _, lam, om = self.model.similarity_dynamics(w[-1].reshape(2, nf, order="F"), self.alpha)
-        refs = list(self.structure.references)
-        comp = np.asarray(self.structure.component)
-        v = heading[-1]
-        spread = float(np.max(np.abs(v - v[refs][comp])))
-        lam_arr, om_arr = np.asarray(lam).ravel(), np.asarray(om).ravel()
-        return _Run(
-            tau,
-            y,
-            features,
-            float(np.max(np.abs(lam_arr)) * np.sign(lam_arr[0])),
-            float(om_arr[0]),
-            spread,
-        )
-
-    def _collision(self, y: np.ndarray, tau0: float, chunk: float, real: bool) -> _Run:
-        """Something ends the continuation within (tau0, tau0 + chunk]: name the arc.
-
-        A real collision if the arc's real length reaches the collision distance
-        (or the integrator fails on the singularity); otherwise the arc only
-        vanishes relative to the reference (``real = False``).
-        """
-        rt, _ = self.lengths(y)
-        arc = int(np.unravel_index(np.argmin(rt), rt.shape)[1])
-        g = self.system.graph
-        agents = (g.label(arc), g.label(g.targets[arc]))
-        tau = tau0 + 0.5 * chunk
-        return _Run(
-            np.array([tau]), y[-1:], np.zeros((1, 1)), 0.0, 0.0, 0.0, True, tau, agents, real
-        )
+    Per component that has not settled: the nearest linearly stable
+    equilibrium the run moved towards over `run`; the time its slowest mode
+    needs to shrink the deviation below `shape_tol` over a last quarter (module
+    docstring). Records ``candidate`` and ``slowest_rate_tau`` in `numbers`.
+    Formations of more than `CANDIDATE_AGENTS` agents get no candidate.
+    """
+    system = continuation.system
+    n = system.n
+    if n > CANDIDATE_AGENTS:
+        return 0.0
+    need, best = 0.0, None
+    for comp in system.graph.components:
+        idx = np.asarray(comp.agents)
+        cols = np.concatenate([idx, n + idx, 2 * n + idx])
+        if run.drift(cols) < shape_tol:
+            continue  # settled
+        c = _nearest_stable(continuation.candidates, system, comp, run.first[cols], run.last[cols])
+        if c is None:
+            return 0.0
+        d = c.distance(run.last[cols])
+        need = max(need, 4.0 / 3.0 * math.log(max(10.0 * d / shape_tol, 1.0)) / c.rate)
+        best = c if best is None or c.rate < best.rate else best
+    if best is not None:
+        numbers["candidate"] = best.name
+        numbers["slowest_rate_tau"] = best.rate
+    return need
 
 
 @dataclass(frozen=True)
 class _Candidate:
-    """A linearly stable equilibrium of one component, in the run's feature layout."""
+    """An equilibrium of one component, in the run's feature layout."""
 
     name: str
     agents: tuple  # the component's agent indices in the full system
     cos: np.ndarray
     sin: np.ndarray
     rho_tilde: np.ndarray | None  # None: rectilinear (the side lengths are a continuum)
-    rate: float  # slowest decay rate, -max_real (1 / tau)
+    rate: float  # slowest decay rate, -max_real (1 / tau); nan until looked up
 
     def distance(self, f: np.ndarray) -> float:
         """Max-norm distance of features ``[cos; sin; rho_tilde]`` (component's arcs)."""
@@ -435,30 +342,48 @@ class _Candidate:
         return float(d)
 
 
-def _stable_candidates(system) -> list[_Candidate]:
-    """Every linearly stable equilibrium of every component (exact Jacobians)."""
-    out = []
-    for e in equilibria(system):
-        if not e.exists or e.details.get("same_as_circling"):
+def _nearest_stable(cache: dict, system, comp, first, last) -> _Candidate | None:
+    """The nearest linearly stable equilibrium of `comp` the run moved towards, or None.
+
+    Equilibria are tried nearest first and each one's stability (exact
+    Jacobians, a dense spectrum) is looked up once, when first reached.
+    """
+    if "all" not in cache:
+        cache["all"] = [e for e in equilibria(system) if e.exists]
+    agents = tuple(comp.agents)
+    near = []
+    for e in cache["all"]:
+        if (
+            e.details.get("same_as_circling")
+            or tuple(system.graph.components[e.component].agents) != agents
+        ):
             continue
-        rep = stability(e)
-        if rep.verdict != "stable":
-            continue
-        name = e.kind + (f" k={e.k}" if e.kind == "pure_shape" else "")
-        if len(system.graph.components) > 1:
-            name += f" (component {e.component})"
-        rt = None if e.kind == "rectilinear" else np.asarray(e.rho_tilde, dtype=float)
-        theta = np.asarray(e.theta, dtype=float)
-        agents = tuple(system.graph.components[e.component].agents)
-        out.append(_Candidate(name, agents, np.cos(theta), np.sin(theta), rt, -rep.max_real))
-    return out
+        c = _candidate(e, system)
+        d = c.distance(last)
+        if d < c.distance(first):  # moving towards it
+            near.append((d, len(near), e, c))
+    for _, _, e, c in sorted(near, key=lambda x: x[:2]):
+        key = (e.component, e.kind, e.k)
+        if key not in cache:
+            rep = stability(e)
+            cache[key] = -rep.max_real if rep.verdict == "stable" else None
+        if cache[key] is not None:
+            return dataclasses.replace(c, rate=cache[key])
+    return None
 
 
-def _decide(run: _Run, numbers: dict, shape_tol: float, rate_tol: float, periodic_tol: float):
-    f = run.features
-    k = len(run.tau)
-    last = f[int(0.75 * k) :]
-    drift = float(np.max(np.abs(last - f[-1])))
+def _candidate(e, system) -> _Candidate:
+    name = e.kind + (f" k={e.k}" if e.kind == "pure_shape" else "")
+    if len(system.graph.components) > 1:
+        name += f" (component {e.component})"
+    rt = None if e.kind == "rectilinear" else np.asarray(e.rho_tilde, dtype=float)
+    theta = np.asarray(e.theta, dtype=float)
+    agents = tuple(system.graph.components[e.component].agents)
+    return _Candidate(name, agents, np.cos(theta), np.sin(theta), rt, math.nan)
+
+
+def _decide(run: Run, numbers: dict, shape_tol: float, rate_tol: float, periodic_tol: float):
+    drift = run.drift()
     numbers.update(
         {
             "shape_drift": drift,
@@ -487,7 +412,7 @@ def _decide(run: _Run, numbers: dict, shape_tol: float, rate_tol: float, periodi
             f"shape-preserving {sense} spiral: d rho_ref/dt = {run.lambda_dot:+.4g}",
             numbers,
         )
-    periodic = _periodicity(run.tau, f, periodic_tol)
+    periodic = _periodicity(run, periodic_tol)
     if periodic is not None:
         numbers.update(periodic)
         return Outcome(
@@ -496,26 +421,41 @@ def _decide(run: _Run, numbers: dict, shape_tol: float, rate_tol: float, periodi
     return None
 
 
-def _periodicity(tau: np.ndarray, f: np.ndarray, tol: float) -> dict | None:
-    """Return-map test on the last half: consistent periods and return states."""
-    half = f[len(f) // 2 :]
-    th = tau[len(f) // 2 :]
-    ranges = np.ptp(half, axis=0)
+def _periodicity(run: Run, tol: float) -> dict | None:
+    """Return-map test on the last half: consistent periods and return states.
+
+    The feature with the largest range over the last half is followed through
+    its mean level (half-way between its extremes); at each upward crossing the
+    whole feature row is interpolated linearly. Read chunk by chunk, keeping the
+    crossing times and the column-wise extremes of the crossing rows.
+    """
+    lo, hi = run.half
+    ranges = hi - lo
     j = int(np.argmax(ranges))
     amplitude = float(ranges[j])
     if amplitude < 1e-6:
         return None
-    y = half[:, j] - 0.5 * (half[:, j].max() + half[:, j].min())
-    up = np.nonzero((y[:-1] < 0) & (y[1:] >= 0))[0]
-    if up.size < 4:
+    level = 0.5 * (hi[j] + lo[j])
+    times, low, high, prev = [], None, None, None
+    for th, f in run.half_chunks():
+        if prev is not None:  # the crossing between two chunks
+            th, f = np.concatenate([prev[0], th]), np.vstack([prev[1], f])
+        y = f[:, j] - level
+        up = np.nonzero((y[:-1] < 0) & (y[1:] >= 0))[0]
+        s = -y[up] / (y[up + 1] - y[up])
+        times.append(th[up] + s * (th[up + 1] - th[up]))
+        states = f[up] + s[:, None] * (f[up + 1] - f[up])
+        if up.size:
+            low = states.min(axis=0) if low is None else np.minimum(low, states.min(axis=0))
+            high = states.max(axis=0) if high is None else np.maximum(high, states.max(axis=0))
+        prev = (th[-1:], f[-1:])
+    times = np.concatenate(times) if times else np.zeros(0)
+    if times.size < 4:
         return None
-    s = -y[up] / (y[up + 1] - y[up])
-    times = th[up] + s * (th[up + 1] - th[up])
-    states = half[up] + s[:, None] * (half[up + 1] - half[up])
     periods = np.diff(times)
     period = float(np.mean(periods))
     period_spread = float(np.ptp(periods) / period)
-    state_spread = float(np.max(np.ptp(states, axis=0)) / max(amplitude, 1e-12))
+    state_spread = float(np.max(high - low) / max(amplitude, 1e-12))
     if period_spread > tol or state_spread > 10 * tol:
         return None
     return {
@@ -523,5 +463,5 @@ def _periodicity(tau: np.ndarray, f: np.ndarray, tol: float) -> dict | None:
         "period_spread": period_spread,
         "return_spread": state_spread,
         "amplitude": amplitude,
-        "returns": int(up.size),
+        "returns": int(times.size),
     }

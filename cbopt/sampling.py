@@ -32,6 +32,59 @@ ROW_WISE_AGENTS = 5000
 """From this many agents on, arcs are gathered row by row (the gathers stay in cache)."""
 
 
+class KeptSamples:
+    """The states at the user's output times, copied into one array as a run goes.
+
+    A chunk's oversampled output (`refine_grid`) is dropped as soon as its
+    samples at the user's times are copied out, so a run holds the requested
+    samples plus one chunk, however long it is.
+
+    Parameters
+    ----------
+    x0 : ndarray, shape (3n,)
+        The state at ``t[0]``.
+    t : ndarray, shape (K,)
+        The user's output times (at most K samples are kept).
+
+    Examples
+    --------
+    >>> kept = KeptSamples(np.zeros(3), np.array([0.0, 1.0, 2.0]))
+    >>> kept.extend([np.ones(3)], [1.0])
+    >>> states, times = kept.result()
+    >>> states.shape, times.tolist(), kept.last.tolist()
+    ((2, 3), [0.0, 1.0], [1.0, 1.0, 1.0])
+    """
+
+    def __init__(self, x0: np.ndarray, t: np.ndarray) -> None:
+        self._states = np.empty((len(t), x0.size))
+        self._times = np.empty(len(t))
+        self._states[0], self._times[0] = x0, t[0]
+        self._count = 1
+
+    @property
+    def last(self) -> np.ndarray:
+        """The latest kept state (a read-only view)."""
+        row = self._states[self._count - 1]
+        row.flags.writeable = False
+        return row
+
+    def extend(self, rows, times) -> None:
+        """Append states `rows` (sequence of (3n,) arrays) at `times` (copied)."""
+        m = len(rows)
+        if self._count + m > len(self._states):
+            raise ValueError(f"more than the {len(self._states)} samples asked for")
+        for i, row in enumerate(rows):  # row by row: no temporary of the whole chunk
+            self._states[self._count + i] = row
+        self._times[self._count : self._count + m] = times
+        self._count += m
+
+    def result(self) -> tuple[np.ndarray, np.ndarray]:
+        """(states (k, 3n), times (k,)) kept so far; trimmed copies if fewer than asked."""
+        if self._count == len(self._states):
+            return self._states, self._times
+        return self._states[: self._count].copy(), self._times[: self._count].copy()
+
+
 def subdivision(t: np.ndarray, rho_min: float, max_sub: int = 1024) -> int:
     """Sub-intervals per output interval so that sub-steps are <= rho_min / 3.
 

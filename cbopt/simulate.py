@@ -56,6 +56,7 @@ from .sampling import (
     CHEAP_SUB,
     CHEAP_VALUES,
     OUTPUT_BUDGET,
+    KeptSamples,
     arc_lengths,
     arc_lengths_squared,
     refine_grid,
@@ -354,15 +355,15 @@ class _Runner:
         """
         if self.how.name == "rk":
             return self._fixed_steps(x0, t)
-        xs, ts = [x0], [float(t[0])]
+        kept = KeptSamples(x0, t)  # only the user's samples outlive a chunk
         k, n_values = 0, x0.size
         while k < len(t) - 1:
             ahead = t[k : min(k + chunk, len(t) - 1) + 1]
-            rho_min = self._rho_min(xs[-1])[0]
+            rho_min = self._rho_min(kept.last)[0]
             # samples rho_min / 3 apart vouch by the first-order bound; half the safe
             # step apart by the second-order one (fewer when an arc hovers near d_c)
             dt = float(np.max(np.diff(ahead)))
-            second = 2.0 * dt / max(float(self._safe_steps(xs[-1][None])[0]), 1e-300)
+            second = 2.0 * dt / max(float(self._safe_steps(kept.last[None])[0]), 1e-300)
             second = 1 << math.ceil(math.log2(min(max(second, 1.0), 2.0**20)))  # few grids
             sub = max(1, min(subdivision(ahead, rho_min), second))
             # small systems: oversample more while it is nearly free, so a formation
@@ -374,13 +375,12 @@ class _Runner:
             # stiffening 1/rho: keep its chunks short there, so little is thrown away
             near = int(np.searchsorted(ahead, ahead[0] + TIGHT_CHUNK * (rho_min - self.d_c)))
             m = max(1, min(m, near - 1))
-            out, times, hit, failure = self._chunk(xs[-1], t[k : k + m + 1], sub)
-            xs.extend(out)
-            ts.extend(times)
+            out, times, hit, failure = self._chunk(kept.last, t[k : k + m + 1], sub)
+            kept.extend(out, times)
             if hit is not None or failure:
-                return xs, ts, hit, failure
+                return *kept.result(), hit, failure
             k += m
-        return xs, ts, None, None
+        return *kept.result(), None, None
 
     def _chunk(self, x0: np.ndarray, t: np.ndarray, sub: int):
         """Integrate on an oversampled grid, check it, refine unsafe intervals.
