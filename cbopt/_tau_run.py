@@ -149,7 +149,7 @@ class Continuation:
             off = max(0, total // 2 - row0)
             if keep and off < k:
                 kept.append((tau[row0 + off : row0 + k], f[off:]))
-            y = seg[-1]
+            y = seg[-1].copy()  # not a view: it would keep the whole chunk
             starts.append(y)
         first = self.features(y0[None, :])[0]
         half_chunks = self._half(starts, k, tau) if not keep else lambda: iter(kept)
