@@ -78,19 +78,31 @@ def check_memory(nbytes: float, what: str, hint: str) -> None:
         )
 
 
-def trajectory_bytes(samples: int, agents: int) -> float:
-    """Estimated peak memory (bytes) of a simulation with `samples` output samples.
+SCREEN_BYTES = 400 * 2**20
+"""Most memory of one chunk of collision screening (its oversampled output and checks)."""
+AGENT_BYTES = 8_000
+"""Memory per agent besides the samples (model, integrator, classification work)."""
 
-    The states, the shape views and the per-sample rows while integrating hold
-    about twelve copies of the ``(samples, agents, 3)`` float64 output, plus a
-    per-row overhead.
+
+def trajectory_bytes(samples: int, agents: int) -> float:
+    """Estimated peak memory (bytes) of a simulation with `samples` output samples, classified.
+
+    A run keeps its requested samples (``24 n`` bytes each, plus the time and a
+    little bookkeeping) and, while it integrates, one chunk of oversampled
+    output for the collision screening (at most `SCREEN_BYTES`, eight
+    sub-samples per sample when that is less); the model, its integrators and
+    the classification's chunked continuation take about `AGENT_BYTES` per agent.
 
     Examples
     --------
     >>> format_bytes(trajectory_bytes(2001, 4))
-    '2.6 MiB'
+    '3.3 MiB'
+    >>> format_bytes(trajectory_bytes(1001, 100_000))
+    '3.4 GiB'
     """
-    return float(samples) * (12 * 24 * agents + 200)
+    kept = float(samples) * (24 * agents + 64)
+    screen = min(float(SCREEN_BYTES), 2.0 * 8 * 24 * agents * float(samples))
+    return kept + screen + AGENT_BYTES * agents
 
 
 def short_text(text: str, limit: int = 60) -> str:

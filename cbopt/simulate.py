@@ -35,6 +35,7 @@ from collections.abc import Sequence
 import casadi as ca
 import numpy as np
 
+from ._limits import check_memory, trajectory_bytes
 from ._method import BDF_MIN_AGENTS as BDF_MIN_AGENTS
 from ._method import METHODS as METHODS
 from ._method import MULTISTEP as MULTISTEP
@@ -85,6 +86,8 @@ __all__ = [
     "simulate",
 ]
 
+CACHED_VALUES = 4_000_000
+"""Integrators with more output values than this are built for one call, not cached."""
 RESAMPLE_MAX = 4096
 """Most samples an unsafe output sample is re-sampled into before the careful path."""
 TIGHT_CHUNK = 100.0
@@ -225,6 +228,9 @@ def simulate(
     SimulationError
         On malformed inputs or options (also settings given both in an
         `IntegratorMethod` and as keywords), before anything is integrated.
+    TooLargeError
+        When the samples asked for cannot fit in memory (the message gives the
+        estimate, `cbopt._limits.trajectory_bytes`), before anything is integrated.
 
     Examples
     --------
@@ -239,6 +245,8 @@ def simulate(
     True
     """
     t, x0 = _check_inputs(system, initial_state, timepts, collision_distance)
+    what = f"{t.size} samples of {system.n} agents"
+    check_memory(trajectory_bytes(t.size, system.n), what, "ask for fewer output times")
     how = method_from(
         method,
         rtol=rtol,
@@ -337,7 +345,9 @@ class _Runner:
     def _call(
         self, x: np.ndarray, duration: float, grid: tuple[float, ...], out=None, screen=False
     ) -> np.ndarray:
-        f = integrator_for(self.structure, "fast", self.screen if screen else self.how, grid)
+        # an integrator keeps buffers the size of its whole output: cache only small ones
+        make = integrator_for if len(grid) * x.size <= CACHED_VALUES else integrator_for.__wrapped__
+        f = make(self.structure, "fast", self.screen if screen else self.how, grid)
         return call_integrator(f, x, np.append(self.p, duration), len(grid), out)
 
     def _rho_min(self, x: np.ndarray) -> tuple[float, int]:

@@ -9,8 +9,9 @@ Modules: `cbopt.bench.core` (result rows, timing, table),
 `cbopt.bench.rhs` (numpy baseline RHS, model build, RHS evaluation),
 `cbopt.bench.simulation` (single simulations, scaling),
 `cbopt.bench.stability` (stability maps), `cbopt.bench.batch` (many small
-simulations, workers), `cbopt.bench.placement` and `cbopt.bench.latency`
-(whole commands as a user runs them, against time budgets).
+simulations, workers), `cbopt.bench.placement`, `cbopt.bench.latency`
+(whole commands as a user runs them, against time budgets) and
+`cbopt.bench.memory` (peak memory of whole runs, against memory budgets).
 Run ``cbopt bench [--quick] [--json FILE]`` or ``python -m cbopt.bench``.
 """
 
@@ -23,7 +24,7 @@ from collections.abc import Mapping
 import casadi as ca
 import numpy as np
 
-from . import batch, latency, placement, simulation, stability
+from . import batch, latency, memory, placement, simulation, stability
 from .core import (
     BenchmarkError,
     BenchResult,
@@ -64,7 +65,14 @@ __all__ = [
     "time_alternating",
 ]
 
-SUITES = (simulation.suite, stability.suite, batch.suite, placement.suite, latency.suite)
+SUITES = (
+    simulation.suite,
+    stability.suite,
+    batch.suite,
+    placement.suite,
+    latency.suite,
+    memory.suite,
+)
 """Benchmark sections run in order by `run_benchmarks`: ``(quick, targets, progress) -> rows``."""
 
 

@@ -54,6 +54,9 @@ class BenchResult:
         Simulations only: the ratio at matched accuracy, i.e. the baseline's
         median time at the loosest tolerance at which it is no more accurate
         than cbopt, over cbopt's time (None when not measured).
+    peak_mb : float or None
+        Memory rows only: the command's peak resident memory (MB, 10^6 bytes),
+        which `target` bounds (then in MB, ``met``: peak <= target).
     """
 
     name: str
@@ -69,6 +72,7 @@ class BenchResult:
     note: str = ""
     budget_s: float | None = None
     matched_ratio: float | None = None
+    peak_mb: float | None = None
 
     def as_dict(self) -> dict:
         """JSON-ready dict of every field."""
@@ -171,8 +175,11 @@ def format_table(results: Sequence[BenchResult]) -> str:
             target = ("" if ratio_target is None else target + ", ") + f"< {fmt_s(r.budget_s)}"
         met = "-" if r.met is None else ("yes" if r.met else "no")
         ratio = f"{r.ratio:.3g}" if np.isfinite(r.ratio) else "-"
+        cbopt = fmt_s(r.cbopt_s)
+        if r.peak_mb is not None:  # memory rows: the peak against a memory budget
+            cbopt, target = f"{r.peak_mb:.0f} MB in {cbopt}", f"< {r.target:g} MB"
         rows.append(
-            f"| {r.name} | {r.n} | {fmt_s(r.cbopt_s)} | {fmt_s(r.baseline_s)} "
+            f"| {r.name} | {r.n} | {cbopt} | {fmt_s(r.baseline_s)} "
             f"({r.baseline}) | {ratio} | {target} | {met} |"
         )
     return "\n".join(rows)

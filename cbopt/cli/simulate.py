@@ -46,7 +46,7 @@ def add_parser(sub) -> None:
         "--samples",
         type=count(2),
         default=None,
-        help="output samples (default 10 per unit time, at least 200)",
+        help="output samples (default 10 per unit time, at least 200, at most 100001)",
     )
     p.add_argument("--seed", type=count(0), default=0, help="seed of the random start (default 0)")
     p.add_argument(
@@ -80,9 +80,13 @@ def add_parser(sub) -> None:
     p.set_defaults(run=_run_simulate)
 
 
+MAX_DEFAULT_SAMPLES = 100_001
+"""Most output samples kept when ``--samples`` is not given (a long run's memory)."""
+
+
 def _timepts(t_final: float, samples: int | None, agents: int) -> np.ndarray:
     """The output grid, refused up front if its trajectory cannot fit in memory."""
-    k = samples or max(200, round(10 * t_final) + 1)
+    k = samples or min(max(200, round(10 * t_final) + 1), MAX_DEFAULT_SAMPLES)
     check_memory(
         trajectory_bytes(k, agents),
         f"{k} samples of {agents} agents",
