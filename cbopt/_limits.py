@@ -85,6 +85,23 @@ AGENT_BYTES = 8_000
 
 
 def trajectory_bytes(samples: int, agents: int) -> float:
+    """Estimated peak memory (bytes) of a simulation with `samples` output samples, and its uses.
+
+    The states, the shape views (`Trajectory.kappa` and the others, built when a
+    caller asks for them) and their temporaries hold about twelve copies of the
+    ``(samples, agents, 3)`` float64 output, plus a per-row overhead: the
+    budget of a command or study case that may read all of them. `run_bytes`
+    is what `cbopt.simulate.simulate` and `cbopt.classify.classify` need.
+
+    Examples
+    --------
+    >>> format_bytes(trajectory_bytes(2001, 4))
+    '2.6 MiB'
+    """
+    return float(samples) * (12 * 24 * agents + 200)
+
+
+def run_bytes(samples: int, agents: int) -> float:
     """Estimated peak memory (bytes) of a simulation with `samples` output samples, classified.
 
     A run keeps its requested samples (``24 n`` bytes each, plus the time and a
@@ -95,9 +112,9 @@ def trajectory_bytes(samples: int, agents: int) -> float:
 
     Examples
     --------
-    >>> format_bytes(trajectory_bytes(2001, 4))
+    >>> format_bytes(run_bytes(2001, 4))
     '3.3 MiB'
-    >>> format_bytes(trajectory_bytes(1001, 100_000))
+    >>> format_bytes(run_bytes(1001, 100_000))
     '3.4 GiB'
     """
     kept = float(samples) * (24 * agents + 64)

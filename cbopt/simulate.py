@@ -35,7 +35,7 @@ from collections.abc import Sequence
 import casadi as ca
 import numpy as np
 
-from ._limits import check_memory, trajectory_bytes
+from ._limits import check_memory, run_bytes
 from ._method import BDF_MIN_AGENTS as BDF_MIN_AGENTS
 from ._method import METHODS as METHODS
 from ._method import MULTISTEP as MULTISTEP
@@ -230,7 +230,7 @@ def simulate(
         `IntegratorMethod` and as keywords), before anything is integrated.
     TooLargeError
         When the samples asked for cannot fit in memory (the message gives the
-        estimate, `cbopt._limits.trajectory_bytes`), before anything is integrated.
+        estimate, `cbopt._limits.run_bytes`), before anything is integrated.
 
     Examples
     --------
@@ -246,7 +246,7 @@ def simulate(
     """
     t, x0 = _check_inputs(system, initial_state, timepts, collision_distance)
     what = f"{t.size} samples of {system.n} agents"
-    check_memory(trajectory_bytes(t.size, system.n), what, "ask for fewer output times")
+    check_memory(run_bytes(t.size, system.n), what, "ask for fewer output times")
     how = method_from(
         method,
         rtol=rtol,

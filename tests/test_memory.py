@@ -53,8 +53,8 @@ def test_kept_samples_refuse_more_than_asked():
 
 
 def test_the_estimate_grows_with_the_samples_kept_not_the_duration():
-    a, b = limits.trajectory_bytes(1001, 4), limits.trajectory_bytes(2001, 4)
-    assert b > a and limits.trajectory_bytes(1001, 40) > a
+    a, b = limits.run_bytes(1001, 4), limits.run_bytes(2001, 4)
+    assert b > a and limits.run_bytes(1001, 40) > a
     assert _timepts(1e6, None, 4).size == MAX_DEFAULT_SAMPLES  # a long run's default output
     assert _timepts(50.0, None, 4).size == 501
 

@@ -17,8 +17,15 @@ import sys
 from pathlib import Path
 
 from .._limits import short_text
-from ..study.errors import StudyError
 from .common import count, output_folder, path_arg, print_json
+
+
+def _study_error(message: str) -> Exception:
+    """A `cbopt.study.StudyError` (the study package is imported only by study commands)."""
+    from ..study.errors import StudyError
+
+    return StudyError(message)
+
 
 EXIT_FAILED_CASES = 1
 EXIT_INTERRUPTED = 130
@@ -85,11 +92,11 @@ def _load(args: argparse.Namespace):
     from ..study import load_study, study_folder
 
     if args.results.exists() and not args.results.is_dir():
-        raise StudyError(f"--results {args.results} is a file: give the results folder")
+        raise _study_error(f"--results {args.results} is a file: give the results folder")
     spec = load_study(args.file, tiny=args.tiny)
     folder = study_folder(spec, args.results)
     if folder.exists() and not folder.is_dir():
-        raise StudyError(f"{folder} is a file, not the study's results folder: move it away")
+        raise _study_error(f"{folder} is a file, not the study's results folder: move it away")
     return spec
 
 
@@ -105,7 +112,7 @@ def _stored(spec, args: argparse.Namespace) -> None:
     other = store_path(load_study(args.file, tiny=not args.tiny), args.results)
     if other.exists():
         hint += f" (results {'without' if args.tiny else 'with'} --tiny are at {other.parent})"
-    raise StudyError(f"no results at {path}: {hint}")
+    raise _study_error(f"no results at {path}: {hint}")
 
 
 def _check_executor(args: argparse.Namespace) -> None:
@@ -113,15 +120,15 @@ def _check_executor(args: argparse.Namespace) -> None:
     if args.scheduler is not None:
         m = _ADDRESS.fullmatch(args.scheduler.strip())
         if not m or not 1 <= int(m["port"]) <= 65535:
-            raise StudyError(
+            raise _study_error(
                 f"--scheduler {short_text(args.scheduler)} is not a Dask scheduler address: "
                 "write tcp://HOST:PORT, e.g. tcp://127.0.0.1:8786"
             )
         if args.executor not in (None, "dask"):
-            raise StudyError("--scheduler joins a Dask cluster: use it with --executor dask")
+            raise _study_error("--scheduler joins a Dask cluster: use it with --executor dask")
     cores = os.cpu_count() or 1
     if args.workers is not None and not args.scheduler and args.workers > WORKERS_PER_CORE * cores:
-        raise StudyError(
+        raise _study_error(
             f"--workers {args.workers}: this machine has {cores} cores, give at most "
             f"{WORKERS_PER_CORE * cores} worker processes"
         )
