@@ -27,6 +27,8 @@ from .simulate import IntegratorMethod, Trajectory, call_integrator, integrator_
 
 CHUNKS = 40
 """Integrator calls per continuation horizon."""
+FEATURE_VALUES = 1_000_000
+"""Agents x samples whose features are computed at once."""
 KEEP_BYTES = 128 * 2**20
 """Most bytes of last-half features kept in memory for the periodicity test."""
 
@@ -105,9 +107,19 @@ class Continuation:
         return np.vstack([y0, out])
 
     def features(self, y: np.ndarray) -> np.ndarray:
-        """Shape features ``[cos theta, sin theta, rho_tilde]`` (K, 3n) of states `y`."""
-        cos_t, sin_t, rt, _ = similarity_features(y[:, : 2 * self.nf], self.structure, self.alpha)
-        return np.hstack([cos_t, sin_t, rt])
+        """Shape features ``[cos theta, sin theta, rho_tilde]`` (K, 3n) of states `y`.
+
+        Computed `FEATURE_VALUES` values at a time, so their temporaries stay small.
+        """
+        n = self.system.n
+        out = np.empty((y.shape[0], 3 * n))
+        rows = max(1, FEATURE_VALUES // n)
+        for i in range(0, y.shape[0], rows):
+            w = y[i : i + rows, : 2 * self.nf]
+            cos_t, sin_t, rt, _ = similarity_features(w, self.structure, self.alpha)
+            out[i : i + rows, :n], out[i : i + rows, n : 2 * n] = cos_t, sin_t
+            out[i : i + rows, 2 * n :] = rt
+        return out
 
     def run(self, y0: np.ndarray, horizon: float, chunks: int = CHUNKS) -> Run:
         """Integrate `horizon` of tau in chunks, watching for collisions ahead.
