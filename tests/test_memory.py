@@ -96,3 +96,11 @@ def test_classify_does_not_compute_every_samples_shape():
     traj = simulate(FIG2B, manifold_state(FIG2B, seed=1), np.linspace(0.0, 40.0, 301))
     classify(traj)
     assert "_shape_controls" not in vars(traj)
+
+
+def test_the_bench_reads_the_peak_of_its_subprocess_alone():
+    from cbopt.bench.memory import peak_of
+
+    _, small = peak_of(("-c", "pass"))
+    _, big = peak_of(("-c", "import numpy as np; a = np.ones(25_000_000); a += 1"))
+    assert big - small == pytest.approx(200.0, abs=30.0)  # 25e6 doubles = 200 MB

@@ -1,8 +1,8 @@
 """Memory benchmarks: peak resident memory of whole runs, against budgets.
 
 Each row runs one request in a fresh subprocess and reads that process's peak
-resident set size from the operating system when it ends (``os.wait4``, so no
-other process counts); ``target`` is the budget in MB (10^6 bytes), ``met``
+resident set size from the operating system when it ends (through a small
+process in between, `WRAPPER`, so nothing else counts); ``target`` is the budget in MB (10^6 bytes), ``met``
 that the peak stays within it, ``cbopt_s`` the wall time of the run:
 
 - ``memory_long_run``: ``cbopt simulate`` of Fig 2b to t = 1e6 with the default
@@ -21,7 +21,6 @@ import math
 import os
 import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -73,38 +72,35 @@ def cases(quick: bool) -> tuple[MemoryCase, ...]:
     )
 
 
+WRAPPER = (
+    "import resource, subprocess, sys; "
+    "code = subprocess.call(sys.argv[1:], stdout=subprocess.DEVNULL); "
+    "print(code, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)"
+)
+"""Runs the request as its only child and prints its exit code and peak RSS (KiB).
+
+A small process in between: a child forked from the bench itself would count
+the bench's own size towards its peak."""
+
+
 def peak_of(argv: tuple[str, ...]) -> tuple[float, float]:
     """(wall seconds, peak resident MB) of ``python argv`` in a subprocess.
 
     Raises `BenchmarkError` when it fails or outlives `TIMEOUT_S`.
     """
     env = {**os.environ, "MPLBACKEND": "Agg"}
-    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
-        t0 = time.perf_counter()
-        proc = subprocess.Popen([sys.executable, *argv], stdout=out, stderr=err, env=env)
-        try:
-            _, status, usage = _wait(proc)
-        finally:
-            if proc.returncode is None and proc.poll() is None:
-                proc.kill()
-        seconds = time.perf_counter() - t0
-        if os.waitstatus_to_exitcode(status) != 0:
-            err.seek(0)
-            tail = " ".join(err.read().decode(errors="replace").strip().splitlines()[-2:])
-            raise BenchmarkError(f"{' '.join(argv[:3])} ... failed: {tail}")
-    return seconds, usage.ru_maxrss * 1024 / 1e6  # Linux reports kilobytes
-
-
-def _wait(proc: subprocess.Popen):
-    deadline = time.monotonic() + TIMEOUT_S
-    while True:
-        pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
-        if pid:
-            proc.returncode = os.waitstatus_to_exitcode(status)
-            return pid, status, usage
-        if time.monotonic() > deadline:
-            raise BenchmarkError(f"no result within {TIMEOUT_S:g} s")
-        time.sleep(0.05)
+    cmd = [sys.executable, "-S", "-c", WRAPPER, sys.executable, *argv]
+    t0 = time.perf_counter()
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        raise BenchmarkError(f"no result within {TIMEOUT_S:g} s") from None
+    seconds = time.perf_counter() - t0
+    code, kib = [*proc.stdout.split(), "1", "0"][:2]
+    if proc.returncode != 0 or code != "0":
+        tail = " ".join(proc.stderr.strip().splitlines()[-2:])
+        raise BenchmarkError(f"{' '.join(argv[:3])} ... failed: {tail}")
+    return seconds, int(kib) * 1024 / 1e6  # Linux reports KiB
 
 
 def bench_memory(case: MemoryCase) -> BenchResult:
