@@ -2,8 +2,9 @@
 
 Each row runs one request in a fresh subprocess and reads that process's peak
 resident set size from the operating system when it ends (through a small
-process in between, `WRAPPER`, so nothing else counts); ``target`` is the budget in MB (10^6 bytes), ``met``
-that the peak stays within it, ``cbopt_s`` the wall time of the run:
+process in between, `WRAPPER`, so nothing else counts); ``target`` is the
+budget in MB (10^6 bytes), ``met`` that the peak stays within it, ``cbopt_s``
+the wall time of the run:
 
 - ``memory_long_run``: ``cbopt simulate`` of Fig 2b to t = 1e6 with the default
   output (the run is screened for collisions on a much finer grid than it keeps),
