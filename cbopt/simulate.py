@@ -35,6 +35,7 @@ import numpy as np
 
 from ._integrators import call_integrator as call_integrator
 from ._integrators import integrator_for as integrator_for
+from ._limits import check_memory, run_bytes
 from ._method import BDF_MIN_AGENTS as BDF_MIN_AGENTS
 from ._method import METHODS as METHODS
 from ._method import MULTISTEP as MULTISTEP
@@ -55,6 +56,7 @@ from .sampling import (
     CHEAP_SUB,
     CHEAP_VALUES,
     OUTPUT_BUDGET,
+    KeptSamples,
     arc_lengths,
     refine_grid,
     safe_steps,
@@ -83,6 +85,8 @@ __all__ = [
     "simulate",
 ]
 
+CACHED_VALUES = 4_000_000
+"""Integrators with more output values than this are built for one call, not cached."""
 RESAMPLE_MAX = 4096
 """Most samples an unsafe output sample is re-sampled into before the careful path."""
 TIGHT_CHUNK = 100.0
@@ -168,6 +172,10 @@ def simulate(
         On malformed inputs or options (also settings given both in an
         `IntegratorMethod` and as keywords), before anything is integrated;
         for ``engine="heyoka"`` without heyoka installed.
+    TooLargeError
+        When the samples asked for cannot fit in memory (the message gives the
+        estimate, `cbopt._limits.run_bytes`), before anything is integrated,
+        whichever engine would run.
 
     Examples
     --------
@@ -182,6 +190,8 @@ def simulate(
     True
     """
     t, x0 = check_inputs(system, initial_state, timepts, collision_distance)
+    what = f"{t.size} samples of {system.n} agents"
+    check_memory(run_bytes(t.size, system.n), what, "ask for fewer output times")
     how = method_from(
         method,
         rtol=rtol,
@@ -240,7 +250,9 @@ class _Runner:
     def _call(
         self, x: np.ndarray, duration: float, grid: tuple[float, ...], out=None, screen=False
     ) -> np.ndarray:
-        f = integrator_for(self.structure, "fast", self.screen if screen else self.how, grid)
+        # an integrator keeps buffers the size of its whole output: cache only small ones
+        make = integrator_for if len(grid) * x.size <= CACHED_VALUES else integrator_for.__wrapped__
+        f = make(self.structure, "fast", self.screen if screen else self.how, grid)
         return call_integrator(f, x, np.append(self.p, duration), len(grid), out)
 
     def _rho_min(self, x: np.ndarray) -> tuple[float, int]:
@@ -258,15 +270,15 @@ class _Runner:
         """
         if self.how.name == "rk":
             return self._fixed_steps(x0, t)
-        xs, ts = [x0], [float(t[0])]
+        kept = KeptSamples(x0, t)  # only the user's samples outlive a chunk
         k, n_values = 0, x0.size
         while k < len(t) - 1:
             ahead = t[k : min(k + chunk, len(t) - 1) + 1]
-            rho_min = self._rho_min(xs[-1])[0]
+            rho_min = self._rho_min(kept.last)[0]
             # samples rho_min / 3 apart vouch by the first-order bound; half the safe
             # step apart by the second-order one (fewer when an arc hovers near d_c)
             dt = float(np.max(np.diff(ahead)))
-            second = 2.0 * dt / max(float(self._safe_steps(xs[-1][None])[0]), 1e-300)
+            second = 2.0 * dt / max(float(self._safe_steps(kept.last[None])[0]), 1e-300)
             second = 1 << math.ceil(math.log2(min(max(second, 1.0), 2.0**20)))  # few grids
             sub = max(1, min(subdivision(ahead, rho_min), second))
             # small systems: oversample more while it is nearly free, so a formation
@@ -278,13 +290,12 @@ class _Runner:
             # stiffening 1/rho: keep its chunks short there, so little is thrown away
             near = int(np.searchsorted(ahead, ahead[0] + TIGHT_CHUNK * (rho_min - self.d_c)))
             m = max(1, min(m, near - 1))
-            out, times, hit, failure = self._chunk(xs[-1], t[k : k + m + 1], sub)
-            xs.extend(out)
-            ts.extend(times)
+            out, times, hit, failure = self._chunk(kept.last, t[k : k + m + 1], sub)
+            kept.extend(out, times)
             if hit is not None or failure:
-                return xs, ts, hit, failure
+                return *kept.result(), hit, failure
             k += m
-        return xs, ts, None, None
+        return *kept.result(), None, None
 
     def _chunk(self, x0: np.ndarray, t: np.ndarray, sub: int):
         """Integrate on an oversampled grid, check it, refine unsafe intervals.
