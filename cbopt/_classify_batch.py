@@ -28,14 +28,14 @@ from . import _law as law
 from ._integrators import call_integrator, integrator_for
 from ._law import CASADI
 from ._shape_numeric import similarity_features
+from ._tau_run import CHUNKS, Continuation, Run
 from .classify import (
     CONTINUATION_METHOD,
     Outcome,
-    _before_continuation,
-    _Continuation,
-    _decide,
-    _Run,
+    before_continuation,
     classify,
+    decide,
+    final_shape,
 )
 from .compiled import compiled
 from .models import GraphStructure
@@ -43,8 +43,6 @@ from .trajectory import Trajectory
 
 STACK = 32
 """Runs per stacked continuation."""
-CHUNKS = 40
-"""Pieces of the first horizon, each checked for collisions ahead (as `classify`)."""
 BLOCK = 2048
 """Samples per call of the compiled feature kernels."""
 
@@ -169,23 +167,25 @@ def classify_many(
     """
     tols = {"shape_tol": shape_tol, "rate_tol": rate_tol, "periodic_tol": periodic_tol}
     out: list[Outcome | None] = [None] * len(trajs)
-    groups: dict[tuple, list[tuple[int, dict]]] = {}
+    groups: dict[tuple, list[tuple[int, dict, Continuation]]] = {}
     for i, traj in enumerate(trajs):
-        numbers, early = _before_continuation(traj, manifold_tol)
+        end = final_shape(traj)
+        numbers, early = before_continuation(traj, end, manifold_tol)
         if early is not None:
             out[i] = early
         else:
             key = (traj.graph, traj.stats.get("collision_distance", 1e-3))
-            groups.setdefault(key, []).append((i, numbers))
+            cont = Continuation(traj, CONTINUATION_METHOD, end)
+            groups.setdefault(key, []).append((i, numbers, cont))
     horizon = min(tau_horizon, tau_cap)
     for members in groups.values():
         for start in range(0, len(members), STACK):
             part = members[start : start + STACK]
-            runs = _stacked_first_horizon([trajs[i] for i, _ in part], horizon, engine)
-            for (i, numbers), run in zip(part, runs, strict=True):
+            runs = _stacked_first_horizon([cont for _, _, cont in part], horizon, engine)
+            for (i, numbers, _), run in zip(part, runs, strict=True):
                 if run is not None:
                     numbers.update(tau_horizon_cap_hit=False, tau_horizon=horizon)
-                    out[i] = _decide(run, numbers, **tols)
+                    out[i] = decide(run, numbers, **tols)
     return [
         o
         if o is not None
@@ -196,9 +196,8 @@ def classify_many(
     ]
 
 
-def _stacked_first_horizon(trajs, horizon: float, engine: str) -> list[_Run | None]:
-    """The first continuation of each run (`_Run`), None where `classify` must decide."""
-    conts = [_Continuation(t, CONTINUATION_METHOD) for t in trajs]
+def _stacked_first_horizon(conts, horizon: float, engine: str) -> list[Run | None]:
+    """Each run's first continuation `Run`, None where `classify` must decide."""
     first = conts[0]
     structure, cases = first.structure, len(conts)
     k = max(1, first.samples // CHUNKS)
@@ -267,26 +266,42 @@ def _clear(rt: np.ndarray, lam: np.ndarray, structure: GraphStructure, log_dc: f
     return finite & ~low
 
 
-def _summaries(conts, tau, y, features, last_heading) -> list[_Run]:
-    """`_Continuation._summarise` of every run, from its shape features (cases, K, 3n)."""
+def _summaries(conts, tau, y, features, last_heading) -> list[Run]:
+    """`Continuation.run`'s summary of every run, from its shape features (cases, K, 3n).
+
+    The same windows as `cbopt._tau_run.Continuation.run`: column-wise extremes
+    of the last quarter and the last half of the K samples; the periodicity
+    test reads the last half in one piece.
+    """
     first = conts[0]
     structure, nf = first.structure, first.nf
     refs = list(structure.references)
     comp = np.asarray(structure.component)
+    total = len(tau)
+    q, h = int(0.75 * total), total // 2
     runs = []
     for c, cont in enumerate(conts):
         end = y[c, -1, : 2 * nf].reshape(2, nf, order="F")
         _, lam_dot, om = cont.model.similarity_dynamics(end, cont.alpha)
         lam_arr, om_arr = np.asarray(lam_dot).ravel(), np.asarray(om).ravel()
         v = last_heading[c]
+        f = features[c]
         runs.append(
-            _Run(
-                tau,
+            Run(
                 y[c, -1:],  # the decision reads no more
-                features[c],
+                cont.features(y[c, :1])[0],  # the kernels leave the first half NaN
+                f[-1],
+                (f[q:].min(axis=0), f[q:].max(axis=0)),
+                (f[h:].min(axis=0), f[h:].max(axis=0)),
+                _one_piece(tau[h:], f[h:]),
                 float(np.max(np.abs(lam_arr)) * np.sign(lam_arr[0])),
                 float(om_arr[0]),
                 float(np.max(np.abs(v - v[refs][comp]))),
             )
         )
     return runs
+
+
+def _one_piece(tau: np.ndarray, f: np.ndarray):
+    """`Run.half_chunks` of a last half held in memory: one (tau, features) piece."""
+    return lambda: iter([(tau, f)])

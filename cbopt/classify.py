@@ -44,6 +44,17 @@ from .initial import state_from_similarity
 from .simulate import IntegratorMethod, Trajectory, simulate
 from .stability import stability
 
+__all__ = [
+    "CANDIDATE_AGENTS",
+    "CONTINUATION_METHOD",
+    "KINDS",
+    "Outcome",
+    "before_continuation",
+    "classify",
+    "decide",
+    "final_shape",
+]
+
 KINDS = ("rectilinear", "circling", "pure_shape", "periodic", "collision", "undetermined")
 
 
@@ -142,8 +153,8 @@ def classify(
     >>> classify(traj).kind
     'circling'
     """
-    end = _final_shape(traj)
-    numbers, early = _before_continuation(traj, end, manifold_tol)
+    end = final_shape(traj)
+    numbers, early = before_continuation(traj, end, manifold_tol)
     if early is not None:
         return early
     continuation = Continuation(traj, method, end)
@@ -156,7 +167,7 @@ def classify(
         numbers["tau_horizon"] = done
         if run.collided:
             return _collision_ahead(continuation, run, numbers)
-        verdict = _decide(run, numbers, shape_tol, rate_tol, periodic_tol)
+        verdict = decide(run, numbers, shape_tol, rate_tol, periodic_tol)
         if verdict is not None:
             return verdict
         w = run.w[-1]
@@ -171,7 +182,7 @@ def classify(
     return _unsettled(numbers, tau_cap)
 
 
-def _final_shape(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+def final_shape(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     """kappa and rho (each (n,)) of the run's last sample (not of every sample: memory)."""
     if traj.status != "success":
         return np.zeros(0), np.zeros(0)
@@ -182,7 +193,7 @@ def _final_shape(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     return kappa[0], rho[0]
 
 
-def _before_continuation(
+def before_continuation(
     traj: Trajectory, end: tuple[np.ndarray, np.ndarray], manifold_tol: float
 ) -> tuple[dict, Outcome | None]:
     """The numbers so far, and the outcome if the run decides it without continuing."""
@@ -382,7 +393,15 @@ def _candidate(e, system) -> _Candidate:
     return _Candidate(name, agents, np.cos(theta), np.sin(theta), rt, math.nan)
 
 
-def _decide(run: Run, numbers: dict, shape_tol: float, rate_tol: float, periodic_tol: float):
+def decide(
+    run: Run, numbers: dict, shape_tol: float, rate_tol: float, periodic_tol: float
+) -> Outcome | None:
+    """The outcome of one continuation horizon `run`, or None if it settles nothing yet.
+
+    Records ``shape_drift``, ``lambda_dot``, ``heading_spread`` and
+    ``turn_rate_tau`` in `numbers` (and the periodicity numbers of a periodic
+    run); the tolerances are `classify`'s.
+    """
     drift = run.drift()
     numbers.update(
         {

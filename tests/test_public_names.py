@@ -18,7 +18,7 @@ import pytest
 import cbopt
 
 ROOT = Path(cbopt.__file__).parent
-PENDING_ALL = {"cbopt.classify"}  # being split on another branch; gets __all__ there
+PENDING_ALL: set[str] = set()  # modules that get their __all__ on another branch
 
 
 def _dotted(path: Path) -> str:

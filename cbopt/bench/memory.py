@@ -29,6 +29,17 @@ from dataclasses import dataclass
 from .core import BenchmarkError, BenchResult, log_result
 from .latency import FIG2B
 
+__all__ = [
+    "LARGE_RUN",
+    "TIMEOUT_S",
+    "WRAPPER",
+    "MemoryCase",
+    "bench_memory",
+    "cases",
+    "peak_of",
+    "suite",
+]
+
 TIMEOUT_S = 3600.0
 LARGE_RUN = """
 import sys

@@ -23,6 +23,8 @@ from .runner import DEFAULT_RESULTS, study_folder
 from .spec import StudySpec
 from .store import Store
 
+__all__ = ["STAMP", "refresh_report", "report_inputs"]
+
 STAMP = "report.inputs.json"
 """File beside ``report.md`` holding the hash of the inputs it was built from."""
 
