@@ -11,7 +11,10 @@ time budget in seconds (``met``: median <= target):
   ``--plot`` and ``--animate`` (a 120-frame GIF), 4 s;
 - ``latency_stability_report_fig2b``: ``cbopt stability --report`` of Fig 2b, 2 s;
 - ``latency_stability_report_9agents``: the same for a 9-agent two-tier graph
-  (a 3-cycle, three agents pursuing it, three pursuing those), 4 s.
+  (a 3-cycle, three agents pursuing it, three pursuing those), 4 s;
+- ``latency_study_rerun``: ``cbopt study run studies/paper.toml`` when every
+  case is stored and the report is up to date (the untimed warm-up runs it
+  cold), 2 s.
 
 Baseline: the two rows that write a GIF also run the same command with cbopt
 0.6.0's GIF writer (`cbopt.plotting._gif060`), alternating with cbopt, in the full
@@ -44,6 +47,7 @@ FIG2B = ("--graph", "1>2,2>3,3>1,4>1")
 TWO_TIER = "1>2,2>3,3>1,4>1,5>2,6>3,7>4,8>5,9>6"
 TWO_TIER_ALPHA = "pi/3,pi/4,5*pi/12,pi/6,pi/5,pi/7,pi/8,pi/9,pi/10"
 TIMEOUT_S = 600.0
+PAPER_STUDY = str(Path(__file__).resolve().parents[2] / "studies" / "paper.toml")
 
 
 @dataclass(frozen=True)
@@ -105,6 +109,13 @@ CASES = (
         ("stability", "--graph", TWO_TIER, "--alpha", TWO_TIER_ALPHA, "--report", "{out}/r9.md"),
         4.0,
         9,
+        False,
+    ),
+    LatencyCase(
+        "latency_study_rerun",
+        ("study", "run", PAPER_STUDY, "--results", "{out}/results"),
+        2.0,
+        4,
         False,
     ),
 )
