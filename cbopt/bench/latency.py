@@ -46,6 +46,7 @@ from .core import BenchmarkError, BenchResult, log_result
 __all__ = [
     "CASES",
     "FIG2B",
+    "PAPER_STUDY",
     "TARGETS",
     "TIMEOUT_S",
     "TWO_TIER",
