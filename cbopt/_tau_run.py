@@ -2,8 +2,7 @@
 
 Private module. A run on the CB manifold is continued in similarity
 coordinates (``y = [vec(w); lambda]``, ``lambda = ln rho_ref`` per component) in
-`CHUNKS` integrator calls (more for large formations: the same samples, at most
-`FEATURE_VALUES` agents x samples at a time), and each chunk is reduced at once to what the
+`CHUNKS` integrator calls, and each chunk is reduced at once to what the
 classifier decides on: the shape features ``(cos theta, sin theta, rho_tilde)``
 of the first and last samples and their column-wise extremes over the last
 quarter and the last half. A feature's largest deviation from its final value
@@ -132,12 +131,6 @@ class Continuation:
         continuation as undetermined.
         """
         k = max(1, self.samples // chunks)
-        split = next(
-            m
-            for m in range(1, k + 1)
-            if (k % m == 0 and k // m * self.system.n <= FEATURE_VALUES) or m == k
-        )
-        k, chunks = k // split, chunks * split  # the same samples, fewer at a time
         total = k * chunks + 1
         quarter, half = _Window(int(0.75 * total)), _Window(total // 2)
         starts, kept, y = [y0], [], y0
