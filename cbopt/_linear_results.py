@@ -23,7 +23,7 @@ __all__ = ["AgentControllability", "Controllability", "DampingTable"]
 class DampingTable:
     """Natural frequency, damping ratio and time constant of every pole (read-only).
 
-    From `control.damp`: ``wn = |p|`` and ``zeta = -Re(p)/|p|`` (``nan`` for a pole
+    As `control.damp` defines them: ``wn = |p|`` and ``zeta = -Re(p)/|p|`` (``nan`` for a pole
     at 0); ``time_constant = -1/Re(p)`` in the table's time unit: > 0 for a
     decaying mode (its e-folding time), < 0 for a growing one, ``inf`` when
     ``Re(p) = 0``.

@@ -17,7 +17,6 @@ import sys
 from pathlib import Path
 
 from .._limits import short_text
-from ..study.errors import StudyError
 from ..study.registry import BUILTIN_TASK_NAMES
 from .common import count, output_folder, path_arg, print_json
 
@@ -27,6 +26,14 @@ __all__ = [
     "WORKERS_PER_CORE",
     "add_parser",
 ]
+
+
+def _study_error(message: str) -> Exception:
+    """A `cbopt.study.StudyError` (the study package is imported only by study commands)."""
+    from ..study.errors import StudyError
+
+    return StudyError(message)
+
 
 EXIT_FAILED_CASES = 1
 EXIT_INTERRUPTED = 130
@@ -100,11 +107,11 @@ def _load(args: argparse.Namespace):
     from ..study import load_study, study_folder
 
     if args.results.exists() and not args.results.is_dir():
-        raise StudyError(f"--results {args.results} is a file: give the results folder")
+        raise _study_error(f"--results {args.results} is a file: give the results folder")
     spec = load_study(args.file, tiny=args.tiny)
     folder = study_folder(spec, args.results)
     if folder.exists() and not folder.is_dir():
-        raise StudyError(f"{folder} is a file, not the study's results folder: move it away")
+        raise _study_error(f"{folder} is a file, not the study's results folder: move it away")
     return spec
 
 
@@ -120,7 +127,7 @@ def _stored(spec, args: argparse.Namespace) -> None:
     other = store_path(load_study(args.file, tiny=not args.tiny), args.results)
     if other.exists():
         hint += f" (results {'without' if args.tiny else 'with'} --tiny are at {other.parent})"
-    raise StudyError(f"no results at {path}: {hint}")
+    raise _study_error(f"no results at {path}: {hint}")
 
 
 def _check_executor(args: argparse.Namespace) -> None:
@@ -128,15 +135,15 @@ def _check_executor(args: argparse.Namespace) -> None:
     if args.scheduler is not None:
         m = _ADDRESS.fullmatch(args.scheduler.strip())
         if not m or not 1 <= int(m["port"]) <= 65535:
-            raise StudyError(
+            raise _study_error(
                 f"--scheduler {short_text(args.scheduler)} is not a Dask scheduler address: "
                 "write tcp://HOST:PORT, e.g. tcp://127.0.0.1:8786"
             )
         if args.executor not in (None, "dask"):
-            raise StudyError("--scheduler joins a Dask cluster: use it with --executor dask")
+            raise _study_error("--scheduler joins a Dask cluster: use it with --executor dask")
     cores = os.cpu_count() or 1
     if args.workers is not None and not args.scheduler and args.workers > WORKERS_PER_CORE * cores:
-        raise StudyError(
+        raise _study_error(
             f"--workers {args.workers}: this machine has {cores} cores, give at most "
             f"{WORKERS_PER_CORE * cores} worker processes"
         )
@@ -144,7 +151,8 @@ def _check_executor(args: argparse.Namespace) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..study import plan_study, run_study, write_report
+    from ..study import plan_study, run_study
+    from ..study.report_cache import refresh_report
 
     _check_executor(args)
     spec = _load(args)
@@ -162,7 +170,8 @@ def _run(args: argparse.Namespace) -> int:
     )
     out = summary.as_dict()
     if not summary.interrupted:
-        out["report"] = str(write_report(spec, args.results))
+        path, rebuilt = refresh_report(spec, args.results)
+        out |= {"report": str(path), "report_rebuilt": rebuilt}
     if args.json:
         print_json(out)
     else:
@@ -175,8 +184,10 @@ def _run(args: argparse.Namespace) -> int:
             f"({summary.elapsed:.1f} s, {summary.rate:.1f} cases/s, {summary.executor} "
             f"x{summary.workers})"
         )
-        if "report" in out:
+        if "report" in out and out["report_rebuilt"]:
             print(f"report: {out['report']}")
+        elif "report" in out:
+            print(f"report up to date: {out['report']} (no case, study file or cbopt changed)")
     if summary.interrupted:
         print(
             f"cbopt: interrupted: {summary.done} of {summary.planned} cases done and saved "
@@ -218,11 +229,11 @@ def _status(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from ..study import write_report
+    from ..study.report_cache import refresh_report
 
     spec = _load(args)
     _stored(spec, args)
-    path = write_report(spec, args.results)
+    path, _ = refresh_report(spec, args.results, force=True)
     if args.json:
         print_json({"report": str(path)})
     else:
