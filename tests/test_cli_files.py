@@ -81,6 +81,7 @@ def _write(tmp_path, kind):
 def test_initial_reproduces_a_python_run_bit_for_bit(capsys, tmp_path, kind):
     save = tmp_path / "run.npz"
     argv = ["--graph", FIG2, "--alpha", FIG2B, "--t-final", "5", "--samples", "51"]
+    argv += ["--engine", "cvodes"]  # the library's default engine
     run_json(capsys, "simulate", *argv, "--initial", _write(tmp_path, kind), "--save", save)
     system = cb_system(FIG2, [math.pi / 3, math.pi / 4, 5 * math.pi / 12, math.pi / 6])
     x0 = np.array(list(X0.values()))

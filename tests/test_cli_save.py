@@ -24,6 +24,7 @@ FIG2 = "1>2,2>3,3>1,4>1"
 FIG2B = "pi/3,pi/4,5*pi/12,pi/6"
 EVENTS = ["4:lose 4", "6:join 5>1 alpha=0.3"]
 ARGV = ["simulate", "--graph", FIG2, "--alpha", FIG2B, "--t-final", "10", "--samples", "101"]
+ARGV += ["--engine", "cvodes"]  # the library's default engine, as `reference` runs
 ARGV += [x for e in EVENTS for x in ("--event", e)]
 
 

@@ -71,24 +71,7 @@ def add_parser(sub) -> None:
         help="explicit start instead of --start: .csv with columns agent,x,y,phi, .json "
         '{"label": [x, y, phi]} or .npy (n, 3) in graph order',
     )
-    p.add_argument("--method", choices=("cvodes", "rk"), default="cvodes")
-    p.add_argument(
-        "--engine",
-        choices=("auto", "cvodes", "heyoka"),
-        default="auto",
-        help="integrating library: heyoka when installed for small systems (auto, default), "
-        "CVODES, or heyoka",
-    )
-    p.add_argument("--rtol", type=number(), default=1e-8, help="relative tolerance (default 1e-8)")
-    p.add_argument(
-        "--atol", type=number(), default=1e-10, help="absolute tolerance (default 1e-10)"
-    )
-    p.add_argument(
-        "--collision-distance",
-        type=number(0.0, open_lo=True),
-        default=1e-3,
-        help="an arc this short is a collision (default 1e-3)",
-    )
+    _add_integration_args(p)
     p.add_argument(
         "--event",
         action="append",
@@ -121,6 +104,33 @@ def add_parser(sub) -> None:
         "integrated; final_heading: phi wrapped to (-pi, pi])",
     )
     p.set_defaults(run=_run_simulate)
+
+
+def _add_integration_args(p) -> None:
+    """How `cbopt simulate` integrates: method, engine, tolerances, collision distance."""
+    p.add_argument(
+        "--method",
+        choices=("cvodes", "rk"),
+        default="cvodes",
+        help="adaptive CVODES (default) or fixed-step RK4",
+    )
+    p.add_argument(
+        "--engine",
+        choices=("auto", "cvodes", "heyoka"),
+        default="auto",
+        help="integrating library: heyoka when installed for small systems (auto, default), "
+        "CVODES, or heyoka",
+    )
+    p.add_argument("--rtol", type=number(), default=1e-8, help="relative tolerance (default 1e-8)")
+    p.add_argument(
+        "--atol", type=number(), default=1e-10, help="absolute tolerance (default 1e-10)"
+    )
+    p.add_argument(
+        "--collision-distance",
+        type=number(0.0, open_lo=True),
+        default=1e-3,
+        help="an arc this short is a collision (default 1e-3)",
+    )
 
 
 def _time_window(text: str) -> tuple[float, float]:
