@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ._results import freeze_arrays
 from .equilibria import Equilibrium, circling, pure_shape, rectilinear
 from .errors import ParameterError
 from .graph import Label
@@ -85,6 +86,9 @@ class AlphaLocus:
     eigenvalues: np.ndarray
     agent_eigenvalues: np.ndarray
     events: tuple[Event, ...]
+
+    def __post_init__(self) -> None:
+        freeze_arrays(self, "alphas", "exists", "max_real", "eigenvalues", "agent_eigenvalues")
 
     def as_dict(self) -> dict:
         """JSON form (eigenvalues as [re, im] pairs, null where absent)."""

@@ -34,3 +34,28 @@ def test_demo_result_succeeds_only_on_the_expected_outcome(kind):
     else:
         assert result.message.startswith("expected circling, got rectilinear")
     assert isinstance(scenario, Scenario) and math.isfinite(scenario.alpha[0])
+
+
+def test_run_summary_speaks_the_vocabulary(tmp_path):
+    from cbopt.study import load_study, run_study
+
+    study = tmp_path / "s.toml"
+    study.write_text(
+        'name = "s"\ntask = "equilibria"\n[fixed]\ngraph = "1>2,2>1"\n'
+        '[sweep.grid]\nalpha = [[1.0, 2.0], [1.2, 2.2]]\n'
+    )
+    summary = run_study(load_study(study), results=tmp_path, executor="serial", progress=False)
+    assert summary.success and summary.message.startswith(f"{summary.planned}/")
+    assert summary.stats["done"] == summary.done
+    with pytest.raises(TypeError):
+        summary.stats["done"] = 0
+
+
+def test_alpha_locus_arrays_are_read_only():
+    from cbopt import cb_system
+    from cbopt.continuation import sweep_alpha
+
+    locus = sweep_alpha(
+        cb_system("1>2,2>3,3>1,4>1", [1.0, 0.8, 1.3, 0.5]), 4, np.linspace(0.1, 1, 5)
+    )
+    assert not locus.max_real.flags.writeable and not locus.alphas.flags.writeable

@@ -20,9 +20,11 @@ import sys
 import time
 import uuid
 from collections import deque
+from collections.abc import Mapping
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 
 from ..engines import resolve
 from . import manifest
@@ -105,6 +107,22 @@ class RunSummary:
     def rate(self) -> float:
         """Cases per second of this run."""
         return self.ran / self.elapsed if self.elapsed > 0 else 0.0
+
+    @property
+    def success(self) -> bool:
+        """Whether every planned case is done: none failed, none pending, not interrupted."""
+        return not self.interrupted and self.failed == 0 and self.pending == 0
+
+    @property
+    def message(self) -> str:
+        """One line: what is done, failed and pending (and whether the run was stopped)."""
+        text = f"{self.done}/{self.planned} done, {self.failed} failed, {self.pending} pending"
+        return text + (" (interrupted)" if self.interrupted else "")
+
+    @property
+    def stats(self) -> Mapping[str, object]:
+        """The summary's fields and ``rate`` (read-only)."""
+        return MappingProxyType(self.as_dict())
 
     def as_dict(self) -> dict:
         """JSON-ready form (with ``rate``)."""
