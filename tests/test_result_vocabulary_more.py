@@ -42,7 +42,7 @@ def test_run_summary_speaks_the_vocabulary(tmp_path):
     study = tmp_path / "s.toml"
     study.write_text(
         'name = "s"\ntask = "equilibria"\n[fixed]\ngraph = "1>2,2>1"\n'
-        '[sweep.grid]\nalpha = [[1.0, 2.0], [1.2, 2.2]]\n'
+        "[sweep.grid]\nalpha = [[1.0, 2.0], [1.2, 2.2]]\n"
     )
     summary = run_study(load_study(study), results=tmp_path, executor="serial", progress=False)
     assert summary.success and summary.message.startswith(f"{summary.planned}/")
