@@ -40,6 +40,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ._limits import check_memory, run_bytes
 from .engines import resolve
 from .errors import SimulationError
 from .graph import PursuitGraph
@@ -63,6 +64,7 @@ __all__ = [
     "MAX_SUB",
     "STACK_MAX_STEPS",
     "BatchResult",
+    "batch_bytes",
     "simulate_batch",
     "stacked_graph",
 ]
@@ -144,6 +146,25 @@ def _initial_states(initial_states, n: int) -> np.ndarray:
             f"got {np.shape(initial_states)}"
         )
     return x0
+
+
+def batch_bytes(cases: int, samples: int, agents: int, max_stack: int) -> float:
+    """Estimated peak memory (bytes) of `simulate_batch`: every case's states, one stack's run.
+
+    Examples
+    --------
+    >>> from cbopt._limits import format_bytes
+    >>> format_bytes(batch_bytes(10_000, 101, 4, 250))
+    '139.4 MiB'
+    """
+    states = float(cases) * samples * 24 * agents
+    return states + run_bytes(samples, agents * min(cases, max_stack))
+
+
+def _check_batch_memory(cases: int, samples: int, agents: int, max_stack: int) -> None:
+    """`TooLargeError` before any work when `batch_bytes` exceed the memory budget."""
+    what = f"{cases} cases of {samples} samples of {agents} agents"
+    check_memory(batch_bytes(cases, samples, agents, max_stack), what, "ask for fewer cases")
 
 
 def simulate_batch(
@@ -247,6 +268,7 @@ def simulate_batch(
         raise SimulationError(f"simulate_batch stacks cases for CVODES only, got {how.name!r}")
     _check_cases(system.graph, x0, mu_c, collision_distance)
     how.check(mu_c.reshape(-1), t)
+    _check_batch_memory(cases, t.size, n, max_stack)
     used = resolve(engine, n, how.name)
     settings = _Settings(how.for_agents(n), float(collision_distance), chunk, max_stack, used)
     groups = np.array_split(np.arange(cases), min(cases, workers))
