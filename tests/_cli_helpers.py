@@ -16,7 +16,10 @@ def run(capsys, *argv):
     except SystemExit as exc:  # argparse: --help, usage errors
         code = 0 if exc.code is None else exc.code
     except Exception as exc:
-        pytest.fail(f"`cbopt {shlex.join(argv)}` raised {type(exc).__name__}: {exc}")
+        pytest.fail(
+            f"`cbopt {shlex.join(argv)}` raised {type(exc).__name__}: {exc} "
+            "(bad input must exit 2 with a one-line message, no traceback)"
+        )
     out, err = capsys.readouterr()
     return code, out, err
 

@@ -14,7 +14,6 @@ import json
 import math
 import os
 import re
-import shlex
 import shutil
 import subprocess
 import sys
@@ -22,12 +21,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _cli_helpers import run
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
 from cbopt import cb_system, manifold_state
-from cbopt.cli import main
 
 PI = math.pi
 FIG2 = "1>2,2>3,3>1,4>1"
@@ -49,22 +48,6 @@ HYPO = settings(
 
 
 # --- helpers -----------------------------------------------------------------------------
-
-
-def run(capsys, *argv):
-    """Run ``cbopt argv`` in-process; return (exit code, stdout, stderr)."""
-    argv = [str(a) for a in argv]
-    try:
-        code = main(argv)
-    except SystemExit as exc:  # argparse: --help, usage errors
-        code = 0 if exc.code is None else exc.code
-    except Exception as exc:
-        pytest.fail(
-            f"`cbopt {shlex.join(argv)}` raised {type(exc).__name__}: {exc} "
-            "(bad input must exit 2 with a one-line message, no traceback)"
-        )
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def run_json(capsys, *argv):

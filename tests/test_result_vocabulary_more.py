@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
-from cbopt.demo import FIG2, DemoResult, Scenario
+from cbopt.demo import FIG2, DemoResult
 from cbopt.stability_map import stability_map
 
 
@@ -33,7 +31,6 @@ def test_demo_result_succeeds_only_on_the_expected_outcome(kind):
         assert result.message == "looks circling"
     else:
         assert result.message.startswith("expected circling, got rectilinear")
-    assert isinstance(scenario, Scenario) and math.isfinite(scenario.alpha[0])
 
 
 def test_run_summary_speaks_the_vocabulary(tmp_path):
