@@ -29,6 +29,8 @@ CHUNKS = 40
 """Integrator calls per continuation horizon."""
 FEATURE_VALUES = 1_000_000
 """Agents x samples whose features are computed at once."""
+RT_FLOOR = 1e-5
+"""Smallest arc relative to its reference (``rho_tilde``) before the continuation stops."""
 KEEP_BYTES = 128 * 2**20
 """Most bytes of last-half features kept in memory for the periodicity test."""
 
@@ -150,7 +152,7 @@ class Continuation:
                 return self._collision(y, closest[1], horizon / chunks * c, horizon / chunks, real)
             rt, log_rho = self.lengths(seg)
             arc = int(np.unravel_index(np.argmin(rt), rt.shape)[1])
-            if log_rho.min() <= self.log_dc or rt.min() < 1e-5:
+            if log_rho.min() <= self.log_dc or rt.min() < RT_FLOOR:
                 real = bool(log_rho.min() <= self.log_dc)
                 return self._collision(seg[-1], arc, horizon / chunks * c, horizon / chunks, real)
             closest = min(closest, (float(rt.min()), arc), key=lambda x: x[0])

@@ -116,7 +116,7 @@ def test_classify_many_gives_each_run_its_classify_outcome(compiled, engine, mon
     from cbopt._classify_batch import classify_many
 
     if not compiled:
-        monkeypatch.setattr(stacked, "feature_kernels", lambda structure: None)
+        monkeypatch.setattr(stacked, "feature_kernels", lambda structure, block=0: None)
 
     from _helpers import FIG2, FIG2_GRAPH
 

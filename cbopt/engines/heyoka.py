@@ -6,8 +6,11 @@ so numpy does the elementwise arithmetic and fancy indexing the gather). The
 state layout is `cbopt.models`' (agent i at ``x[3i:3i+3]`` = x, y, heading).
 Runtime parameters ``par = [cos alpha; sin alpha; mu; d_c^2]`` (batch: then
 ``alive``), so one compiled integrator serves every bearing, gain and
-collision distance of a graph structure. Always compact mode (without it the
-compile time explodes with n).
+collision distance of a graph structure. Compact mode, except the batch
+integrator of at most `FULL_CODE_AGENTS` agents (the study path): there
+heyoka's straight-line code runs a case 1.8x faster (Fig 2b), for a compile
+of about a second that heyoka's on-disk cache keeps; without compact mode the
+compile time explodes with n (minutes at 50 agents).
 
 Collisions are terminal events ``rho_i^2 - d_c^2`` (one per arc, direction
 negative): the exact time an arc's length reaches ``d_c``. A run's outcome is
@@ -44,6 +47,7 @@ from . import import_heyoka
 
 __all__ = [
     "CACHE_SIZE",
+    "FULL_CODE_AGENTS",
     "TOL_FACTOR",
     "TOL_MIN",
     "BatchIntegrator",
@@ -67,6 +71,8 @@ TOL_FACTOR = 1e-4
 TOL_MIN = 1e-15
 CACHE_SIZE = 16
 """Integrators a `HeyokaCache` keeps (least recently used go first)."""
+FULL_CODE_AGENTS = 4
+"""Batch integrators of at most this many agents are compiled without compact mode."""
 
 
 def heyoka_tol(rtol: float) -> float:
@@ -238,7 +244,7 @@ class HeyokaCache:
             _placeholder(n, size),
             pars=np.zeros((3 * n + 2, size)),
             tol=tol,
-            compact_mode=True,
+            compact_mode=n > FULL_CODE_AGENTS,
             t_events=t_events,
         )
         return BatchIntegrator(ta, log)

@@ -104,6 +104,7 @@ def plan_study(spec: StudySpec) -> Plan:
     cases: list[Case] = []
     duplicates = []
     graphs: dict[str, PursuitGraph] = {}
+    memo: dict = {}  # per-agent values of the fixed table, evaluated once
     with spec.located():
         check_size(spec)
         for part in spec.parts:
@@ -111,7 +112,7 @@ def plan_study(spec: StudySpec) -> Plan:
             seen: set[str] = set()
             dropped = 0
             for row in part.sweep.rows():
-                params = resolve(part, row, graphs)
+                params = resolve(part, row, graphs, memo)
                 _check_simulation(part, params)
                 cid = case_id(part.task.name, part.task.version, params)
                 if cid in seen:
@@ -220,8 +221,17 @@ def _check_simulation(part: PartSpec, params: dict) -> None:
         raise StudyError(f"{where}: a case with mu up to {max(mu):g}: {exc}") from None
 
 
-def resolve(part: PartSpec, row: Row, graphs: dict[str, PursuitGraph] | None = None) -> dict:
-    """The resolved, flat parameters of one sweep row of `part`."""
+def resolve(
+    part: PartSpec,
+    row: Row,
+    graphs: dict[str, PursuitGraph] | None = None,
+    memo: dict | None = None,
+) -> dict:
+    """The resolved, flat parameters of one sweep row of `part`.
+
+    `graphs` and `memo` are caches a planner keeps across the rows of a part
+    (parsed graphs; evaluated per-agent values of the fixed table).
+    """
     task = part.task
     layers = (dict(part.fixed), dict(row))
     prefix = "fixed" if part.name == "main" else f"parts.{part.name}.fixed"
@@ -239,7 +249,7 @@ def resolve(part: PartSpec, row: Row, graphs: dict[str, PursuitGraph] | None = N
         out["graph"] = graph.to_string()
         for name, param in task.all_params().items():
             if param.kind in VECTOR_KINDS:  # alpha, mu and any per-agent task parameter
-                values = _per_agent(name, param, layers, labels, variables, prefix)
+                values = _per_agent(name, param, layers, labels, variables, prefix, memo)
                 out.update({f"{name}.{lab}": values[lab] for lab in labels})
     for name, param in task.params:
         if param.kind not in VECTOR_KINDS:
@@ -274,7 +284,9 @@ def _graph(value: Value | None, prefix: str, graphs) -> PursuitGraph:
     return graph
 
 
-def _per_agent(name: str, param: Param, layers, labels, variables, prefix: str) -> dict:
+def _per_agent(
+    name: str, param: Param, layers, labels, variables, prefix: str, memo: dict | None = None
+) -> dict:
     """Each agent's value: the layers' per-agent values and entries, later ones winning.
 
     Agents without a value take the parameter's default (``mu``: 1); ``alpha``
@@ -285,7 +297,7 @@ def _per_agent(name: str, param: Param, layers, labels, variables, prefix: str) 
     for layer in layers:
         base = layer.get(name)
         if base is not None:
-            got.update(_agents(base, labels, entry, variables, name))  # type: ignore[arg-type]
+            got.update(_memo_agents(memo, base, labels, entry, variables, name))
         entries = {k[len(name) + 1 :]: v for k, v in layer.items() if k.startswith(name + ".")}
         if entries:
             got.update(_agents(PerAgent(entries, prefix, entries), labels, entry, variables, name))
@@ -298,6 +310,16 @@ def _per_agent(name: str, param: Param, layers, labels, variables, prefix: str) 
                 f"{prefix}: {exc}: give {name} in [fixed] or {name}.{first} in the sweep"
             ) from None
     return {lab: got.get(lab, param.default) for lab in labels}
+
+
+def _memo_agents(memo: dict | None, value, labels, entry: Param, variables, name: str) -> dict:
+    """`_agents`, evaluated once per value, labels and variables when a `memo` is kept."""
+    if memo is None:
+        return _agents(value, labels, entry, variables, name)
+    key = (id(value), labels, name, tuple(sorted(variables.items())))
+    if key not in memo:
+        memo[key] = (value, _agents(value, labels, entry, variables, name))  # value kept: its id
+    return memo[key][1]
 
 
 def _agents(value: PerAgent, labels, entry: Param, variables, name: str) -> dict:

@@ -23,13 +23,22 @@ __all__ = [
 ]
 
 
+_PLAIN = frozenset({str, int, bool, type(None)})
+"""Types that are JSON as they are (the common case, checked first)."""
+
+
 def to_jsonable(obj):
     """Plain JSON types: numpy scalars and arrays unwrapped, tuples as lists.
 
     Dictionary keys become strings; non-finite floats (``inf``, ``nan``) become
     ``None`` so the JSON is standard.
     """
-    if isinstance(obj, Mapping):
+    kind = type(obj)
+    if kind is float:
+        return obj if math.isfinite(obj) else None
+    if kind in _PLAIN:
+        return obj
+    if kind is dict or isinstance(obj, Mapping):
         return {str(k): to_jsonable(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
         return [to_jsonable(v) for v in obj]

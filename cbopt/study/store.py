@@ -406,14 +406,17 @@ class Store:
         As `record` for each, all or none: a run killed while it writes loses
         the whole batch (its cases are run again), never half of it.
         """
+        rows = [
+            (r.id, task, params, r.status, r.result, r.error, r.traceback, *_timing(r))
+            for r, task, params in results
+        ]
         with self._write() as conn:
-            for r, task, params_json in results:
-                values = (r.id, task, params_json, r.status, r.result, r.error, r.traceback)
-                conn.execute(_UPSERT, (*values, r.elapsed, r.worker, r.finished_at))
-                if self.owner is not None:
-                    conn.execute(
-                        "DELETE FROM claims WHERE id = ? AND owner = ?", (r.id, self.owner.token)
-                    )
+            conn.executemany(_UPSERT, rows)
+            if self.owner is not None:
+                token = self.owner.token
+                conn.executemany(
+                    "DELETE FROM claims WHERE id = ? AND owner = ?", [(r[0], token) for r in rows]
+                )
 
     def rows(self, ids: Iterable[str] | None = None) -> Iterator[StoredCase]:
         """Stored rows (all, or those of `ids` that exist)."""
@@ -437,3 +440,8 @@ class Store:
             return 0
         with _guard(self.path):
             return int(self._conn.execute("SELECT COUNT(*) FROM cases").fetchone()[0])
+
+
+def _timing(r: CaseResult) -> tuple:
+    """The last columns of a stored case: elapsed seconds, worker, finish time."""
+    return (r.elapsed, r.worker, r.finished_at)

@@ -232,11 +232,14 @@ def simulate_result(traj, params: Mapping[str, object], outcome=None) -> dict:
     `outcome`: the run's `cbopt.classify.classify` outcome, if already known.
     """
     from ..classify import classify
+    from ..sampling import arc_lengths_squared
 
     if not params["classify"]:
         outcome = None
     elif outcome is None:
         outcome = classify(traj)
+    last = traj.states[-1:].reshape(1, -1)  # flat (1, 3n)
+    rho_end = np.sqrt(arc_lengths_squared(last, np.asarray(traj.graph.targets))[0])
     return {
         "outcome": outcome.kind if outcome else None,
         "outcome_message": outcome.message if outcome else "",
@@ -244,8 +247,8 @@ def simulate_result(traj, params: Mapping[str, object], outcome=None) -> dict:
         "message": traj.message,
         "t_end": traj.t_final,
         "collision": traj.collision.as_dict() if traj.collision else None,
-        "rho_min": float(traj.rho[-1].min()),
-        "rho_max": float(traj.rho[-1].max()),
+        "rho_min": float(rho_end.min()),
+        "rho_max": float(rho_end.max()),
         "numbers": dict(outcome.numbers) if outcome else {},
     }
 
