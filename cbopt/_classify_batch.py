@@ -41,6 +41,7 @@ from ._integrators import call_integrator, integrator_for
 from ._law import CASADI
 from ._shape_numeric import similarity_features
 from ._tau_run import CHUNKS, RT_FLOOR, Continuation, Run
+from ._threads import per_thread_cache
 from .classify import (
     CONTINUATION_METHOD,
     Outcome,
@@ -295,20 +296,25 @@ def _mapped_cvodes(conts, tau: np.ndarray, k: int):
     grid = tuple(np.linspace(0.0, 1.0, k + 1)[1:].tolist())
     # classify's own integrator, mapped: every run is its own CVODES solve, so a
     # run's continuation does not depend on the runs it is evaluated with
-    f = integrator_for(structure, "similarity", CONTINUATION_METHOD, grid).map(STACK)
-    pad = np.minimum(np.arange(STACK), cases - 1)  # slots past the runs copy the last one
-    y = np.ascontiguousarray(np.stack([c.start for c in conts])[pad])
-    p = np.stack([np.append(c.alpha, horizon / CHUNKS) for c in conts])[pad]
+    f = _mapped_integrator(structure, grid, cases)
+    y = np.ascontiguousarray(np.stack([c.start for c in conts]))
+    p = np.stack([np.append(c.alpha, horizon / CHUNKS) for c in conts])
     y_all = np.empty((cases, len(tau), y.shape[1]))
-    y_all[:, 0] = y[:cases]
+    y_all[:, 0] = y
     for j in range(CHUNKS):
         try:
-            seg = call_integrator(f, y, p, k, out=np.empty((STACK, k, y.shape[1])))
+            seg = call_integrator(f, y, p, k, out=np.empty((cases, k, y.shape[1])))
         except RuntimeError:
             return None, None
-        y_all[:, 1 + j * k : 1 + (j + 1) * k] = seg[:cases]
+        y_all[:, 1 + j * k : 1 + (j + 1) * k] = seg
         y = np.ascontiguousarray(seg[:, -1])
     return y_all, np.ones(cases, bool)
+
+
+@per_thread_cache(maxsize=64)  # solvers: one copy per thread (cbopt._threads)
+def _mapped_integrator(structure: GraphStructure, grid: tuple, runs: int) -> ca.Function:
+    """`classify`'s continuation integrator mapped over `runs` runs (one solve each)."""
+    return integrator_for(structure, "similarity", CONTINUATION_METHOD, grid).map(runs)
 
 
 def _resolved(conts, y_end: np.ndarray, step: float) -> np.ndarray:

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ._paper_text import NOT_IN_PAPER
-from .demo import FIG2, run_scenario
+from .demo import FIG2, run_scenarios
 from .system import cb_system
 
 if TYPE_CHECKING:
@@ -29,8 +29,8 @@ def paper_figures(folder: Path | str, seed: int = 0) -> list[Path]:
     folder = Path(folder)
     files = []
     shown = []
-    for sc in FIG2:
-        r = run_scenario(sc, seed=seed)
+    for r in run_scenarios([(sc, seed) for sc in FIG2]):
+        sc = r.scenario
         traj = r.trajectory.window(0.0, 60.0)
         shown.append(traj)
         files.append(

@@ -205,6 +205,8 @@ def wrap(angle):
         raise ParameterError(f"cannot wrap a boolean ({angle!r}); give an angle in radians")
     if isinstance(angle, int | float) and not isinstance(angle, np.generic):
         return _wrap_float(float(angle))
+    if isinstance(angle, np.floating):  # a NumPy scalar: the same arithmetic, without an array
+        return np.float64(_wrap_float(float(angle)))
     array = np.asarray(angle)
     if array.dtype.kind not in "iuf":
         raise ParameterError(f"cannot wrap {type(angle).__name__} of dtype {array.dtype}")

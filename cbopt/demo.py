@@ -8,7 +8,7 @@ the outcome each panel illustrates (docs: theory, 'Equilibria').
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +24,7 @@ __all__ = [
     "DemoResult",
     "Scenario",
     "run_scenario",
+    "run_scenarios",
 ]
 
 PI = math.pi
@@ -111,7 +112,31 @@ class DemoResult:
 
 def run_scenario(scenario: Scenario, seed: int = 0, t_final: float = 200.0) -> DemoResult:
     """Simulate one scenario from a seeded generic random start and classify it."""
+    traj = _simulate(scenario, seed, t_final)
+    return DemoResult(scenario, seed, traj, classify(traj))
+
+
+def run_scenarios(runs: Sequence[tuple[Scenario, int]], t_final: float = 200.0) -> list[DemoResult]:
+    """`run_scenario` of every ``(scenario, seed)``, the runs classified together.
+
+    The runs and their continuations are integrated by heyoka when it is
+    installed (``engine="auto"``, as in studies), and classified together
+    (`cbopt._classify_batch.classify_many`): each run gets the kind `classify`
+    gives it.
+    """
+    from ._classify_batch import classify_many
+    from .engines import resolve
+
+    engine = resolve("auto", 4)
+    trajs = [_simulate(sc, seed, t_final, engine) for sc, seed in runs]
+    outcomes = classify_many(trajs, engine=engine)
+    return [
+        DemoResult(sc, seed, traj, outcome)
+        for (sc, seed), traj, outcome in zip(runs, trajs, outcomes, strict=True)
+    ]
+
+
+def _simulate(scenario: Scenario, seed: int, t_final: float, engine: str = "cvodes") -> Trajectory:
     system = scenario.system
     timepts = np.linspace(0.0, t_final, round(10 * t_final) + 1)
-    traj = simulate(system, random_state(system.graph, seed=seed), timepts)
-    return DemoResult(scenario, seed, traj, classify(traj))
+    return simulate(system, random_state(system.graph, seed=seed), timepts, engine=engine)

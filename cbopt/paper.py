@@ -22,7 +22,7 @@ from ._paper_text import FIG2A_CORRECTION, HOLDS_AS_PRINTED, STATEMENTS
 from ._results import brief, read_only
 from .angles import wrap
 from .classify import classify
-from .demo import FIG2, FIG2_GRAPH, run_scenario
+from .demo import FIG2, FIG2_GRAPH, run_scenarios
 from .equilibria import circling, equilibria, pure_shape, rectilinear
 from .initial import manifold_state, state_from_shape
 from .models import model_for
@@ -120,8 +120,9 @@ def _pi_text(rad: float) -> str:
 def claim_fig2() -> list[Claim]:
     """Fig 2 a-d: outcomes from ten seeded generic random starts each."""
     out = []
+    results = run_scenarios([(sc, s) for sc in FIG2 for s in range(10)])
     for sc in FIG2:
-        kinds = [run_scenario(sc, seed=s).outcome.kind for s in range(10)]
+        kinds = [r.outcome.kind for r in results if r.scenario is sc]
         hits = sum(k == sc.expected for k in kinds)
         collisions = sum(k == "collision" for k in kinds)
         alpha = ", ".join(_pi_text(a) for a in sc.alpha)

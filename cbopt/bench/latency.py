@@ -12,6 +12,8 @@ time budget in seconds (``met``: median <= target):
 - ``latency_stability_report_fig2b``: ``cbopt stability --report`` of Fig 2b, 2 s;
 - ``latency_stability_report_9agents``: the same for a 9-agent two-tier graph
   (a 3-cycle, three agents pursuing it, three pursuing those), 4 s;
+- ``latency_study_cold``: ``cbopt study run studies/paper.toml`` into a new
+  results folder each run (every case and the whole report), 8 s;
 - ``latency_study_rerun``: ``cbopt study run studies/paper.toml`` when every
   case is stored and the report is up to date (the untimed warm-up runs it
   cold), 2 s.
@@ -80,6 +82,8 @@ class LatencyCase:
         Agents.
     gif : bool
         The command writes a GIF (so the 0.6.0 writer is its baseline).
+    fresh : bool
+        Every run gets a new output folder (else all runs share one).
     """
 
     name: str
@@ -87,6 +91,7 @@ class LatencyCase:
     target_s: float
     n: int
     gif: bool
+    fresh: bool = False
 
 
 CASES = (
@@ -124,6 +129,14 @@ CASES = (
         4.0,
         9,
         False,
+    ),
+    LatencyCase(
+        "latency_study_cold",
+        ("study", "run", PAPER_STUDY, "--results", "{out}/results"),
+        8.0,
+        4,
+        False,
+        fresh=True,
     ),
     LatencyCase(
         "latency_study_rerun",
@@ -172,12 +185,16 @@ def bench_latency(case: LatencyCase, repeats: int, baseline: bool, progress: boo
     cpu: dict[bool, list[float]] = {side: [] for side in sides}
     load = [os.getloadavg()[0]]
     with tempfile.TemporaryDirectory(prefix="cbopt-latency-") as tmp:
-        run_command(case.argv, Path(tmp))  # warm-up, untimed
+
+        def folder(k: int) -> Path:
+            return Path(tmp) / f"run{k}" if case.fresh else Path(tmp)
+
+        run_command(case.argv, folder(0))  # warm-up, untimed
         for k in range(runs - 1):
             if report:
                 report(k + 1, runs)
             side = sides[k % len(sides)]  # A B A B ...
-            wall, used = run_command(case.argv, Path(tmp), gif060=side)
+            wall, used = run_command(case.argv, folder(k + 1), gif060=side)
             times[side].append(wall)
             cpu[side].append(used)
         if report:
@@ -220,7 +237,7 @@ def suite(quick: bool, targets: Mapping[str, float], progress: bool) -> list[Ben
     rows = []
     for case in CASES:
         budget = targets.get(case.name, case.target_s)
-        case = LatencyCase(case.name, case.argv, budget, case.n, case.gif)
+        case = LatencyCase(case.name, case.argv, budget, case.n, case.gif, case.fresh)
         rows.append(bench_latency(case, 1 if quick else 3, not quick, progress))
         log_result(progress, rows[-1])
     return rows
