@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import casadi as ca
@@ -33,6 +34,7 @@ __all__ = [
     "BISECT_STEPS",
     "AlphaLocus",
     "Event",
+    "branch_blocks",
     "equilibrium_at",
     "sweep_alpha",
 ]
@@ -236,21 +238,57 @@ def _branch_sweep(system, label, alphas, kind, k, xtol) -> AlphaLocus:
     return AlphaLocus(label, kind, k, alphas, exists, max_real, eig, agent, tuple(events))
 
 
-def _branch_spectra(live, cycle: np.ndarray, label) -> tuple[np.ndarray, np.ndarray]:
-    """Spectra (count, d) of existing equilibria `live` and agent `label`'s sorted block."""
-    if not live:
-        return np.zeros((0, 0), complex), np.zeros((0, 2), complex)
+def _pure_shape_jacobians(live) -> np.ndarray:
+    """Exact pure-shape Jacobians (count, 2n, 2n) at existing equilibria `live`, one call."""
     graph = live[0].system.graph
-    branches = list(graph.components[0].branch_order)
     n, count = graph.n, len(live)
     cols = [np.concatenate([e.theta, e.rho_tilde, e.system.alpha]) for e in live]
     stacked = np.asarray(cols, dtype=float).T  # (3n, count)
     f = model_for(graph).pure_shape_jacobian
     f = f if count == 1 else _mapped_jacobian(f, count)
     jac = f(stacked[:n], stacked[n : 2 * n], stacked[2 * n :])[0]
-    jac = np.asarray(jac.full()).reshape(2 * n, count, 2 * n).transpose(1, 0, 2)
+    return np.asarray(jac.full()).reshape(2 * n, count, 2 * n).transpose(1, 0, 2)
+
+
+def branch_blocks(equilibria: Sequence[Equilibrium], label: Label) -> np.ndarray:
+    """Branch agent `label`'s 2x2 blocks at many equilibria of one graph, (count, 2, 2).
+
+    The block `cbopt.stability.stability` gives each (``agents[label].block``:
+    the exact Jacobian of ``(theta_b', rho_tilde_b')`` in rescaled time w.r.t.
+    ``(theta_b, rho_tilde_b)``), from one mapped call of the pure-shape
+    Jacobian. Every equilibrium must exist and have the graph of the first.
+
+    Examples
+    --------
+    >>> import math
+    >>> from cbopt import cb_system, stability
+    >>> from cbopt.equilibria import circling
+    >>> s = cb_system("1>2,2>3,3>1,4>1", [math.pi/3, math.pi/4, 5*math.pi/12, math.pi/6])
+    >>> e = circling(s)
+    >>> bool(np.allclose(branch_blocks([e, e], 4)[1], stability(e).agents[4].block))
+    True
+    """
+    if not equilibria:
+        return np.zeros((0, 2, 2))
+    if not all(e.exists for e in equilibria):
+        raise ParameterError("branch_blocks: every equilibrium must exist")
+    graph = equilibria[0].system.graph
+    b, n = graph.index(label), graph.n
+    if graph.tier[b] == 0:
+        raise ParameterError(f"agent {label!r} is on the cycle, not a branch agent")
+    return _pure_shape_jacobians(equilibria)[:, [b, n + b]][:, :, [b, n + b]]
+
+
+def _branch_spectra(live, cycle: np.ndarray, label) -> tuple[np.ndarray, np.ndarray]:
+    """Spectra (count, d) of existing equilibria `live` and agent `label`'s sorted block."""
+    if not live:
+        return np.zeros((0, 0), complex), np.zeros((0, 2), complex)
+    graph = live[0].system.graph
+    branches = list(graph.components[0].branch_order)
+    n = graph.n
+    jac = _pure_shape_jacobians(live)
     blocks = [np.linalg.eigvals(jac[:, [b, n + b]][:, :, [b, n + b]]) for b in branches]
-    spectra = np.concatenate([np.broadcast_to(cycle, (count, cycle.size)), *blocks], axis=1)
+    spectra = np.concatenate([np.broadcast_to(cycle, (len(live), cycle.size)), *blocks], axis=1)
     return spectra, np.sort_complex(blocks[branches.index(graph.index(label))])
 
 

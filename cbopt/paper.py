@@ -22,6 +22,7 @@ from ._paper_text import FIG2A_CORRECTION, HOLDS_AS_PRINTED, STATEMENTS
 from ._results import brief, read_only
 from .angles import wrap
 from .classify import classify
+from .continuation import branch_blocks
 from .demo import FIG2, FIG2_GRAPH, run_scenarios
 from .equilibria import circling, equilibria, pure_shape, rectilinear
 from .initial import manifold_state, state_from_shape
@@ -262,24 +263,20 @@ def claim_periodic() -> list[Claim]:
 
 def claim_prop41(points: int = 41) -> Claim:
     """Prop 4.1: determinant, sign rule and circling criterion on a grid."""
-    agree = total = 0
-    det_err = 0.0
+    live = []
     for s12 in np.linspace(0.1, 2 * PI - 0.1, points):
         for a3 in np.linspace(-PI + 0.05, PI - 0.05, points):
-            a1, a2 = s12 / 2 + 0.3, s12 / 2 - 0.3
-            s = cb_system("1>2,2>1,3>1", [a1, a2, a3])
-            e = pure_shape(s, 1)
-            if not e.exists:
-                continue
-            r = stability(e)
-            beta = (a1 + a2) / 2
-            det = float(np.linalg.det(r.agents[3].block))
-            det_err = max(det_err, abs(det - 2 * math.cos(a1 - beta) ** 2))
-            rule = 2 * math.cos(a1 + a2 - a3) + math.cos(a3)
-            if abs(rule) < 1e-6:
-                continue
-            total += 1
-            agree += (r.agents[3].margin > 0) == (rule < 0)
+            e = pure_shape(cb_system("1>2,2>1,3>1", [s12 / 2 + 0.3, s12 / 2 - 0.3, a3]), 1)
+            if e.exists:
+                live.append(e)
+    blocks = branch_blocks(live, 3)  # agent 3's exact Jacobian blocks, one mapped call
+    a1, a2, a3 = np.array([e.system.alpha for e in live]).T
+    det_err = float(np.max(np.abs(np.linalg.det(blocks) - 2 * np.cos(a1 - (a1 + a2) / 2) ** 2)))
+    stable = np.linalg.eigvals(blocks).real.max(axis=1) < 0  # its margin > 0
+    rule = 2 * np.cos(a1 + a2 - a3) + np.cos(a3)
+    decided = np.abs(rule) >= 1e-6
+    total = int(decided.sum())
+    agree = int((stable == (rule < 0))[decided].sum())
     return Claim(
         "prop4.1",
         *STATEMENTS["prop4.1"],

@@ -19,6 +19,7 @@ import matplotlib as mpl
 import numpy as np
 from matplotlib import colormaps
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
 from PIL import Image
 from PIL.PngImagePlugin import PngInfo
@@ -35,6 +36,8 @@ every k-th agent in graph order (k = ceil(n / LABEL_AGENTS)) is labelled, a colo
 bar maps colours to agents, and pursuit arcs are drawn as light lines."""
 
 DPI = 150
+PNG_LEVEL = 1
+"""zlib level of written PNGs: 1 encodes 1.8x faster than Pillow's 6, files ~13 % larger."""
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
 PURSUIT_GREY = "0.55"
 DASHES = (0, (5.0, 2.5))
@@ -106,9 +109,10 @@ def save_figure(fig: Figure, out: pathlib.Path, dpi: float = DPI) -> pathlib.Pat
     """Write `fig` to `out` at `dpi` (PNG, PDF or SVG, by the suffix); returns `out`.
 
     A PNG comes from one draw of the Agg canvas (layout and rendering in one pass,
-    then Pillow's encoder): ``Figure.savefig`` draws a figure with a layout engine
-    twice, once without rendering. Opaque figures are written as RGB. Other formats
-    go through ``Figure.savefig``.
+    then Pillow's encoder at zlib level `PNG_LEVEL`): ``Figure.savefig`` draws a
+    figure with a layout engine twice, once without rendering. A figure whose
+    background is opaque (every pixel then is) is written as RGB. Other formats go
+    through ``Figure.savefig``.
     """
     if out.suffix.lower() != ".png":
         fig.savefig(out, dpi=dpi)
@@ -119,11 +123,11 @@ def save_figure(fig: Figure, out: pathlib.Path, dpi: float = DPI) -> pathlib.Pat
     image = Image.frombuffer(
         "RGBA", canvas.get_width_height(), canvas.buffer_rgba(), "raw", "RGBA", 0, 1
     )
-    if image.getextrema()[3][0] == 255:  # no transparent pixel
+    if to_rgba(fig.get_facecolor())[3] == 1.0 or image.getextrema()[3][0] == 255:
         image = image.convert("RGB")
     info = PngInfo()
     info.add_text("Software", f"Matplotlib version{mpl.__version__}, https://matplotlib.org/")
-    image.save(out, format="png", dpi=(dpi, dpi), pnginfo=info)
+    image.save(out, format="png", dpi=(dpi, dpi), pnginfo=info, compress_level=PNG_LEVEL)
     return out
 
 
