@@ -261,7 +261,8 @@ def branch_blocks(equilibria: Sequence[Equilibrium], label: Label) -> np.ndarray
     Examples
     --------
     >>> import math
-    >>> from cbopt import cb_system, stability
+    >>> from cbopt import cb_system
+    >>> from cbopt.stability import stability
     >>> from cbopt.equilibria import circling
     >>> s = cb_system("1>2,2>3,3>1,4>1", [math.pi/3, math.pi/4, 5*math.pi/12, math.pi/6])
     >>> e = circling(s)
