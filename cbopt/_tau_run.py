@@ -27,8 +27,8 @@ from .simulate import IntegratorMethod, Trajectory, call_integrator, integrator_
 
 CHUNKS = 40
 """Integrator calls per continuation horizon."""
-FEATURE_VALUES = 1_000_000
-"""Agents x samples whose features are computed at once."""
+FEATURE_VALUES = 250_000
+"""Agents x samples whose features are computed at once (their temporaries: ~30 MB)."""
 RT_FLOOR = 1e-5
 """Smallest arc relative to its reference (``rho_tilde``) before the continuation stops."""
 KEEP_BYTES = 128 * 2**20
@@ -105,8 +105,10 @@ class Continuation:
     def _integrate(self, y0: np.ndarray, horizon: float, k: int) -> np.ndarray:
         grid = tuple(np.linspace(0.0, 1.0, k + 1)[1:].tolist())
         f = integrator_for(self.structure, "similarity", self.method, grid)
-        out = call_integrator(f, y0, np.append(self.alpha, horizon), k)
-        return np.vstack([y0, out])
+        seg = np.empty((k + 1, y0.size))  # the start, then the k outputs written in place
+        seg[0] = y0
+        call_integrator(f, y0, np.append(self.alpha, horizon), k, out=seg[1:])
+        return seg
 
     def features(self, y: np.ndarray) -> np.ndarray:
         """Shape features ``[cos theta, sin theta, rho_tilde]`` (K, 3n) of states `y`.
@@ -152,10 +154,12 @@ class Continuation:
                 return self._collision(y, closest[1], horizon / chunks * c, horizon / chunks, real)
             rt, log_rho = self.lengths(seg)
             arc = int(np.unravel_index(np.argmin(rt), rt.shape)[1])
-            if log_rho.min() <= self.log_dc or rt.min() < RT_FLOOR:
-                real = bool(log_rho.min() <= self.log_dc)
+            rt_min, log_min = float(rt.min()), float(log_rho.min())
+            del rt, log_rho  # a chunk's worth of arcs: not kept while its features are made
+            if log_min <= self.log_dc or rt_min < RT_FLOOR:
+                real = log_min <= self.log_dc
                 return self._collision(seg[-1], arc, horizon / chunks * c, horizon / chunks, real)
-            closest = min(closest, (float(rt.min()), arc), key=lambda x: x[0])
+            closest = min(closest, (rt_min, arc), key=lambda x: x[0])
             f = self.features(seg[1:])
             row0 = c * k + 1
             quarter.add(row0, f)

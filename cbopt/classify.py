@@ -455,19 +455,15 @@ def _periodicity(run: Run, tol: float) -> dict | None:
     if amplitude < 1e-6:
         return None
     level = 0.5 * (hi[j] + lo[j])
-    times, low, high, prev = [], None, None, None
+    times, rows, prev = [], [], None
     for th, f in run.half_chunks():
-        if prev is not None:  # the crossing between two chunks
-            th, f = np.concatenate([prev[0], th]), np.vstack([prev[1], f])
-        y = f[:, j] - level
-        up = np.nonzero((y[:-1] < 0) & (y[1:] >= 0))[0]
-        s = -y[up] / (y[up + 1] - y[up])
-        times.append(th[up] + s * (th[up + 1] - th[up]))
-        states = f[up] + s[:, None] * (f[up + 1] - f[up])
-        if up.size:
-            low = states.min(axis=0) if low is None else np.minimum(low, states.min(axis=0))
-            high = states.max(axis=0) if high is None else np.maximum(high, states.max(axis=0))
+        if prev is not None:  # the crossing between two chunks (two rows, not a chunk's copy)
+            pair = np.append(prev[0], th[:1]), np.vstack([prev[1], f[:1]])
+            _crossings(*pair, j, level, times, rows)
+        _crossings(th, f, j, level, times, rows)
         prev = (th[-1:], f[-1:])
+    low = np.min([r.min(axis=0) for r in rows], axis=0) if rows else None
+    high = np.max([r.max(axis=0) for r in rows], axis=0) if rows else None
     times = np.concatenate(times) if times else np.zeros(0)
     if times.size < 4:
         return None
@@ -484,3 +480,18 @@ def _periodicity(run: Run, tol: float) -> dict | None:
         "amplitude": amplitude,
         "returns": int(times.size),
     }
+
+
+def _crossings(th: np.ndarray, f: np.ndarray, j: int, level: float, times: list, rows: list):
+    """Upward crossings of feature `j` through `level` in samples ``(th, f)``.
+
+    Appends their times and their feature rows (linearly interpolated) to
+    `times` and `rows`.
+    """
+    y = f[:, j] - level
+    up = np.nonzero((y[:-1] < 0) & (y[1:] >= 0))[0]
+    if not up.size:
+        return
+    s = -y[up] / (y[up + 1] - y[up])
+    times.append(th[up] + s * (th[up + 1] - th[up]))
+    rows.append(f[up] + s[:, None] * (f[up + 1] - f[up]))
