@@ -51,7 +51,7 @@ from .classify import (
     final_shape,
 )
 from .compiled import compiled
-from .models import GraphStructure, model_for
+from .models import GraphStructure, mapped
 from .trajectory import Trajectory
 
 STACK = 32
@@ -239,9 +239,10 @@ def _verdict(run: Run | None, numbers: dict, horizon: float, thin: int, tols: di
     """`decide` of a first horizon; of a thinned one only a settled shape with margin.
 
     A thinned continuation (every `thin`-th sample of `classify`'s grid, the
-    same solution) sees a drift no larger than the full grid's; it is trusted
-    only when its drift is below `SETTLED_MARGIN` times the settling
-    tolerance, where the samples between cannot hide a drift above it.
+    same integration to its tolerance) is trusted only when it gives a settled
+    kind with a drift below `SETTLED_MARGIN` times the settling tolerance
+    (its samples resolve the shape modes: `_resolved`), so the samples
+    between cannot hide a drift above the tolerance.
     """
     if run is None:
         return None
@@ -337,12 +338,6 @@ def _resolved(conts, y_end: np.ndarray, step: float) -> np.ndarray:
     return finite & (fastest * step <= np.pi / 4)
 
 
-@functools.lru_cache(maxsize=64)
-def _mapped(graph, name: str, count: int) -> ca.Function:
-    """The model's Function `name` mapped over `count` runs (built once per size)."""
-    return getattr(model_for(graph), name).map(count)
-
-
 def _each_run(conts, name: str, y_end: np.ndarray) -> list[np.ndarray]:
     """The model's ``(w, alpha)`` Function `name` of every run's last state, in one call.
 
@@ -352,7 +347,7 @@ def _each_run(conts, name: str, y_end: np.ndarray) -> list[np.ndarray]:
     nf, cases = conts[0].nf, len(conts)
     w = y_end[:, : 2 * nf].reshape(cases, nf, 2).transpose(2, 0, 1).reshape(2, cases * nf)
     alpha = np.stack([c.alpha for c in conts], axis=1)
-    out = _mapped(conts[0].system.graph, name, cases)(w, alpha)
+    out = mapped(getattr(conts[0].model, name), cases)(w, alpha)
     return [np.asarray(o) for o in (out if isinstance(out, tuple) else [out])]
 
 

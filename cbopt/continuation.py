@@ -14,19 +14,17 @@ solution, every alpha where
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
 from ._results import freeze_arrays
 from .equilibria import Equilibrium, circling, pure_shape, rectilinear
 from .errors import ParameterError
 from .graph import Label
-from .models import model_for
+from .models import mapped, model_for
 from .stability import stability
 from .system import CBSystem
 
@@ -245,7 +243,7 @@ def _pure_shape_jacobians(live) -> np.ndarray:
     cols = [np.concatenate([e.theta, e.rho_tilde, e.system.alpha]) for e in live]
     stacked = np.asarray(cols, dtype=float).T  # (3n, count)
     f = model_for(graph).pure_shape_jacobian
-    f = f if count == 1 else _mapped_jacobian(f, count)
+    f = f if count == 1 else mapped(f, count)
     jac = f(stacked[:n], stacked[n : 2 * n], stacked[2 * n :])[0]
     return np.asarray(jac.full()).reshape(2 * n, count, 2 * n).transpose(1, 0, 2)
 
@@ -291,12 +289,6 @@ def _branch_spectra(live, cycle: np.ndarray, label) -> tuple[np.ndarray, np.ndar
     blocks = [np.linalg.eigvals(jac[:, [b, n + b]][:, :, [b, n + b]]) for b in branches]
     spectra = np.concatenate([np.broadcast_to(cycle, (len(live), cycle.size)), *blocks], axis=1)
     return spectra, np.sort_complex(blocks[branches.index(graph.index(label))])
-
-
-@functools.lru_cache(maxsize=32)
-def _mapped_jacobian(f: ca.Function, count: int) -> ca.Function:
-    """`f` evaluated over `count` columns at once (serial map; one per size)."""
-    return f.map(count)
 
 
 def _agent_block(report, label) -> np.ndarray:

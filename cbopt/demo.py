@@ -127,7 +127,7 @@ def run_scenarios(runs: Sequence[tuple[Scenario, int]], t_final: float = 200.0) 
     from ._classify_batch import classify_many
     from .engines import resolve
 
-    engine = resolve("auto", 4)
+    engine = resolve("auto", max((sc.system.n for sc, _ in runs), default=1))
     trajs = [_simulate(sc, seed, t_final, engine) for sc, seed in runs]
     outcomes = classify_many(trajs, engine=engine)
     return [

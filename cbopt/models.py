@@ -52,10 +52,21 @@ from .graph import PursuitGraph
 __all__ = [
     "CBModel",
     "GraphStructure",
+    "mapped",
     "model_for",
     "model_for_structure",
     "tree_prefix_sum",
 ]
+
+
+@functools.lru_cache(maxsize=64)
+def mapped(f: ca.Function, count: int) -> ca.Function:
+    """`f` evaluated over `count` columns at once (serial map), built once per size.
+
+    For plain Functions (models, Jacobians), which threads may share; solvers
+    need one copy per thread (`cbopt._threads`).
+    """
+    return f.map(count)
 
 
 def _columns(x: ca.MX, n: int) -> tuple[ca.MX, ca.MX, ca.MX]:

@@ -294,10 +294,11 @@ def _per_agent(
     """
     entry = element_param(param)
     got: dict = {}
-    for layer in layers:
+    for k, layer in enumerate(layers):
         base = layer.get(name)
-        if base is not None:
-            got.update(_memo_agents(memo, base, labels, entry, variables, name))
+        if base is not None:  # the fixed table (layer 0) is the same for every row
+            keep = memo if k == 0 else None
+            got.update(_memo_agents(keep, base, labels, entry, variables, name))
         entries = {k[len(name) + 1 :]: v for k, v in layer.items() if k.startswith(name + ".")}
         if entries:
             got.update(_agents(PerAgent(entries, prefix, entries), labels, entry, variables, name))
