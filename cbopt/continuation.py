@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._results import freeze_arrays
-from .equilibria import Equilibrium, circling, pure_shape, rectilinear
+from .equilibria import Equilibrium, branch_sweep_shapes, circling, pure_shape, rectilinear
 from .errors import ParameterError
 from .graph import Label
 from .models import mapped, model_for
@@ -206,45 +206,52 @@ def _branch_sweep(system, label, alphas, kind, k, xtol) -> AlphaLocus:
     """`sweep_alpha` of a branch agent on a circling or pure-shape equilibrium.
 
     The same spectra as `cbopt.stability.stability` at every point, computed at
-    once: the equilibria one by one (analytic), then every branch block's exact
-    Jacobian in one mapped call of `CBModel.pure_shape_jacobian` and their
-    eigenvalues as one stack. The cycle block is computed once: no cycle agent
-    pursues a branch agent, so a branch agent's alpha leaves it unchanged. These
-    equilibria are isolated (no neutral modes), so the largest real part is
+    once: the equilibria's shapes as one array (`cbopt.equilibria.branch_sweep_shapes`,
+    the analytic stations of `circling` and `pure_shape`), then every branch
+    block's exact Jacobian in one mapped call of `CBModel.pure_shape_jacobian` and
+    their eigenvalues as one stack. The cycle block is computed once: no cycle
+    agent pursues a branch agent, so a branch agent's alpha leaves it unchanged.
+    These equilibria are isolated (no neutral modes), so the largest real part is
     taken over the whole spectrum; the events' bisections use the same spectra.
     """
-    eqs = [equilibrium_at(system, label, a, kind, k) for a in alphas]
-    exists = np.array([e.exists for e in eqs])
-    live = [e for e in eqs if e.exists]
-    cycle = stability(live[0]).cycle_eigenvalues_tau if live else np.zeros(0, complex)
-    spectra, own = _branch_spectra(live, cycle, label)
+    exists, theta, rho, alpha = branch_sweep_shapes(system, label, alphas, kind, k)
+    first = np.flatnonzero(exists)
+    cycle = (
+        stability(equilibrium_at(system, label, alphas[first[0]], kind, k)).cycle_eigenvalues_tau
+        if first.size
+        else np.zeros(0, complex)
+    )
+    live = (theta[exists], rho[exists], alpha[exists])
+    spectra, own = _branch_spectra(system.graph, live, cycle, label)
     max_real = np.full(len(alphas), np.nan)
-    eig = np.full((len(alphas), spectra.shape[1] if live else 0), np.nan, dtype=complex)
+    eig = np.full((len(alphas), spectra.shape[1] if first.size else 0), np.nan, dtype=complex)
     agent = np.full((len(alphas), 2), np.nan, dtype=complex)
-    if live:
+    if first.size:
         eig[exists] = spectra
         max_real[exists] = spectra.real.max(axis=1) if spectra.size else -np.inf
         agent[exists] = own
 
-    def real_at(a):
-        eq = equilibrium_at(system, label, a, kind, k)
-        if not eq.exists:
-            return np.nan
-        return float(_branch_spectra([eq], cycle, label)[0].real.max(initial=-np.inf))
+    def exists_at(a):
+        return bool(branch_sweep_shapes(system, label, np.array([a]), kind, k)[0][0])
 
-    events = _events(system, label, alphas, exists, max_real, kind, k, xtol, real_at)
+    def real_at(a):
+        ok, *point = branch_sweep_shapes(system, label, np.array([a]), kind, k)
+        if not ok[0]:
+            return np.nan
+        return float(
+            _branch_spectra(system.graph, point, cycle, label)[0].real.max(initial=-np.inf)
+        )
+
+    events = _events(system, label, alphas, exists, max_real, kind, k, xtol, real_at, exists_at)
     return AlphaLocus(label, kind, k, alphas, exists, max_real, eig, agent, tuple(events))
 
 
-def _pure_shape_jacobians(live) -> np.ndarray:
-    """Exact pure-shape Jacobians (count, 2n, 2n) at existing equilibria `live`, one call."""
-    graph = live[0].system.graph
-    n, count = graph.n, len(live)
-    cols = [np.concatenate([e.theta, e.rho_tilde, e.system.alpha]) for e in live]
-    stacked = np.asarray(cols, dtype=float).T  # (3n, count)
+def _pure_shape_jacobians(graph, theta, rho, alpha) -> np.ndarray:
+    """Exact pure-shape Jacobians (count, 2n, 2n) at shapes given row-wise (count, n), one call."""
+    n, count = graph.n, len(theta)
     f = model_for(graph).pure_shape_jacobian
     f = f if count == 1 else mapped(f, count)
-    jac = f(stacked[:n], stacked[n : 2 * n], stacked[2 * n :])[0]
+    jac = f(np.asarray(theta).T, np.asarray(rho).T, np.asarray(alpha).T)[0]
     return np.asarray(jac.full()).reshape(2 * n, count, 2 * n).transpose(1, 0, 2)
 
 
@@ -275,19 +282,23 @@ def branch_blocks(equilibria: Sequence[Equilibrium], label: Label) -> np.ndarray
     b, n = graph.index(label), graph.n
     if graph.tier[b] == 0:
         raise ParameterError(f"agent {label!r} is on the cycle, not a branch agent")
-    return _pure_shape_jacobians(equilibria)[:, [b, n + b]][:, :, [b, n + b]]
+    rows = [[e.theta for e in equilibria], [e.rho_tilde for e in equilibria]]
+    alpha = [e.system.alpha for e in equilibria]
+    jac = _pure_shape_jacobians(graph, *rows, alpha)
+    return jac[:, [b, n + b]][:, :, [b, n + b]]
 
 
-def _branch_spectra(live, cycle: np.ndarray, label) -> tuple[np.ndarray, np.ndarray]:
-    """Spectra (count, d) of existing equilibria `live` and agent `label`'s sorted block."""
-    if not live:
+def _branch_spectra(graph, shapes, cycle: np.ndarray, label) -> tuple[np.ndarray, np.ndarray]:
+    """Spectra (count, d) at existing shapes ``(theta, rho, alpha)`` (each (count, n)), and
+    agent `label`'s sorted block."""
+    count = len(shapes[0])
+    if not count:
         return np.zeros((0, 0), complex), np.zeros((0, 2), complex)
-    graph = live[0].system.graph
     branches = list(graph.components[0].branch_order)
     n = graph.n
-    jac = _pure_shape_jacobians(live)
+    jac = _pure_shape_jacobians(graph, *shapes)
     blocks = [np.linalg.eigvals(jac[:, [b, n + b]][:, :, [b, n + b]]) for b in branches]
-    spectra = np.concatenate([np.broadcast_to(cycle, (len(live), cycle.size)), *blocks], axis=1)
+    spectra = np.concatenate([np.broadcast_to(cycle, (count, cycle.size)), *blocks], axis=1)
     return spectra, np.sort_complex(blocks[branches.index(graph.index(label))])
 
 
@@ -298,10 +309,12 @@ def _agent_block(report, label) -> np.ndarray:
     raise KeyError(label)
 
 
-def _events(system, label, alphas, exists, max_real, kind, k, xtol, real_at=None) -> list[Event]:
+def _events(
+    system, label, alphas, exists, max_real, kind, k, xtol, real_at=None, exists_at=None
+) -> list[Event]:
     out: list[Event] = []
 
-    def exists_at(a):
+    def equilibrium_exists_at(a):
         return equilibrium_at(system, label, a, kind, k).exists
 
     def stability_real_at(a):
@@ -309,6 +322,7 @@ def _events(system, label, alphas, exists, max_real, kind, k, xtol, real_at=None
         return np.nan if r is None else r.max_real
 
     real_at = real_at or stability_real_at
+    exists_at = exists_at or equilibrium_exists_at
 
     for i in range(len(alphas) - 1):
         a0, a1 = alphas[i], alphas[i + 1]

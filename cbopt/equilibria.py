@@ -65,6 +65,7 @@ __all__ = [
     "TOL",
     "Equilibrium",
     "Station",
+    "branch_sweep_shapes",
     "circling",
     "component_system",
     "equilibria",
@@ -373,6 +374,82 @@ def _lags_behind_reference(graph: PursuitGraph, lag: np.ndarray) -> np.ndarray:
     for i in (*comp.cycle[:0:-1], *comp.branch_order):
         out[i] = np.mod(out[graph.targets[i]] + lag[i], 2 * np.pi)
     return out
+
+
+# ------------------------------------------------- one branch agent's sweep
+def branch_sweep_shapes(
+    system: CBSystem, label, alphas: np.ndarray, kind: str, k: int | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """`circling` or `pure_shape` of `system` as branch agent `label`'s alpha runs over `alphas`.
+
+    The same existence test and shape coordinates as calling `circling(s)` or
+    `pure_shape(s, k)` on ``s = system.with_alpha({label: a})`` for every ``a`` in
+    `alphas`, at once: a branch agent's alpha changes neither tau (a sum over the
+    cycle) nor any other agent's station, only its own ``theta = pi - alpha +
+    2 tau`` and ``rho_tilde = sin(alpha - tau) / sin(alpha_ref - tau)`` and its own
+    sign test.
+
+    Parameters
+    ----------
+    system : CBSystem
+        A connected system.
+    label : Label
+        A branch agent (tier >= 1).
+    alphas : ndarray, shape (N,)
+        Its alpha values (radians, any range; stored unwrapped, as `CBSystem.with_alpha`).
+    kind : {"circling", "pure_shape"}
+    k : int, optional
+        Pure-shape index.
+
+    Returns
+    -------
+    exists : ndarray of bool, shape (N,)
+    theta, rho_tilde : ndarray, shape (N, n)
+        Shape coordinates (theta wrapped to (-pi, pi]); rows where the equilibrium
+        does not exist hold whatever the formula gives there.
+    alpha : ndarray, shape (N, n)
+        Every agent's alpha at each point.
+
+    Examples
+    --------
+    >>> import math
+    >>> from cbopt import cb_system
+    >>> s = cb_system("1>2,2>3,3>1,4>1", [math.pi/3, math.pi/4, 5*math.pi/12, math.pi/6])
+    >>> ok, theta, rt, _ = branch_sweep_shapes(s, 4, np.array([-0.5, 0.5]), "circling")
+    >>> ok.tolist(), round(float(rt[1, 3]), 12) == round(float(circling(
+    ...     s.with_alpha({4: 0.5})).rho_tilde[3]), 12)
+    ([False, True], True)
+    """
+    g = system.graph
+    b = g.index(label)
+    if g.tier[b] == 0:
+        raise ValueError(f"agent {label!r} is on the cycle, not a branch agent")
+    cyc, alpha = _cycle(system)
+    ref = g.components[0].reference
+    raw = np.asarray(alphas, dtype=float).reshape(-1)
+    if kind == "circling":
+        k_c, _, tau_c = _sum_rule(alpha[cyc])
+        summed = abs(tau_c) <= ANGLE_TOL
+        fixed = summed and 1 <= abs(k_c) <= len(cyc) - 1
+        tau_test, tau = (tau_c if summed else 0.0), 0.0
+    elif kind == "pure_shape":
+        tau = tau_test = float(pure_shape_tau(float(np.sum(alpha[cyc])), int(k), len(cyc)))
+        fixed = True
+    else:
+        raise ValueError(f"kind must be 'circling' or 'pure_shape', got {kind!r}")
+    ok = station_signs(np.sin(alpha - tau_test), ref)
+    fixed = fixed and bool(np.delete(ok, b).all())
+    swept = wrap(raw)
+    s_b = np.sin(swept - tau_test)
+    s_ref = math.sin(alpha[ref] - tau_test)
+    exists = fixed & (s_b * s_ref > 0) & (np.abs(s_b) > ANGLE_TOL)
+    wrapped = np.tile(alpha, (raw.size, 1))
+    wrapped[:, b] = swept
+    with np.errstate(divide="ignore", invalid="ignore"):
+        theta, _, rt = pure_shape_station(wrapped.T, tau, ref, NUMPY)
+    full = np.tile(np.asarray(system.alpha, dtype=float), (raw.size, 1))
+    full[:, b] = raw
+    return exists, wrap(theta.T), rt.T, full
 
 
 # ------------------------------------------------------------ pure shape

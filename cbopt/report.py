@@ -70,7 +70,7 @@ def write_stability_report(
         Called as ``progress(done, total)`` after each figure is written.
     """
     from .linear import damping_table, linearize
-    from .plotting import save_alpha_locus, save_eigenvalue_plane
+    from .plotting import alpha_locus_writer, background_png, save_eigenvalue_plane
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -108,16 +108,17 @@ def write_stability_report(
             progress(done, total)
         return fig
 
-    for e, r in pairs:
-        verdict = r.verdict if r else "-"
-        max_re = f"{r.max_real:+.6g}" if r else "-"
-        neutral = str(r.neutral_modes) if r else "-"
-        summary.append(
-            f"| {_name(e)} | {'yes' if e.exists else 'no'} | {verdict} | {max_re} | {neutral} |"
-        )
-        body += _section(e, r, path, save_eigenvalue_plane, damping_table, linearize, saved)
-    lines += ["## Summary", "", *summary, "", *body]
-    lines += _loci(pairs, path, save_alpha_locus, locus_points, saved)
+    with background_png():  # each figure compresses while the next one is drawn
+        for e, r in pairs:
+            verdict = r.verdict if r else "-"
+            max_re = f"{r.max_real:+.6g}" if r else "-"
+            neutral = str(r.neutral_modes) if r else "-"
+            summary.append(
+                f"| {_name(e)} | {'yes' if e.exists else 'no'} | {verdict} | {max_re} | {neutral} |"
+            )
+            body += _section(e, r, path, save_eigenvalue_plane, damping_table, linearize, saved)
+        lines += ["## Summary", "", *summary, "", *body]
+        lines += _loci(pairs, path, alpha_locus_writer(), locus_points, saved)
     path.write_text("\n".join(lines) + "\n")
     return path
 

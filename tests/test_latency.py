@@ -228,7 +228,7 @@ def test_report_progress_counts_every_figure(tmp_path, monkeypatch):
         Image.new("RGB", (2, 2)).save(path)
         return path
 
-    monkeypatch.setattr(cbopt.plotting, "save_alpha_locus", blank)
+    monkeypatch.setattr(cbopt.plotting, "alpha_locus_writer", lambda: blank)
     monkeypatch.setattr(cbopt.plotting, "save_eigenvalue_plane", blank)
     system = cb_system("1>2,2>1,3>1", [math.pi / 3, 2 * math.pi / 3, math.pi / 6])
     calls = []

@@ -18,6 +18,7 @@ from .._lazy import lazy_names
 
 _NAMES = {
     "analysis": (
+        "alpha_locus_writer",
         "plot_alpha_locus",
         "plot_eigenvalue_plane",
         "plot_phase_portrait",
@@ -26,6 +27,7 @@ _NAMES = {
         "save_phase_portrait",
     ),
     "animation": ("animate_trajectory",),
+    "_style": ("background_png",),
     "maps": (
         "plot_category_map",
         "save_category_map",
@@ -54,6 +56,8 @@ __getattr__, __dir__, __all__ = lazy_names(__name__, _NAMES)
 
 
 if TYPE_CHECKING:
+    from ._style import background_png as background_png
+    from .analysis import alpha_locus_writer as alpha_locus_writer
     from .analysis import plot_alpha_locus as plot_alpha_locus
     from .analysis import plot_eigenvalue_plane as plot_eigenvalue_plane
     from .analysis import plot_phase_portrait as plot_phase_portrait

@@ -12,7 +12,10 @@ from __future__ import annotations
 
 import math
 import pathlib
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
+from contextlib import contextmanager
+from contextvars import ContextVar
 from typing import TYPE_CHECKING
 
 import matplotlib as mpl
@@ -105,6 +108,34 @@ def new_figure(figsize: tuple[float, float], dpi: float = 100) -> Figure:
     return fig
 
 
+_BACKGROUND: ContextVar[tuple[ThreadPoolExecutor, list[Future]] | None] = ContextVar(
+    "cbopt_background_png", default=None
+)
+
+
+@contextmanager
+def background_png() -> Iterator[None]:
+    """Encode and write the PNGs `save_figure` makes within, on one worker thread.
+
+    Pillow's encoder releases the GIL, so the next figure is drawn while the last
+    one is compressed (about 20 ms of a 1500 x 600 figure, on a second core when
+    there is one). On leaving, every file is written; the first failure to write
+    one is raised there. Within the block a returned path may not exist yet.
+    """
+    if _BACKGROUND.get() is not None:  # nested: the outer block writes them
+        yield
+        return
+    with ThreadPoolExecutor(1, thread_name_prefix="cbopt-png") as pool:
+        futures: list[Future] = []
+        token = _BACKGROUND.set((pool, futures))
+        try:
+            yield
+        finally:
+            _BACKGROUND.reset(token)
+    for future in futures:
+        future.result()
+
+
 def save_figure(fig: Figure, out: pathlib.Path, dpi: float = DPI) -> pathlib.Path:
     """Write `fig` to `out` at `dpi` (PNG, PDF or SVG, by the suffix); returns `out`.
 
@@ -112,7 +143,8 @@ def save_figure(fig: Figure, out: pathlib.Path, dpi: float = DPI) -> pathlib.Pat
     then Pillow's encoder at zlib level `PNG_LEVEL`): ``Figure.savefig`` draws a
     figure with a layout engine twice, once without rendering. A figure whose
     background is opaque (every pixel then is) is written as RGB. Other formats go
-    through ``Figure.savefig``.
+    through ``Figure.savefig``. Within `background_png` the PNG is encoded and
+    written on its worker thread.
     """
     if out.suffix.lower() != ".png":
         fig.savefig(out, dpi=dpi)
@@ -124,11 +156,22 @@ def save_figure(fig: Figure, out: pathlib.Path, dpi: float = DPI) -> pathlib.Pat
         "RGBA", canvas.get_width_height(), canvas.buffer_rgba(), "raw", "RGBA", 0, 1
     )
     if to_rgba(fig.get_facecolor())[3] == 1.0 or image.getextrema()[3][0] == 255:
-        image = image.convert("RGB")
+        image = image.convert("RGB")  # a copy
+    background = _BACKGROUND.get()
+    if background is None:
+        _write_png(image, out, dpi)
+        return out
+    pool, futures = background
+    if image.mode == "RGBA":
+        image = image.copy()  # frombuffer shares the canvas's memory, which may draw again
+    futures.append(pool.submit(_write_png, image, out, dpi))
+    return out
+
+
+def _write_png(image: Image.Image, out: pathlib.Path, dpi: float) -> None:
     info = PngInfo()
     info.add_text("Software", f"Matplotlib version{mpl.__version__}, https://matplotlib.org/")
     image.save(out, format="png", dpi=(dpi, dpi), pnginfo=info, compress_level=PNG_LEVEL)
-    return out
 
 
 def check_trajectory(traj: Trajectory) -> None:

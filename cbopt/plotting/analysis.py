@@ -23,6 +23,7 @@ from matplotlib.figure import Figure
 from ._style import save_figure
 
 __all__ = [
+    "alpha_locus_writer",
     "plot_alpha_locus",
     "plot_eigenvalue_plane",
     "plot_phase_portrait",
@@ -30,6 +31,9 @@ __all__ = [
     "save_eigenvalue_plane",
     "save_phase_portrait",
 ]
+
+_ROBUST_MIN = 4
+"""Fewest finite values `_robust_limits` sets limits from (else matplotlib autoscales)."""
 
 if TYPE_CHECKING:
     from ..continuation import AlphaLocus
@@ -108,6 +112,12 @@ def plot_alpha_locus(locus: AlphaLocus, axes: tuple[Axes, Axes], current: float 
     non-neutral real part against alpha with the events (stability changes,
     existence boundaries) marked.
     """
+    _draw_locus(locus, axes, current, None)
+    return axes
+
+
+def _draw_locus(locus, axes, current, colorbar):
+    """`plot_alpha_locus` onto `axes`, updating `colorbar` if given; returns the colour bar."""
     ax_plane, ax_re = axes
     alphas = locus.alphas
     ev = locus.agent_eigenvalues if locus.agent_eigenvalues.shape[1] else locus.eigenvalues
@@ -116,17 +126,21 @@ def plot_alpha_locus(locus: AlphaLocus, axes: tuple[Axes, Axes], current: float 
             ev[:, j].real, ev[:, j].imag, c=np.degrees(alphas), s=7, cmap="viridis"
         )
     ax_plane.axvline(0.0, color="0.4", lw=0.8)
-    _robust_limits(ax_plane, ev)
     if current is not None:
         i = int(np.argmin(np.abs(alphas - current)))
         ax_plane.plot(ev[i].real, ev[i].imag, "r*", ms=11, label="current alpha")
         ax_plane.legend(fontsize=8)
+    _robust_limits(ax_plane, ev)
     ax_plane.set_xlabel("Re λ (τ)")
     ax_plane.set_ylabel("Im λ")
     ax_plane.set_title(f"agent {locus.label}: eigenvalues as alpha varies")
     ax_plane.grid(alpha=0.25)
-    if ev.shape[1]:
-        ax_plane.figure.colorbar(sc, ax=ax_plane, label=rf"$\alpha_{{{locus.label}}}$ (deg)")
+    symbol = rf"$\alpha_{{{locus.label}}}$ (deg)"
+    if ev.shape[1] and colorbar is None:
+        colorbar = ax_plane.figure.colorbar(sc, ax=ax_plane, label=symbol)
+    elif ev.shape[1]:
+        colorbar.update_normal(sc)
+        colorbar.set_label(symbol)
     ax_re.plot(np.degrees(alphas), locus.max_real, color="tab:blue", lw=1.5)
     ax_re.axhline(0.0, color="0.4", lw=0.8)
     for e in locus.events:
@@ -136,13 +150,13 @@ def plot_alpha_locus(locus: AlphaLocus, axes: tuple[Axes, Axes], current: float 
         ax_re.axvline(math.degrees(current), color="r", lw=0.8, alpha=0.5)
     ax_re.set_yscale("symlog", linthresh=1.0)
     ax_re.yaxis.set_major_formatter(ticker.FuncFormatter(_plain_number))
-    ax_re.set_xlabel(rf"$\alpha_{{{locus.label}}}$ (deg)")
+    ax_re.set_xlabel(symbol)
     ax_re.set_ylabel("max Re λ (τ)")
     ax_re.set_title(
         f"{locus.kind}" + ("" if locus.k is None else f" k={locus.k}") + ": stable below 0"
     )
     ax_re.grid(alpha=0.25)
-    return axes
+    return colorbar
 
 
 def save_alpha_locus(locus: AlphaLocus, path, current: float | None = None) -> pathlib.Path:
@@ -153,12 +167,60 @@ def save_alpha_locus(locus: AlphaLocus, path, current: float | None = None) -> p
     they leave room for tick labels of up to five characters, which the robust
     limits of the left panel and the plain labels of the right one keep to.
     """
-    fig = Figure(figsize=(10, 4))
-    FigureCanvasAgg(fig)
-    fig.subplots_adjust(left=0.065, right=0.985, bottom=0.13, top=0.92, wspace=0.33)
-    axes = fig.subplots(1, 2)
-    plot_alpha_locus(locus, tuple(axes), current=current)
-    return _save(fig, path)
+    return alpha_locus_writer()(locus, path, current)
+
+
+def alpha_locus_writer():
+    """A `save_alpha_locus` that draws every locus it is given into one reused figure.
+
+    Returns a function ``write(locus, path, current=None) -> Path`` that writes the
+    same image as `save_alpha_locus` (a test compares the pixels) at about two thirds
+    of its cost: the figure, its axes, their ticks and the colour bar are made once
+    and only the data artists are replaced. For writing many loci, as a stability
+    report does; not for use from two threads at once.
+
+    Examples
+    --------
+    >>> import math, tempfile, pathlib
+    >>> from cbopt import cb_system
+    >>> from cbopt.continuation import sweep_alpha
+    >>> s = cb_system("1>2,2>3,3>1,4>1", [math.pi/3, math.pi/4, 5*math.pi/12, math.pi/6])
+    >>> write = alpha_locus_writer()
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     paths = [write(sweep_alpha(s, 4, [0.2 * j, 0.2 * j + 1, 3.0]), f"{tmp}/l{j}.png")
+    ...              for j in range(2)]
+    ...     [p.stat().st_size > 0 for p in paths]
+    [True, True]
+    """
+    state: dict = {}
+
+    def write(locus: AlphaLocus, path, current: float | None = None) -> pathlib.Path:
+        ev = locus.agent_eigenvalues if locus.agent_eigenvalues.shape[1] else locus.eigenvalues
+        has_bar = bool(ev.shape[1])
+        # a new figure on first use, for a colour bar to add or drop, and around a locus
+        # with too few values for robust limits (matplotlib's autoscaling then decides)
+        degenerate = np.isfinite(ev).sum() < _ROBUST_MIN
+        if degenerate or state.get("has_bar") is not has_bar:
+            fig = Figure(figsize=(10, 4))
+            FigureCanvasAgg(fig)
+            fig.subplots_adjust(left=0.065, right=0.985, bottom=0.13, top=0.92, wspace=0.33)
+            state.update(fig=fig, axes=tuple(fig.subplots(1, 2)), bar=None, has_bar=has_bar)
+        state["axes"][1].set_yscale("linear")  # as a new axes: the data come before the scale
+        for ax in state["axes"]:  # back to a new axes' state: no data, limits (0, 1), autoscaled
+            for artist in [*ax.lines, *ax.collections]:
+                artist.remove()
+            if ax.legend_ is not None:
+                ax.legend_.remove()
+            ax.relim()
+            ax.set_xlim(0.0, 1.0)
+            ax.set_ylim(0.0, 1.0)
+            ax.set_autoscale_on(True)
+        state["bar"] = _draw_locus(locus, state["axes"], current, state["bar"])
+        if degenerate:
+            state["has_bar"] = None
+        return _save(state["fig"], path)
+
+    return write
 
 
 def plot_phase_portrait(portrait: dict, ax: Axes, title: str | None = None) -> Axes:
@@ -241,7 +303,7 @@ def _robust_limits(ax: Axes, values: np.ndarray) -> None:
     """Axis limits from the central 90 % of finite values (loci blow up where
     a rho_tilde -> 0 at the existence boundary)."""
     v = values[np.isfinite(values)]
-    if v.size < 4:
+    if v.size < _ROBUST_MIN:
         return
     for get, part in ((ax.set_xlim, v.real), (ax.set_ylim, v.imag)):
         lo, hi = np.quantile(part, [0.05, 0.95])
