@@ -151,3 +151,34 @@ def test_branch_sweep_equals_a_stability_analysis_at_every_point(kind, label):
     assert fast.events
     for got, want in zip(fast.events, slow_events, strict=True):
         assert got.kind == want.kind and got.alpha == pytest.approx(want.alpha, abs=1e-9)
+
+
+def test_edited_cbopt_source_rebuilds_the_report(finished, capsys, monkeypatch):
+    import cbopt.study.report_cache as cache
+
+    study, results, report = finished
+    before = report_inputs(load_study(study), results)
+    monkeypatch.setattr(cache, "source_digest", lambda: "an edited checkout")
+    assert report_inputs(load_study(study), results) != before
+    code, out = _run(capsys, study, results)
+    assert code == 0 and f"report: {report}" in out
+    assert MARK not in report.read_text()
+
+
+def test_source_digest_follows_every_module_of_the_package(tmp_path):
+    import shutil
+    from pathlib import Path
+
+    import cbopt
+    from cbopt.study.report_cache import source_digest
+
+    digest = source_digest.__wrapped__  # uncached: the copy below is edited between calls
+    copy = tmp_path / "cbopt"
+    shutil.copytree(Path(cbopt.__file__).parent, copy, ignore=shutil.ignore_patterns("*.pyc"))
+    assert digest(copy) == source_digest()
+    plot = copy / "plotting" / "analysis.py"
+    plot.write_text(plot.read_text() + "\n# an edit\n")
+    edited = digest(copy)
+    assert edited != source_digest()
+    (copy / "extra.py").write_text("")
+    assert digest(copy) not in {edited, source_digest()}

@@ -2,12 +2,14 @@
 
 A report is a function of the study file (its sha256, path and tiny mode), the
 results folder, the cbopt version named in the manifest, the cbopt that writes
-it, and the rows of the store. `report_inputs` hashes all of these (the store
-row by row, in id order: status, attempts, result, error and finish time of
-every case); `refresh_report` writes the report and records that hash beside it
-in ``report.inputs.json``, and on the next call skips the work when the hash
-and ``report.md`` are both still there unchanged. The hash is taken before the
-report is written, so cases stored meanwhile make the next call rebuild it.
+it (its version and the sha256 of its source, so an edited checkout rebuilds the
+report even within one version), and the rows of the store. `report_inputs`
+hashes all of these (the store row by row, in id order: status, attempts,
+result, error and finish time of every case); `refresh_report` writes the
+report and records that hash beside it in ``report.inputs.json``, and on the
+next call skips the work when the hash and ``report.md`` are both still there
+unchanged. The hash is taken before the report is written, so cases stored
+meanwhile make the next call rebuild it.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from functools import cache
 from pathlib import Path
 
 from . import manifest
@@ -23,10 +26,25 @@ from .runner import DEFAULT_RESULTS, study_folder
 from .spec import StudySpec
 from .store import Store
 
-__all__ = ["STAMP", "refresh_report", "report_inputs"]
+__all__ = ["STAMP", "refresh_report", "report_inputs", "source_digest"]
 
 STAMP = "report.inputs.json"
 """File beside ``report.md`` holding the hash of the inputs it was built from."""
+
+
+@cache
+def source_digest(root: Path | None = None) -> str:
+    """Hex sha256 of the running cbopt's Python source (every ``.py`` file, by relative path).
+
+    `root` is the package folder (default: this cbopt's). Computed once per process
+    and folder (about 150 files, a few milliseconds).
+    """
+    root = Path(__file__).resolve().parents[1] if root is None else Path(root)
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode() + b"\0")
+        digest.update(hashlib.sha256(path.read_bytes()).digest())
+    return digest.hexdigest()
 
 
 def report_inputs(spec: StudySpec, results: str | Path = DEFAULT_RESULTS) -> str:
@@ -37,6 +55,7 @@ def report_inputs(spec: StudySpec, results: str | Path = DEFAULT_RESULTS) -> str
     info = manifest.read(folder / "manifest.json")
     head = {
         "cbopt": __version__,
+        "cbopt_source": source_digest(),
         "manifest_cbopt": (info.get("versions") or {}).get("cbopt"),
         "study": spec.sha256,
         "source": str(spec.source),
