@@ -139,3 +139,36 @@ def test_auto_keeps_rk_and_large_systems_on_casadi():
     assert resolve("auto", 501) == "cvodes"
     with pytest.raises(SimulationError, match="replaces CVODES"):
         resolve("heyoka", 4, "rk")
+
+
+def _fresh_python(code: str) -> str:
+    import subprocess
+
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    return done.stdout.strip()
+
+
+def test_heyoka_is_imported_without_its_sympy_bridge_and_sympy_still_imports():
+    out = _fresh_python(
+        "import sys\n"
+        "from cbopt.engines import import_heyoka\n"
+        "hy = import_heyoka()\n"
+        "print('sympy' in sys.modules)\n"
+        "import sympy\n"
+        "x, v = hy.make_vars('x', 'v')\n"
+        "ta = hy.taylor_adaptive([(x, v), (v, -x)], [0.0, 1.0])\n"
+        "ta.propagate_until(1.0)\n"
+        "print(round(float(ta.state[0]), 12), sympy.sin(sympy.pi / 2))\n"
+    )
+    assert out.splitlines() == ["False", f"{round(np.sin(1.0), 12)} 1"]
+
+
+def test_a_program_that_imported_sympy_first_keeps_heyokas_bridge():
+    out = _fresh_python(
+        "import sympy\n"
+        "from cbopt.engines import import_heyoka\n"
+        "hy = import_heyoka()\n"
+        "print(hy.from_sympy(sympy.Symbol('x') + 1))\n"
+    )
+    assert out.replace(" ", "") in {"(x+1.0000000000000000)", "(1.0000000000000000+x)"}

@@ -56,13 +56,27 @@ def heyoka_available() -> bool:
 
 
 def import_heyoka():
-    """The heyoka module, or a `SimulationError` saying how to install it."""
+    """The heyoka module, or a `SimulationError` saying how to install it.
+
+    When neither heyoka nor sympy is imported yet, heyoka is imported without its
+    optional sympy bridge (``heyoka.from_sympy`` / ``to_sympy``, which cbopt does not
+    use), whose import costs about 0.5 s of every command that simulates. A program
+    that wants the bridge too imports heyoka (or sympy) before cbopt uses it.
+    """
+    if "heyoka" in sys.modules:
+        return sys.modules["heyoka"]
+    blocked = "sympy" not in sys.modules
+    if blocked:
+        sys.modules["sympy"] = None  # makes heyoka's optional `import sympy` skip it
     try:
         return importlib.import_module("heyoka")
     except ImportError:
         raise SimulationError(
             f"engine 'heyoka' needs the heyoka package ({INSTALL_HINT}), or use engine='cvodes'"
         ) from None
+    finally:
+        if blocked and sys.modules.get("sympy", 0) is None:
+            del sys.modules["sympy"]
 
 
 def resolve(engine: str, n: int, method: str = "cvodes") -> str:
