@@ -63,7 +63,7 @@ def import_heyoka():
     use), whose import costs about 0.5 s of every command that simulates. A program
     that wants the bridge too imports heyoka (or sympy) before cbopt uses it.
     """
-    if "heyoka" in sys.modules:
+    if sys.modules.get("heyoka") is not None:
         return sys.modules["heyoka"]
     blocked = "sympy" not in sys.modules
     if blocked:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import csv
 import json
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 from .errors import StudyError
@@ -50,9 +51,9 @@ class Record:
     finished_at: str | None = None
     traceback: str | None = None
 
-    @property
+    @cached_property
     def flat(self) -> dict:
-        """The result flattened with dotted keys (empty if not done)."""
+        """The result flattened with dotted keys (empty if not done; made once, read-only)."""
         return flatten(self.result) if self.result else {}
 
 

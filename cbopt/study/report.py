@@ -13,9 +13,11 @@ from __future__ import annotations
 import functools
 import warnings
 from collections.abc import Callable
+from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .._side import InlineExecutor, side_executor
 from . import manifest
 from ._named import NamedTable
 from .errors import StudyWarning
@@ -43,7 +45,12 @@ MAX_CASE_ROWS = 40
 
 @dataclass(frozen=True)
 class ReportContext:
-    """What a report generator gets: the study, its records and where to write."""
+    """What a report generator gets: the study, its records and where to write.
+
+    ``side`` is an executor for work that may run beside the report (a forked
+    worker, or inline: `cbopt._side.side_executor`); ``started`` holds what a
+    generator's preparation submitted there before the parts were drawn.
+    """
 
     spec: StudySpec
     plan: Plan
@@ -51,9 +58,18 @@ class ReportContext:
     folder: Path
     figures: Path
     options: dict = field(default_factory=dict)
+    side: Executor = field(default_factory=InlineExecutor)
+    started: dict = field(default_factory=dict)
 
 
 Generator = Callable[[ReportContext], list[str]]
+
+
+def _preparations() -> dict[Generator, Callable[[ReportContext], None]]:
+    """Work of built-in generators that does not need the parts, started before they are drawn."""
+    from .paper import paper_report, start_paper_figures
+
+    return {paper_report: start_paper_figures}
 
 
 def _builtin_generators() -> dict[str, Generator]:
@@ -176,6 +192,8 @@ def _part(part: PartSpec, records: list[Record], figures: Path, folder: Path) ->
 
 def write_report(spec: StudySpec, results: str | Path = DEFAULT_RESULTS) -> Path:
     """Write ``<results>/<study>/report.md`` and its figures; returns its path."""
+    from ..plotting import background_png
+
     plan = plan_study(spec)
     folder = study_folder(spec, results)
     figures = folder / "figures"
@@ -204,21 +222,30 @@ def write_report(spec: StudySpec, results: str | Path = DEFAULT_RESULTS) -> Path
         "",
         *_table(["part", "task", "cases", "done", "failed", "pending"], summary),
     ]
-    for part in spec.parts:
-        lines += _part(part, records[part.name], figures, folder)
     options = dict(spec.report.options)
-    for name in spec.report.generators:
-        fn = _generators().get(name)
-        if fn is None:
-            warnings.warn(
-                f"{spec.source}: report generator {name!r} is unknown; skipped",
-                StudyWarning,
-                stacklevel=2,
-            )
-            lines += [f"> report generator `{name}` is not registered; skipped", ""]
-            continue
-        context = ReportContext(spec, plan, records, folder, figures, options.get(name, {}))
-        lines += fn(context)
+    with side_executor() as side:
+        named = [(name, _generators().get(name)) for name in spec.report.generators]
+        contexts = [
+            ReportContext(spec, plan, records, folder, figures, options.get(name, {}), side=side)
+            for name, _ in named
+        ]
+        for (_, fn), context in zip(named, contexts, strict=True):  # beside the parts' figures
+            prepare = _preparations().get(fn)
+            if prepare is not None:
+                prepare(context)
+        with background_png():
+            for part in spec.parts:
+                lines += _part(part, records[part.name], figures, folder)
+        for (name, fn), context in zip(named, contexts, strict=True):
+            if fn is None:
+                warnings.warn(
+                    f"{spec.source}: report generator {name!r} is unknown; skipped",
+                    StudyWarning,
+                    stacklevel=2,
+                )
+                lines += [f"> report generator `{name}` is not registered; skipped", ""]
+                continue
+            lines += fn(context)
     path = folder / "report.md"
     folder.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines).rstrip() + "\n")

@@ -263,18 +263,27 @@ def _outcome(tally: _Tally, ex: Workers, size: int, elapsed: float) -> dict:
     }
 
 
+class _NoBar:
+    """The progress bar of a run without one (a disabled tqdm bar still starts tqdm's
+    monitor thread, which would keep the report from forking: `cbopt._side`)."""
+
+    def update(self, n: int = 1) -> None:
+        pass
+
+    def set_postfix(self, *args, **kwargs) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
 def _progress_bar(spec: StudySpec, cases: int, progress: bool):
-    """A tqdm bar on stderr over `cases` (rate, ETA); disabled without cases or progress."""
+    """A tqdm bar on stderr over `cases` (rate, ETA); none without cases or progress."""
+    if not progress or not cases:
+        return _NoBar()
     from tqdm import tqdm
 
-    return tqdm(
-        total=cases,
-        desc=spec.folder,
-        unit="case",
-        disable=not progress or not cases,
-        file=sys.stderr,
-        smoothing=0.05,
-    )
+    return tqdm(total=cases, desc=spec.folder, unit="case", file=sys.stderr, smoothing=0.05)
 
 
 def _wanted(
