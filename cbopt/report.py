@@ -18,12 +18,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .continuation import sweep_alpha
+from ._side import side_executor, side_result
+from .continuation import AlphaLocus, sweep_alpha
 from .equilibria import Equilibrium
 from .stability import StabilityReport, closed_form_branch_eigenvalues
 from .system import CBSystem
 
 __all__ = [
+    "MIN_SIDE_FIGURES",
+    "draw_loci",
     "write_stability_report",
 ]
 
@@ -98,8 +101,9 @@ def write_stability_report(
         "|---|---|---|---|---|",
     ]
     body: list[str] = []
-    loci = sum(len(r.agents) for e, r in pairs if _has_loci(e, r))
-    total, done = sum(e.exists for e, _ in pairs) + loci, 0
+    loci = _sweeps(pairs, path, locus_points)
+    planes = sum(e.exists for e, _ in pairs)
+    total, done = planes + len(loci), 0
 
     def saved(fig: Path) -> Path:
         nonlocal done
@@ -108,19 +112,48 @@ def write_stability_report(
             progress(done, total)
         return fig
 
-    with background_png():  # each figure compresses while the next one is drawn
-        for e, r in pairs:
-            verdict = r.verdict if r else "-"
-            max_re = f"{r.max_real:+.6g}" if r else "-"
-            neutral = str(r.neutral_modes) if r else "-"
-            summary.append(
-                f"| {_name(e)} | {'yes' if e.exists else 'no'} | {verdict} | {max_re} | {neutral} |"
-            )
-            body += _section(e, r, path, save_eigenvalue_plane, damping_table, linearize, saved)
-        lines += ["## Summary", "", *summary, "", *body]
-        lines += _loci(pairs, path, alpha_locus_writer(), locus_points, saved)
+    # the last loci are drawn in a forked worker (if forking is safe) while this process
+    # draws the eigenvalue planes and the other loci, each figure compressed in the background
+    count = min(len(loci), total // 2) if total >= MIN_SIDE_FIGURES else 0
+    here = loci[: len(loci) - count]
+    beside = [(locus, fig, current) for _, locus, fig, current in loci[len(loci) - count :]]
+    with side_executor() as side:
+        drawn = side.submit(draw_loci, beside) if beside else None
+        with background_png():
+            for e, r in pairs:
+                verdict = r.verdict if r else "-"
+                max_re = f"{r.max_real:+.6g}" if r else "-"
+                neutral = str(r.neutral_modes) if r else "-"
+                summary.append(
+                    f"| {_name(e)} | {'yes' if e.exists else 'no'} | {verdict} | {max_re} | "
+                    f"{neutral} |"
+                )
+                body += _section(e, r, path, save_eigenvalue_plane, damping_table, linearize, saved)
+            write = alpha_locus_writer()
+            for _, locus, fig, current in here:
+                saved(write(locus, fig, current))
+        for fig in side_result(drawn, draw_loci, beside) if drawn else ():
+            saved(fig)
+    lines += ["## Summary", "", *summary, "", *body]
+    for e, locus, fig, _ in loci:
+        lines += [f"## Alpha-locus of agent {locus.label} on the {_name(e)} equilibrium", ""]
+        lines += [f"- {ev.description}" for ev in locus.events] or ["- no events"]
+        lines += ["", f"![locus]({fig.name})", ""]
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+MIN_SIDE_FIGURES = 4
+"""Reports with fewer figures draw them all in one process (a fork would not pay)."""
+
+
+def draw_loci(items: Sequence[tuple[AlphaLocus, Path, float]]) -> list[Path]:
+    """Write the locus figures ``(locus, path, current alpha)`` (one reused figure); their paths."""
+    from .plotting import alpha_locus_writer, background_png
+
+    write = alpha_locus_writer()
+    with background_png():
+        return [write(locus, fig, current) for locus, fig, current in items]
 
 
 def _section(e, r, path, save_plane, damping_table, linearize, saved) -> list[str]:
@@ -207,7 +240,8 @@ def _has_loci(e: Equilibrium, r: StabilityReport | None) -> bool:
     )
 
 
-def _loci(pairs, path, save_locus, points, saved) -> list[str]:
+def _sweeps(pairs, path: Path, points: int) -> list[tuple[Equilibrium, AlphaLocus, Path, float]]:
+    """Every locus the report draws: (equilibrium, locus, figure path, current alpha)."""
     out = []
     for e, r in pairs:
         if not _has_loci(e, r):
@@ -217,12 +251,6 @@ def _loci(pairs, path, save_locus, points, saved) -> list[str]:
             sub = e.system
             alphas = np.linspace(-math.pi + 1e-3, math.pi - 1e-3, points)
             locus = sweep_alpha(sub, lab, alphas, kind=kind, k=k)
-            fig = save_locus(
-                locus,
-                path.parent / f"{path.stem}_{_slug(e)}_locus_{lab}.png",
-                current=sub.alpha[sub.graph.index(lab)],
-            )
-            out += [f"## Alpha-locus of agent {lab} on the {_name(e)} equilibrium", ""]
-            out += [f"- {ev.description}" for ev in locus.events] or ["- no events"]
-            out += ["", f"![locus]({saved(fig).name})", ""]
+            fig = path.parent / f"{path.stem}_{_slug(e)}_locus_{lab}.png"
+            out.append((e, locus, fig, sub.alpha[sub.graph.index(lab)]))
     return out

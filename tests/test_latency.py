@@ -224,7 +224,7 @@ def test_report_progress_counts_every_figure(tmp_path, monkeypatch):
     from cbopt.report import write_stability_report
     from cbopt.stability import stability_all
 
-    def blank(_data, path, **_kw):  # the figures themselves: tests/test_report.py
+    def blank(_data, path, *_args, **_kw):  # the figures themselves: tests/test_report.py
         Image.new("RGB", (2, 2)).save(path)
         return path
 
