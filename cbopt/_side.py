@@ -6,8 +6,10 @@ of figures there while it draws the others), when forking is safe; otherwise (or
 with one CPU) the tasks run inline, in `InlineExecutor.submit`. Forking is safe
 here when the process is on Linux, has no other thread (a thread holding a lock at
 the fork leaves the child's copy of that lock held for ever) and has not loaded
-heyoka (its LLVM runtime keeps threads and state a child must not inherit). A
-child that dies is not fatal: its task is run again inline.
+heyoka (its LLVM runtime keeps threads and state a child must not inherit). The
+worker ends with its parent (`cbopt.pools.ProcessPool`) and is terminated when the
+block is left by an exception. A worker that dies is not fatal: `side_result`
+runs its task again inline.
 """
 
 from __future__ import annotations
@@ -17,11 +19,11 @@ import os
 import sys
 import threading
 from collections.abc import Callable, Iterator
-from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from concurrent.futures import Executor, Future
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 
-__all__ = ["InlineExecutor", "fork_is_safe", "side_executor", "side_result"]
+__all__ = ["InlineExecutor", "discard", "fork_is_safe", "side_executor", "side_result"]
 
 
 class InlineExecutor(Executor):
@@ -62,8 +64,23 @@ def side_executor() -> Iterator[Executor]:
     if not fork_is_safe():
         yield InlineExecutor()
         return
-    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")) as pool:
+    from .pools import ProcessPool
+
+    pool = ProcessPool(1, multiprocessing.get_context("fork"))
+    try:
         yield pool
+    except BaseException:  # Ctrl-C, or the caller failed: its side work is not wanted
+        pool.terminate_workers()
+        raise
+    finally:
+        pool.shutdown(wait=True)
+
+
+def discard(executor: Executor) -> None:
+    """Stop what `executor` (from `side_executor`) runs; its results are not wanted."""
+    terminate = getattr(executor, "terminate_workers", None)
+    if terminate is not None:
+        terminate()
 
 
 def side_result(future: Future, fn: Callable, /, *args, **kwargs):

@@ -19,7 +19,7 @@ from ._paper_report import claims_markdown as claims_markdown
 from ._paper_report import paper_figures as paper_figures
 from ._paper_report import periodic_figures as periodic_figures
 from ._paper_text import FIG2A_CORRECTION, HOLDS_AS_PRINTED, STATEMENTS
-from ._results import brief, read_only
+from ._results import brief, plain, read_only
 from .angles import wrap
 from .classify import classify
 from .continuation import branch_blocks
@@ -89,6 +89,11 @@ class Claim:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "numbers", read_only(self.numbers))
+
+    def __reduce__(self):
+        """Pickled with plain dicts (a read-only mapping does not pickle), rebuilt read-only."""
+        fields = (self.key, self.paper, self.correction, self.computed, self.holds)
+        return (type(self), (*fields, plain(self.numbers), self.figures))
 
     @property
     def success(self) -> bool:

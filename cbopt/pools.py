@@ -13,8 +13,10 @@ back (CasADi calls return within their output step). The same thread ends the
 workers when their pool's `ProcessPool.terminate_workers` is called (a run
 stopped by Ctrl-C), so no pool is ever stopped through its private parts.
 
-Workers never fork: the start method is ``spawn`` or ``forkserver`` (copying a
-process that has loaded CasADi is unsafe).
+`process_pool` workers never fork: the start method is ``spawn`` or
+``forkserver``, since a run's process may hold threads (progress bars, Dask,
+CasADi thread maps) whose locks a forked copy would inherit held. The one forked
+pool, `cbopt._side.side_executor`, forks only a process that has no other thread.
 """
 
 from __future__ import annotations

@@ -151,27 +151,38 @@ def _check_executor(args: argparse.Namespace) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from contextlib import nullcontext
+
     from ..study import plan_study, run_study
+    from ..study.report import report_preparation
     from ..study.report_cache import refresh_report
+    from ..study.runner import cases_to_run
 
     _check_executor(args)
     spec = _load(args)
     plan_study(spec)  # every bad value is reported before anything runs
     executor = args.executor or ("dask" if args.scheduler else "process")
-    summary = run_study(
-        spec,
-        results=args.results,
-        executor=executor,
-        workers=args.workers,
-        scheduler=args.scheduler,
-        retry_failed=args.retry_failed,
-        progress=not args.json and sys.stderr.isatty(),
-        engine=args.engine,
-    )
-    out = summary.as_dict()
-    if not summary.interrupted:
-        path, rebuilt = refresh_report(spec, args.results)
-        out |= {"report": str(path), "report_rebuilt": rebuilt}
+    # cases to run make a new report: its store-independent part starts now, beside them
+    early = cases_to_run(spec, args.results, args.retry_failed) > 0
+    preparing = report_preparation(spec, args.results, early=True) if early else nullcontext()
+    with preparing as prepared:
+        summary = run_study(
+            spec,
+            results=args.results,
+            executor=executor,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            retry_failed=args.retry_failed,
+            progress=not args.json and sys.stderr.isatty(),
+            engine=args.engine,
+        )
+        out = summary.as_dict()
+        if summary.interrupted:
+            if prepared is not None:
+                prepared.discard()
+        else:
+            path, rebuilt = refresh_report(spec, args.results, prepared=prepared)
+            out |= {"report": str(path), "report_rebuilt": rebuilt}
     if args.json:
         print_json(out)
     else:

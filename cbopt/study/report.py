@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import functools
 import warnings
-from collections.abc import Callable
-from concurrent.futures import Executor
+from collections.abc import Callable, Iterator, Mapping
+from concurrent.futures import Executor, Future
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .._side import InlineExecutor, side_executor
+from .._side import discard, side_executor
 from . import manifest
 from ._named import NamedTable
 from .errors import StudyWarning
@@ -34,9 +35,11 @@ __all__ = [
     "MAX_CASE_ROWS",
     "MAX_CATEGORIES",
     "Generator",
+    "Prepared",
     "ReportContext",
     "register_report_generator",
     "report_generators",
+    "report_preparation",
     "write_report",
 ]
 
@@ -47,9 +50,8 @@ MAX_CASE_ROWS = 40
 class ReportContext:
     """What a report generator gets: the study, its records and where to write.
 
-    ``side`` is an executor for work that may run beside the report (a forked
-    worker, or inline: `cbopt._side.side_executor`); ``started`` holds what a
-    generator's preparation submitted there before the parts were drawn.
+    ``started`` holds the futures of work `report_preparation` started for the
+    generator before the parts were drawn (or before the study's cases ran).
     """
 
     spec: StudySpec
@@ -58,18 +60,56 @@ class ReportContext:
     folder: Path
     figures: Path
     options: dict = field(default_factory=dict)
-    side: Executor = field(default_factory=InlineExecutor)
-    started: dict = field(default_factory=dict)
+    started: Mapping[str, Future] = field(default_factory=dict)
 
 
 Generator = Callable[[ReportContext], list[str]]
 
 
-def _preparations() -> dict[Generator, Callable[[ReportContext], None]]:
-    """Work of built-in generators that does not need the parts, started before they are drawn."""
-    from .paper import paper_report, start_paper_figures
+Preparation = Callable[[StudySpec, Path, Executor, bool], dict[str, Future]]
+"""``prepare(spec, folder, side, early) -> {name: future}``: a generator's work that
+needs no record of the store, submitted to `side`; `early` when the study's cases
+are still to run (so more of the work may go beside them)."""
 
-    return {paper_report: start_paper_figures}
+
+def _preparations() -> dict[Generator, Preparation]:
+    from .paper import paper_report, prepare_paper
+
+    return {paper_report: prepare_paper}
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """What `report_preparation` started: futures by name, and the executor they run on."""
+
+    started: Mapping[str, Future]
+    side: Executor
+
+    def discard(self) -> None:
+        """Stop the work (its report will not be written)."""
+        discard(self.side)
+
+
+@contextmanager
+def report_preparation(
+    spec: StudySpec, results: str | Path = DEFAULT_RESULTS, *, early: bool = False
+) -> Iterator[Prepared]:
+    """Start the study's report generators' store-independent work beside the caller.
+
+    Yields what was started (pass it to `write_report`); on leaving, waits for it
+    (or, if the block fails, stops it). The work runs in one forked worker
+    (`cbopt._side.side_executor`) when this process may fork, else inline at once.
+    With `early` (the cases are still to run), the paper generator also computes
+    its claims there.
+    """
+    folder = study_folder(spec, results)
+    with side_executor() as side:
+        started: dict[str, Future] = {}
+        for name in spec.report.generators:
+            prepare = _preparations().get(_generators().get(name))
+            if prepare is not None:
+                started.update(prepare(spec, folder, side, early))
+        yield Prepared(started, side)
 
 
 def _builtin_generators() -> dict[str, Generator]:
@@ -190,8 +230,14 @@ def _part(part: PartSpec, records: list[Record], figures: Path, folder: Path) ->
     return lines
 
 
-def write_report(spec: StudySpec, results: str | Path = DEFAULT_RESULTS) -> Path:
-    """Write ``<results>/<study>/report.md`` and its figures; returns its path."""
+def write_report(
+    spec: StudySpec, results: str | Path = DEFAULT_RESULTS, prepared: Prepared | None = None
+) -> Path:
+    """Write ``<results>/<study>/report.md`` and its figures; returns its path.
+
+    `prepared`: a `report_preparation` made before the cases ran; without it, the
+    generators' preparations start here, beside the parts' figures.
+    """
     from ..plotting import background_png
 
     plan = plan_study(spec)
@@ -223,20 +269,13 @@ def write_report(spec: StudySpec, results: str | Path = DEFAULT_RESULTS) -> Path
         *_table(["part", "task", "cases", "done", "failed", "pending"], summary),
     ]
     options = dict(spec.report.options)
-    with side_executor() as side:
-        named = [(name, _generators().get(name)) for name in spec.report.generators]
-        contexts = [
-            ReportContext(spec, plan, records, folder, figures, options.get(name, {}), side=side)
-            for name, _ in named
-        ]
-        for (_, fn), context in zip(named, contexts, strict=True):  # beside the parts' figures
-            prepare = _preparations().get(fn)
-            if prepare is not None:
-                prepare(context)
+    preparing = report_preparation(spec, results) if prepared is None else nullcontext(prepared)
+    with preparing as ready:  # the generators' own work, beside the parts' figures
         with background_png():
             for part in spec.parts:
                 lines += _part(part, records[part.name], figures, folder)
-        for (name, fn), context in zip(named, contexts, strict=True):
+        for name in spec.report.generators:
+            fn = _generators().get(name)
             if fn is None:
                 warnings.warn(
                     f"{spec.source}: report generator {name!r} is unknown; skipped",
@@ -245,6 +284,9 @@ def write_report(spec: StudySpec, results: str | Path = DEFAULT_RESULTS) -> Path
                 )
                 lines += [f"> report generator `{name}` is not registered; skipped", ""]
                 continue
+            context = ReportContext(
+                spec, plan, records, folder, figures, options.get(name, {}), started=ready.started
+            )
             lines += fn(context)
     path = folder / "report.md"
     folder.mkdir(parents=True, exist_ok=True)

@@ -21,7 +21,7 @@ from functools import cache
 from pathlib import Path
 
 from . import manifest
-from .report import write_report
+from .report import Prepared, write_report
 from .runner import DEFAULT_RESULTS, study_folder
 from .spec import StudySpec
 from .store import Store
@@ -74,7 +74,11 @@ def report_inputs(spec: StudySpec, results: str | Path = DEFAULT_RESULTS) -> str
 
 
 def refresh_report(
-    spec: StudySpec, results: str | Path = DEFAULT_RESULTS, *, force: bool = False
+    spec: StudySpec,
+    results: str | Path = DEFAULT_RESULTS,
+    *,
+    force: bool = False,
+    prepared: Prepared | None = None,
 ) -> tuple[Path, bool]:
     """Write ``report.md`` unless it is up to date; returns (its path, whether it was written).
 
@@ -85,13 +89,16 @@ def refresh_report(
         Results root (the report goes in ``<results>/<study>/``).
     force : bool
         Write it even when its inputs are unchanged (and record them).
+    prepared : Prepared, optional
+        Work a `cbopt.study.report.report_preparation` started (used if the report
+        is written).
     """
     folder = study_folder(spec, results)
     report, stamp = folder / "report.md", folder / STAMP
     inputs = report_inputs(spec, results)
     if not force and report.is_file() and _recorded(stamp) == inputs:
         return report, False
-    path = write_report(spec, results)
+    path = write_report(spec, results, prepared)
     tmp = stamp.with_name(f".{STAMP}.{os.getpid()}")
     tmp.write_text(json.dumps({"inputs": inputs}) + "\n")
     tmp.replace(stamp)

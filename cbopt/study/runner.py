@@ -42,6 +42,7 @@ __all__ = [
     "WAIT_POLL",
     "RunSummary",
     "auto_chunk",
+    "cases_to_run",
     "run_study",
     "store_path",
     "study_folder",
@@ -284,6 +285,13 @@ def _progress_bar(spec: StudySpec, cases: int, progress: bool):
     from tqdm import tqdm
 
     return tqdm(total=cases, desc=spec.folder, unit="case", file=sys.stderr, smoothing=0.05)
+
+
+def cases_to_run(spec: StudySpec, results: str | Path = DEFAULT_RESULTS, retry_failed=False) -> int:
+    """How many of `spec`'s cases a `run_study` now would run (read-only: a missing store
+    means all of them)."""
+    with Store(store_path(spec, results), readonly=True) as store:
+        return len(_wanted(plan_study(spec).unique(), store.stored(), retry_failed))
 
 
 def _wanted(
