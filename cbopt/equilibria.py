@@ -56,6 +56,7 @@ from ._equilibrium_types import Equilibrium as Equilibrium
 from ._equilibrium_types import Station as Station
 from ._law import NUMPY
 from .angles import format_angle, wrap
+from .errors import ParameterError
 from .graph import PursuitGraph
 from .system import CBSystem
 
@@ -423,7 +424,7 @@ def branch_sweep_shapes(
     g = system.graph
     b = g.index(label)
     if g.tier[b] == 0:
-        raise ValueError(f"agent {label!r} is on the cycle, not a branch agent")
+        raise ParameterError(f"agent {label!r} is on the cycle, not a branch agent")
     cyc, alpha = _cycle(system)
     ref = g.components[0].reference
     raw = np.asarray(alphas, dtype=float).reshape(-1)
@@ -436,7 +437,7 @@ def branch_sweep_shapes(
         tau = tau_test = float(pure_shape_tau(float(np.sum(alpha[cyc])), int(k), len(cyc)))
         fixed = True
     else:
-        raise ValueError(f"kind must be 'circling' or 'pure_shape', got {kind!r}")
+        raise ParameterError(f"kind must be 'circling' or 'pure_shape', got {kind!r}")
     ok = station_signs(np.sin(alpha - tau_test), ref)
     fixed = fixed and bool(np.delete(ok, b).all())
     swept = wrap(raw)

@@ -116,11 +116,16 @@ def plot_alpha_locus(locus: AlphaLocus, axes: tuple[Axes, Axes], current: float 
     return axes
 
 
+def _plotted(locus: AlphaLocus) -> np.ndarray:
+    """The eigenvalues a locus figure draws: the agent's own block, else the whole spectrum."""
+    return locus.agent_eigenvalues if locus.agent_eigenvalues.shape[1] else locus.eigenvalues
+
+
 def _draw_locus(locus, axes, current, colorbar):
     """`plot_alpha_locus` onto `axes`, updating `colorbar` if given; returns the colour bar."""
     ax_plane, ax_re = axes
     alphas = locus.alphas
-    ev = locus.agent_eigenvalues if locus.agent_eigenvalues.shape[1] else locus.eigenvalues
+    ev = _plotted(locus)
     for j in range(ev.shape[1]):
         sc = ax_plane.scatter(
             ev[:, j].real, ev[:, j].imag, c=np.degrees(alphas), s=7, cmap="viridis"
@@ -195,7 +200,7 @@ def alpha_locus_writer():
     state: dict = {}
 
     def write(locus: AlphaLocus, path, current: float | None = None) -> pathlib.Path:
-        ev = locus.agent_eigenvalues if locus.agent_eigenvalues.shape[1] else locus.eigenvalues
+        ev = _plotted(locus)
         has_bar = bool(ev.shape[1])
         # a new figure on first use, for a colour bar to add or drop, and around a locus
         # with too few values for robust limits (matplotlib's autoscaling then decides)

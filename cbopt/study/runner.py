@@ -288,8 +288,10 @@ def _progress_bar(spec: StudySpec, cases: int, progress: bool):
 
 
 def cases_to_run(spec: StudySpec, results: str | Path = DEFAULT_RESULTS, retry_failed=False) -> int:
-    """How many of `spec`'s cases a `run_study` now would run (read-only: a missing store
-    means all of them)."""
+    """How many of `spec`'s cases a `run_study` would run now.
+
+    Reads the store only (a missing store means every case).
+    """
     with Store(store_path(spec, results), readonly=True) as store:
         return len(_wanted(plan_study(spec).unique(), store.stored(), retry_failed))
 
